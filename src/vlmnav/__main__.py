@@ -1,0 +1,5 @@
+import sys
+
+from vlmnav.cli.main import main
+
+sys.exit(main())

@@ -1,0 +1,312 @@
+"""The planning view: everything a scorer may know at one decision.
+
+:func:`build_planning_view` runs DESIGN.md steps 1-3 -- 3D to 2D, window,
+candidates -- on what the robot has observed and returns a
+:class:`PlanningView`. Scorers receive nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vlmnav.candidates.frontier import frontier_clusters
+from vlmnav.candidates.model import Candidate
+from vlmnav.errors import MapError, PoseError
+from vlmnav.maps.grid import OCCUPIED, Grid2D, VoxelGrid
+from vlmnav.perception.geodesic import GridGraph
+from vlmnav.perception.projection import _nearest_true, flatten_band, reachable_map
+from vlmnav.perception.window import MapWindow, fit_window, robot_window
+from vlmnav.settings import Settings
+
+
+@dataclass(frozen=True)
+class Target:
+    """What the map shows as the goal: ``G`` (in the window), ``P`` (projection on the
+    window border) or ``K`` (projection stopped by a wall)."""
+
+    label: str
+    world: tuple[float, float]
+    cell: tuple[int, int]
+    map_rc: tuple[int, int]
+
+
+@dataclass(frozen=True, eq=False)
+class PlanningView:
+    """One decision's input: the robot's reachable 2D map, the VLM window and the candidates.
+
+    ``distance_from_robot`` holds geodesic metres through known free space from the
+    robot (``inf`` where unreachable or outside the searched region, which covers
+    the window with a margin).
+    """
+
+    map: Grid2D
+    passable: np.ndarray
+    window: MapWindow
+    robot_xy: tuple[float, float]
+    robot_cell: tuple[int, int]
+    robot_rc: tuple[int, int]
+    goal_xy: tuple[float, float]
+    goal_cell: tuple[int, int]
+    goal_rc: tuple[int, int] | None
+    goal_reachable: bool
+    target: Target
+    candidates: tuple[Candidate, ...]
+    distance_from_robot: np.ndarray
+    settings: Settings
+
+    def candidate(self, label: str) -> Candidate:
+        for c in self.candidates:
+            if c.label == label:
+                return c
+        raise KeyError(label)
+
+    @property
+    def labels(self) -> list[str]:
+        return [c.label for c in self.candidates]
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (no arrays)."""
+        return {
+            "robot": {"world": list(self.robot_xy), "cell": list(self.robot_cell), "map_rc": list(self.robot_rc)},
+            "goal": {
+                "world": list(self.goal_xy),
+                "cell": list(self.goal_cell),
+                "map_rc": list(self.goal_rc) if self.goal_rc else None,
+                "reachable": self.goal_reachable,
+            },
+            "target": {
+                "label": self.target.label,
+                "world": list(self.target.world),
+                "map_rc": list(self.target.map_rc),
+            },
+            "window": {
+                "k": self.window.k,
+                "size_cells": self.window.size_cells,
+                "size_m": self.window.size_m,
+                "bounds": list(self.window.world_bounds()),
+            },
+            "candidates": [c.to_dict() for c in self.candidates],
+        }
+
+
+def to_2d(occupancy: Grid2D | VoxelGrid, settings: Settings) -> Grid2D:
+    """The 2D map of an occupancy input: a voxel grid is flattened over the robot's band."""
+    if isinstance(occupancy, Grid2D):
+        return occupancy
+    if isinstance(occupancy, VoxelGrid):
+        r = settings.robot
+        return flatten_band(occupancy, r.z_min_m, r.z_max_m, r.min_free_fraction)
+    raise MapError(
+        f"occupancy must be a vlmnav Grid2D or VoxelGrid, got {type(occupancy).__name__}"
+    )
+
+
+def build_planning_view(
+    occupancy: Grid2D | VoxelGrid,
+    robot_xy: tuple[float, float],
+    goal_xy: tuple[float, float],
+    settings: Settings | None = None,
+) -> PlanningView:
+    """Steps 1-3 of the pipeline: 3D to 2D, window, candidates.
+
+    Raises :class:`~vlmnav.errors.PoseError` when the robot is outside the map or in a
+    wall, or the goal is outside the map.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vlmnav.maps.grid import FREE, UNKNOWN, Grid2D
+    >>> s = np.full((200, 40), UNKNOWN, np.uint8); s[:100, 5:35] = FREE
+    >>> view = build_planning_view(Grid2D(s, 0.1), (2.0, 2.0), (12.0, 2.0))
+    >>> [(c.label, c.kind) for c in view.candidates], view.target.label
+    ([('C1', 'frontier')], 'G')
+    """
+    settings = settings or Settings()
+    grid = to_2d(occupancy, settings)
+    robot_xy = (float(robot_xy[0]), float(robot_xy[1]))
+    goal_xy = (float(goal_xy[0]), float(goal_xy[1]))
+    goal_cell = grid.cell_of(goal_xy, "goal")
+    rm = reachable_map(grid, robot_xy, settings.robot.radius_m)
+    grid, passable, robot_cell = rm.grid, rm.passable, rm.robot_cell
+    r = grid.resolution
+    ws = settings.window
+    if ws.mode == "robot":
+        window = robot_window(grid, robot_cell, ws.size_cells, ws.size_m, ws.free_fraction)
+    else:
+        window = fit_window(grid, [robot_cell, goal_cell], ws.size_cells, ws.size_m, ws.free_fraction)
+
+    # Geodesic search region: the window with a margin of a quarter of its span, cut to
+    # the map. Paths that leave it are rare and only make a candidate look farther.
+    span = window.k * window.size_cells
+    x0, y0 = window.cell0
+    margin = span // 4
+    region = (
+        slice(max(x0 - margin, 0), min(x0 + span + margin, grid.shape[0])),
+        slice(max(y0 - margin, 0), min(y0 + span + margin, grid.shape[1])),
+    )
+    off = (region[0].start, region[1].start)
+    graph = GridGraph(passable[region])
+    local_robot = (robot_cell[0] - off[0], robot_cell[1] - off[1])
+    dist_local = graph.distances([local_robot]) * r
+    distance = np.full(grid.shape, np.inf)
+    distance[region] = dist_local
+
+    snap_cells = settings.robot.radius_m / r + 2
+    goal_near = _nearest_true(passable, goal_cell, snap_cells)
+    goal_reachable = goal_near is not None
+    goal_in_window = window.contains_cell(goal_cell)
+    goal_rc = window.rc_of_cell(goal_cell) if goal_in_window else None
+
+    def make(label, kind, cell, cluster_size=0, length=0.0) -> Candidate | None:
+        d = float(distance[cell])
+        if not math.isfinite(d):
+            return None
+        wx, wy = grid.cell_to_world(cell)
+        return Candidate(
+            label=label,
+            kind=kind,
+            cell=(int(cell[0]), int(cell[1])),
+            world=(wx, wy),
+            map_rc=window.rc_of_cell(cell),
+            geodesic_m=d,
+            goal_cost_m=d + math.hypot(goal_xy[0] - wx, goal_xy[1] - wy),
+            cluster_size=cluster_size,
+            cluster_length_m=length * r,
+        )
+
+    special: list[Candidate] = []
+    if goal_in_window:
+        target = Target("G", goal_xy, goal_cell, goal_rc)
+        if goal_reachable and window.contains_cell(goal_near):
+            c = make("G", "goal", goal_near)
+            if c is not None:
+                special.append(c)
+    else:
+        target = _projection(grid, window, robot_xy, goal_xy)
+        near = _nearest_true(passable, target.cell, snap_cells)
+        if near is not None and window.contains_cell(near):
+            c = make(target.label, "projection", near)
+            if c is not None:
+                special.append(c)
+
+    # Frontier clusters of the window's full-resolution area (plus a one-cell rim so
+    # that neighbour tests at the edge see the map beyond).
+    wx0, wy0 = max(x0 - 1, 0), max(y0 - 1, 0)
+    wx1, wy1 = min(x0 + span + 1, grid.shape[0]), min(y0 + span + 1, grid.shape[1])
+    frontiers: list[Candidate] = []
+    if wx0 < wx1 and wy0 < wy1:
+        sub_states = grid.states[wx0:wx1, wy0:wy1]
+        sub_reach = passable[wx0:wx1, wy0:wy1] & np.isfinite(distance[wx0:wx1, wy0:wy1])
+        min_len = settings.candidates.min_cluster_length_m / r
+        for cl in frontier_clusters(sub_states, sub_reach, min_len):
+            if cl.representative is None:
+                continue
+            cell = (cl.representative[0] + wx0, cl.representative[1] + wy0)
+            if not window.contains_cell(cell):
+                continue
+            c = make("", "frontier", cell, cl.size, cl.length_cells)
+            if c is not None:
+                frontiers.append(c)
+
+    kept = _deduplicate(special, frontiers, graph, off, r, settings)
+    kept = _cap(kept, settings.candidates.max_candidates)
+    candidates = _label(kept)
+    return PlanningView(
+        map=grid,
+        passable=passable,
+        window=window,
+        robot_xy=robot_xy,
+        robot_cell=robot_cell,
+        robot_rc=window.rc_of_cell(robot_cell),
+        goal_xy=goal_xy,
+        goal_cell=goal_cell,
+        goal_rc=goal_rc,
+        goal_reachable=goal_reachable,
+        target=target,
+        candidates=tuple(candidates),
+        distance_from_robot=distance,
+        settings=settings,
+    )
+
+
+def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:
+    """Where the segment robot -> goal leaves the window (P), or the last non-occupied
+    cell before the first wall on the way (K)."""
+    x_lo, x_hi, y_lo, y_hi = window.world_bounds()
+    (rx, ry), (gx, gy) = robot_xy, goal_xy
+    dx, dy = gx - rx, gy - ry
+    t_exit = 1.0
+    for d, p, lo, hi in ((dx, rx, x_lo, x_hi), (dy, ry, y_lo, y_hi)):
+        if d > 0:
+            t_exit = min(t_exit, (hi - p) / d)
+        elif d < 0:
+            t_exit = min(t_exit, (lo - p) / d)
+    t_exit = max(t_exit, 0.0)
+    length = t_exit * math.hypot(dx, dy)
+    # walk the segment in steps of a quarter cell; stop just inside the window
+    n = max(int(length / (grid.resolution / 4)), 1)
+    ts = np.linspace(0.0, t_exit, n + 1)
+    ts[-1] = max(t_exit - 1e-6 / max(math.hypot(dx, dy), 1e-12), 0.0)
+    xs = np.floor((rx + ts * dx - grid.origin[0]) / grid.resolution).astype(int)
+    ys = np.floor((ry + ts * dy - grid.origin[1]) / grid.resolution).astype(int)
+    inside = (xs >= 0) & (xs < grid.shape[0]) & (ys >= 0) & (ys < grid.shape[1])
+    last = (int(xs[0]), int(ys[0]))
+    for ix, iy, ok in zip(xs, ys, inside, strict=True):
+        if ok and grid.states[ix, iy] == OCCUPIED:
+            return Target("K", grid.cell_to_world(last), last, window.rc_of_cell(last))
+        last = (int(ix), int(iy))
+    world = (rx + ts[-1] * dx, ry + ts[-1] * dy)
+    return Target("P", world, last, window.rc_of_cell(last))
+
+
+def _deduplicate(special, frontiers, graph: GridGraph, off, r, settings) -> list[Candidate]:
+    """Drop frontier candidates route-equivalent to a better one (DESIGN.md 1.3)."""
+    cs = settings.candidates
+    ordered = sorted(frontiers, key=lambda c: (c.goal_cost_m, c.cell))
+    kept: list[Candidate] = list(special)
+    if not ordered or cs.dedup_distance_m <= 0:
+        return kept + ordered
+    limit = cs.dedup_distance_m / r
+    local = [(c.cell[0] - off[0], c.cell[1] - off[1]) for c in kept + ordered]
+    dist = graph.distances_each(local, limit=limit)
+    kept_idx = list(range(len(kept)))
+    for j, c in enumerate(ordered, start=len(kept)):
+        equivalent = False
+        for i in kept_idx:
+            g = dist[i][local[j]] * r
+            if not math.isfinite(g) or g >= cs.dedup_distance_m:
+                continue
+            other = (kept + ordered)[i]
+            straight = math.hypot(c.world[0] - other.world[0], c.world[1] - other.world[1])
+            if g <= cs.dedup_detour_ratio * straight + r:
+                equivalent = True
+                break
+        if not equivalent:
+            kept_idx.append(j)
+    everything = kept + ordered
+    return [everything[i] for i in kept_idx]
+
+
+def _cap(cands: list[Candidate], max_candidates: int) -> list[Candidate]:
+    special = [c for c in cands if c.kind != "frontier"]
+    frontier = sorted((c for c in cands if c.kind == "frontier"), key=lambda c: (c.goal_cost_m, c.cell))
+    return special + frontier[: max(max_candidates - len(special), 0)]
+
+
+def _label(cands: list[Candidate]) -> list[Candidate]:
+    """``C1..Cn`` in reading order of the VLM map, then the goal or its projection."""
+    frontier = sorted((c for c in cands if c.kind == "frontier"), key=lambda c: (c.map_rc, c.cell))
+    out = [_relabel(c, f"C{i}") for i, c in enumerate(frontier, start=1)]
+    return out + [c for c in cands if c.kind != "frontier"]
+
+
+def _relabel(c: Candidate, label: str) -> Candidate:
+    from dataclasses import replace
+
+    return replace(c, label=label)
+
+
+__all__ = ["PlanningView", "Target", "build_planning_view", "to_2d", "PoseError"]

@@ -1,0 +1,44 @@
+"""``vlmnav`` command line: one sub-command per module of :mod:`vlmnav.cli`.
+
+Each sub-command module exposes ``register(subparsers)``, which adds its parser
+and sets ``func`` to a callable taking the parsed arguments and returning an
+exit code. Errors vlmnav raises on purpose are printed as one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from vlmnav.errors import VlmnavError
+
+# Sub-command modules, in the order ``vlmnav --help`` lists them.
+COMMANDS = ["candidates"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vlmnav",
+        description="Goal-directed navigation in unknown buildings with a VLM as high-level planner.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"vlmnav.cli.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except VlmnavError as exc:
+        print(f"vlmnav {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,39 @@
+"""The one exception family that vlmnav raises for bad input.
+
+Every error a user can cause (a malformed map, a robot inside a wall, a bad
+setting) is a :class:`VlmnavError`, whose message names the problem. Callers
+that want to tell causes apart can catch the subclasses.
+"""
+
+from __future__ import annotations
+
+
+class VlmnavError(Exception):
+    """Base class of every error vlmnav raises on purpose."""
+
+
+class MapError(VlmnavError, ValueError):
+    """A map, a map file or a map message is malformed or inconsistent."""
+
+
+class PoseError(VlmnavError, ValueError):
+    """A robot, start or goal position is outside the map or inside an obstacle."""
+
+
+class ConfigError(VlmnavError, ValueError):
+    """A settings file or value is invalid."""
+
+
+class BackendError(VlmnavError):
+    """A VLM backend is misconfigured (unknown provider, missing optional extra, ...)."""
+
+
+def missing_extra(package: str, extra: str) -> BackendError:
+    """Error to raise when an optional dependency is not installed.
+
+    >>> str(missing_extra("anthropic", "anthropic"))
+    "the 'anthropic' package is not installed; install it with: pip install 'vlmnav[anthropic]'"
+    """
+    return BackendError(
+        f"the {package!r} package is not installed; install it with: pip install 'vlmnav[{extra}]'"
+    )

@@ -1,0 +1,205 @@
+"""Occupancy grids in 2D and 3D, and the conventions every module keeps.
+
+Conventions (the only place they are written down):
+
+* Cell states are small unsigned integers: ``UNKNOWN = 0``, ``FREE = 1``,
+  ``OCCUPIED = 2`` (:class:`CellState`), stored as ``uint8``.
+* Arrays are indexed **x first**: a 2D grid is ``states[ix, iy]`` with shape
+  ``(nx, ny)``, a 3D grid ``states[ix, iy, iz]`` with shape ``(nx, ny, nz)``,
+  exactly like the voxel ``.npz`` files. ``ix`` grows with world x, ``iy``
+  with world y, ``iz`` with world z.
+* ``origin`` is the world position of the **corner** of cell ``(0, 0[, 0])``,
+  so the centre of cell ``i`` along an axis is ``origin + (i + 0.5) * resolution``.
+* Pictures (PGM maps, rendered VLM maps) have **row 0 at the top = max y**:
+  ``row = ny - 1 - iy`` and ``col = ix``. Conversion happens only when an image is
+  read, written or drawn (:func:`to_image_order`, :func:`from_image_order`).
+
+>>> import numpy as np
+>>> g = Grid2D(np.full((4, 3), CellState.FREE, np.uint8), resolution=0.5, origin=(1.0, 2.0))
+>>> g.world_to_cell((1.6, 2.1))
+(1, 0)
+>>> g.cell_to_world((1, 0))
+(1.75, 2.25)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from vlmnav.errors import MapError, PoseError
+
+
+class CellState(IntEnum):
+    """State of one grid cell or voxel."""
+
+    UNKNOWN = 0
+    FREE = 1
+    OCCUPIED = 2
+
+
+UNKNOWN, FREE, OCCUPIED = CellState.UNKNOWN, CellState.FREE, CellState.OCCUPIED
+
+
+def _check_states(states: object, ndim: int) -> np.ndarray:
+    if not isinstance(states, np.ndarray):
+        raise MapError(f"grid states must be a numpy array, got {type(states).__name__}")
+    if states.ndim != ndim:
+        raise MapError(f"grid states must have {ndim} dimensions, got shape {states.shape}")
+    if min(states.shape) == 0:
+        raise MapError(f"grid states must not be empty, got shape {states.shape}")
+    if states.dtype != np.uint8:
+        if not np.issubdtype(states.dtype, np.integer):
+            raise MapError(
+                f"grid states must be integers 0 (unknown), 1 (free), 2 (occupied), got dtype {states.dtype}"
+            )
+        states = states.astype(np.uint8)
+    if states.size and states.max() > OCCUPIED:
+        raise MapError(
+            f"grid states must be 0 (unknown), 1 (free) or 2 (occupied), found {int(states.max())}"
+        )
+    return states
+
+
+def _check_resolution(resolution: object) -> float:
+    try:
+        r = float(resolution)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise MapError(f"resolution must be a number, got {resolution!r}") from None
+    if not math.isfinite(r) or r <= 0:
+        raise MapError(f"resolution must be a finite positive number of metres, got {resolution!r}")
+    return r
+
+
+def _check_origin(origin: object, n: int) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in origin)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise MapError(f"origin must be {n} numbers, got {origin!r}") from None
+    if len(values) != n or not all(math.isfinite(v) for v in values):
+        raise MapError(f"origin must be {n} finite numbers, got {origin!r}")
+    return values
+
+
+@dataclass(frozen=True, eq=False)
+class Grid2D:
+    """A 2D occupancy grid: ``states[ix, iy]``, ``resolution`` metres per cell, ``origin`` (x, y)."""
+
+    states: np.ndarray
+    resolution: float
+    origin: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "states", _check_states(self.states, 2))
+        object.__setattr__(self, "resolution", _check_resolution(self.resolution))
+        object.__setattr__(self, "origin", _check_origin(self.origin, 2))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.states.shape  # type: ignore[return-value]
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """World bounds ``(x_min, x_max, y_min, y_max)``."""
+        nx, ny = self.shape
+        x0, y0 = self.origin
+        return (x0, x0 + nx * self.resolution, y0, y0 + ny * self.resolution)
+
+    def world_to_cell(self, xy: Sequence[float]) -> tuple[int, int]:
+        """Cell ``(ix, iy)`` containing world point ``xy`` (may lie outside the grid)."""
+        x, y = _finite_xy(xy)
+        return (
+            math.floor((x - self.origin[0]) / self.resolution),
+            math.floor((y - self.origin[1]) / self.resolution),
+        )
+
+    def cell_to_world(self, cell: Sequence[int]) -> tuple[float, float]:
+        """World coordinates of the centre of cell ``(ix, iy)``."""
+        return (
+            self.origin[0] + (cell[0] + 0.5) * self.resolution,
+            self.origin[1] + (cell[1] + 0.5) * self.resolution,
+        )
+
+    def contains_cell(self, cell: Sequence[int]) -> bool:
+        return 0 <= cell[0] < self.shape[0] and 0 <= cell[1] < self.shape[1]
+
+    def cell_of(self, xy: Sequence[float], what: str = "point") -> tuple[int, int]:
+        """Like :meth:`world_to_cell` but raises :class:`PoseError` outside the grid."""
+        cell = self.world_to_cell(xy)
+        if not self.contains_cell(cell):
+            x0, x1, y0, y1 = self.extent
+            raise PoseError(
+                f"{what} ({xy[0]:g}, {xy[1]:g}) is outside the map "
+                f"(x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}])"
+            )
+        return cell
+
+    def with_states(self, states: np.ndarray) -> Grid2D:
+        """Same geometry, other states."""
+        return Grid2D(states, self.resolution, self.origin)
+
+
+@dataclass(frozen=True, eq=False)
+class VoxelGrid:
+    """A 3D occupancy grid: ``states[ix, iy, iz]``, cubic voxels, ``origin`` (x, y, z)."""
+
+    states: np.ndarray
+    resolution: float
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "states", _check_states(self.states, 3))
+        object.__setattr__(self, "resolution", _check_resolution(self.resolution))
+        object.__setattr__(self, "origin", _check_origin(self.origin, 3))
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return self.states.shape  # type: ignore[return-value]
+
+    def footprint(self) -> Grid2D:
+        """An all-unknown 2D grid with this grid's x-y geometry."""
+        return Grid2D(
+            np.zeros(self.shape[:2], np.uint8), self.resolution, (self.origin[0], self.origin[1])
+        )
+
+    def z_of_layer(self, iz: int) -> float:
+        """World z of the centre of layer ``iz``."""
+        return self.origin[2] + (iz + 0.5) * self.resolution
+
+    def layers_in_band(self, z_min: float, z_max: float) -> slice:
+        """Layers whose centres lie in ``[z_min, z_max]``."""
+        nz = self.shape[2]
+        lo = math.ceil((z_min - self.origin[2]) / self.resolution - 0.5 - 1e-9)
+        hi = math.floor((z_max - self.origin[2]) / self.resolution - 0.5 + 1e-9)
+        lo, hi = max(lo, 0), min(hi, nz - 1)
+        if hi < lo:
+            raise MapError(
+                f"height band [{z_min:g}, {z_max:g}] m holds no voxel layer of this grid "
+                f"(z in [{self.origin[2]:g}, {self.origin[2] + nz * self.resolution:g}] m)"
+            )
+        return slice(lo, hi + 1)
+
+
+def _finite_xy(xy: Sequence[float]) -> tuple[float, float]:
+    try:
+        x, y = float(xy[0]), float(xy[1])
+    except (TypeError, ValueError, IndexError):
+        raise PoseError(f"a position must be two numbers (x, y), got {xy!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise PoseError(f"a position must be finite, got {xy!r}")
+    return x, y
+
+
+def to_image_order(states: np.ndarray) -> np.ndarray:
+    """``[ix, iy]`` array to picture order ``[row, col]`` with row 0 = max y."""
+    return np.ascontiguousarray(states.T[::-1])
+
+
+def from_image_order(image: np.ndarray) -> np.ndarray:
+    """Picture order ``[row, col]`` (row 0 = max y) to ``[ix, iy]``."""
+    return np.ascontiguousarray(image[::-1].T)

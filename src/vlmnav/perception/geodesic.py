@@ -1,0 +1,152 @@
+"""Shortest paths on a grid with exact geometry.
+
+Moves go to the 8 neighbours: orthogonal steps cost 1 cell, diagonal steps
+cost sqrt(2) cells, and a diagonal step is allowed only when **both**
+orthogonal cells it passes are passable, so a path never cuts the corner
+of an obstacle nor slips between two diagonally adjacent occupied cells.
+A consequence used elsewhere: two cells are connected under these moves
+exactly when they are 4-connected.
+
+The graph is built once per passable mask (:class:`GridGraph`) and queried
+with scipy's compiled Dijkstra.
+
+>>> import numpy as np
+>>> free = np.ones((3, 3), bool)
+>>> round(float(distance_field(free, [(0, 0)])[2, 2]), 4)
+2.8284
+>>> free[1, 0] = free[0, 1] = False            # walls on both sides of the diagonal
+>>> bool(np.isinf(distance_field(free, [(0, 0)])[1, 1]))
+True
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from vlmnav.errors import MapError
+
+SQRT2 = math.sqrt(2.0)
+
+
+class GridGraph:
+    """The 8-connected, corner-safe graph of the ``True`` cells of a 2D mask.
+
+    Distances are in cells; multiply by the resolution for metres.
+    """
+
+    def __init__(self, passable: np.ndarray) -> None:
+        passable = np.asarray(passable)
+        if passable.ndim != 2:
+            raise MapError(f"passable mask must be 2D, got shape {passable.shape}")
+        self.passable = passable.astype(bool, copy=False)
+        self.shape = self.passable.shape
+        nx, ny = self.shape
+        p = np.pad(self.passable, 1)  # a frame of impassable cells: no bounds checks below
+        centre = p[1:-1, 1:-1]
+        # Each row of the CSR matrix lists a cell's neighbours in this fixed order, so the
+        # matrix is assembled already sorted, without scipy's coo -> csr conversion.
+        steps = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+        allowed = []
+        for dx, dy in steps:
+            ok = centre & p[1 + dx : nx + 1 + dx, 1 + dy : ny + 1 + dy]
+            if dx and dy:  # diagonal: both orthogonal cells must be passable too
+                ok = ok & p[1 + dx : nx + 1 + dx, 1:-1] & p[1:-1, 1 + dy : ny + 1 + dy]
+            allowed.append(ok.ravel())
+        allowed = np.stack(allowed, axis=1)  # (n, 8)
+        flat = np.arange(nx * ny).reshape(nx * ny, 1)
+        offsets = np.array([dx * ny + dy for dx, dy in steps])
+        weights = np.array([SQRT2 if dx and dy else 1.0 for dx, dy in steps])
+        indices = (flat + offsets)[allowed]
+        data = np.broadcast_to(weights, allowed.shape)[allowed]
+        indptr = np.concatenate([[0], np.cumsum(allowed.sum(axis=1))])
+        self._matrix = csr_matrix((data, indices, indptr), shape=(nx * ny, nx * ny))
+
+    def _flat(self, cells: Iterable[Sequence[int]]) -> list[int]:
+        out = []
+        for cell in cells:
+            ix, iy = int(cell[0]), int(cell[1])
+            if not (0 <= ix < self.shape[0] and 0 <= iy < self.shape[1]):
+                raise MapError(f"cell {(ix, iy)} is outside the grid of shape {self.shape}")
+            out.append(ix * self.shape[1] + iy)
+        return out
+
+    def distances(
+        self, sources: Iterable[Sequence[int]], limit: float = np.inf
+    ) -> np.ndarray:
+        """Distance in cells from the nearest source to every cell (``inf``: unreachable).
+
+        Sources on impassable cells reach nothing but themselves (distance 0).
+        """
+        flat = self._flat(sources)
+        if not flat:
+            return np.full(self.shape, np.inf)
+        d = dijkstra(self._matrix, directed=True, indices=flat, min_only=True, limit=limit)
+        return d.reshape(self.shape)
+
+    def distances_each(
+        self, sources: Sequence[Sequence[int]], limit: float = np.inf
+    ) -> np.ndarray:
+        """Distances from each source separately: array ``(len(sources), nx, ny)``."""
+        flat = self._flat(sources)
+        if not flat:
+            return np.full((0, *self.shape), np.inf)
+        d = dijkstra(self._matrix, directed=True, indices=flat, limit=limit)
+        return d.reshape((len(flat), *self.shape))
+
+    def path(
+        self, start: Sequence[int], goal: Sequence[int]
+    ) -> tuple[np.ndarray, float] | None:
+        """Shortest path from ``start`` to ``goal``: ``(cells (N, 2), length in cells)``.
+
+        ``None`` when the goal cannot be reached.
+        """
+        s, g = self._flat([start, goal])
+        dist, pred = dijkstra(
+            self._matrix, directed=True, indices=s, return_predecessors=True
+        )
+        if not np.isfinite(dist[g]):
+            return None
+        chain = [g]
+        while chain[-1] != s:
+            chain.append(int(pred[chain[-1]]))
+        chain.reverse()
+        flat = np.asarray(chain)
+        cells = np.stack(np.unravel_index(flat, self.shape), axis=1)
+        return cells, float(dist[g])
+
+
+def distance_field(
+    passable: np.ndarray, sources: Iterable[Sequence[int]], limit: float = np.inf
+) -> np.ndarray:
+    """Geodesic distance in cells from the nearest of ``sources`` over ``passable``.
+
+    See the module docstring for the move rules.
+    """
+    return GridGraph(passable).distances(sources, limit)
+
+
+def shortest_path(
+    passable: np.ndarray, start: Sequence[int], goal: Sequence[int]
+) -> tuple[np.ndarray, float] | None:
+    """Shortest corner-safe path between two cells, or ``None``.
+
+    >>> import numpy as np
+    >>> free = np.ones((5, 1), bool)
+    >>> cells, length = shortest_path(free, (0, 0), (4, 0))
+    >>> cells[:, 0].tolist(), length
+    ([0, 1, 2, 3, 4], 4.0)
+    """
+    return GridGraph(passable).path(start, goal)
+
+
+def path_length(cells: np.ndarray) -> float:
+    """Length in cells of a polyline of cells."""
+    cells = np.asarray(cells, float)
+    if len(cells) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(cells, axis=0).T).sum())

@@ -1,0 +1,186 @@
+"""3D occupancy to the 2D map the planner reasons on (DESIGN.md section 1.1).
+
+Two steps, each a plain function:
+
+1. :func:`flatten_band` -- a 2D cell is *occupied* if any voxel of the robot's
+   height band is occupied, *free* if none is and at least ``min_free_fraction``
+   of the band was observed free, else *unknown*.
+2. :func:`reachable_map` -- the robot's centre may stand on *passable* cells:
+   known free and farther than the robot radius from every occupied cell. The
+   passable cells connected to the robot form its reachable region (4-connected,
+   which equals 8-connected without corner cutting). Known-free cells the robot's
+   body can cover from there stay free; every other free cell becomes unknown.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from vlmnav.errors import PoseError
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
+
+_FOUR = ndimage.generate_binary_structure(2, 1)
+
+
+def flatten_band(
+    voxels: VoxelGrid, z_min: float, z_max: float, min_free_fraction: float = 0.5
+) -> Grid2D:
+    """Collapse the voxels whose centres lie in ``[z_min, z_max]`` to a 2D map.
+
+    Examples
+    --------
+    A table top at 0.8 m: a ground robot sweeping 0.0-0.5 m fits under it,
+    a robot sweeping 0.0-1.2 m does not.
+
+    >>> import numpy as np
+    >>> s = np.full((1, 1, 12), FREE, np.uint8)
+    >>> s[0, 0, 8] = OCCUPIED
+    >>> v = VoxelGrid(s, 0.1)
+    >>> int(flatten_band(v, 0.0, 0.5).states[0, 0]) == FREE
+    True
+    >>> int(flatten_band(v, 0.0, 1.2).states[0, 0]) == OCCUPIED
+    True
+    """
+    # z first and contiguous: numpy reduces over a leading axis many times faster
+    band = np.ascontiguousarray(
+        np.moveaxis(voxels.states[:, :, voxels.layers_in_band(z_min, z_max)], 2, 0)
+    )
+    occupied = (band == OCCUPIED).any(axis=0)
+    free_count = np.count_nonzero(band == FREE, axis=0)
+    free_enough = free_count >= min_free_fraction * band.shape[0] - 1e-9
+    states = np.full(occupied.shape, UNKNOWN, np.uint8)
+    states[free_enough] = FREE
+    states[occupied] = OCCUPIED
+    return Grid2D(states, voxels.resolution, voxels.origin[:2])
+
+
+def disk(radius_cells: float) -> np.ndarray:
+    """Boolean disk of cells whose centres lie within ``radius_cells`` of the centre."""
+    r = int(np.floor(radius_cells))
+    y, x = np.mgrid[-r : r + 1, -r : r + 1]
+    return x * x + y * y <= radius_cells * radius_cells + 1e-9
+
+
+def dilate_disk(mask: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Cells whose centre lies within ``radius_cells`` of a ``True`` cell's centre.
+
+    The same result as ``ndimage.binary_dilation(mask, structure=disk(radius_cells))``,
+    about ten times faster: the disk is a stack of horizontal segments, each a 1D
+    maximum filter, ORed together with shifts.
+
+    >>> m = np.zeros((5, 5), bool); m[2, 2] = True
+    >>> dilate_disk(m, 2.0).astype(int)
+    array([[0, 0, 1, 0, 0],
+           [0, 1, 1, 1, 0],
+           [1, 1, 1, 1, 1],
+           [0, 1, 1, 1, 0],
+           [0, 0, 1, 0, 0]])
+    """
+    R = int(np.floor(radius_cells + 1e-9))
+    if R == 0:
+        return mask.astype(bool, copy=True)
+    u = mask.view(np.uint8) if mask.dtype == bool else (mask != 0).view(np.uint8)
+    nx = mask.shape[0]
+    out = np.zeros(mask.shape, bool)
+    segments: dict[int, np.ndarray] = {}
+    for dx in range(-R, R + 1):
+        a = int(np.floor(np.sqrt(max(radius_cells * radius_cells - dx * dx, 0.0)) + 1e-9))
+        if a not in segments:
+            segments[a] = ndimage.maximum_filter1d(u, 2 * a + 1, axis=1, mode="constant").view(bool)
+        seg = segments[a]
+        # out[x] |= seg[x - dx]
+        if dx >= 0:
+            out[dx:] |= seg[: nx - dx]
+        else:
+            out[: nx + dx] |= seg[-dx:]
+    return out
+
+
+def passable_cells(grid: Grid2D, radius_m: float) -> np.ndarray:
+    """Known-free cells whose centre is more than ``radius_m`` from every occupied cell's centre."""
+    near = dilate_disk(grid.states == OCCUPIED, radius_m / grid.resolution)
+    return (grid.states == FREE) & ~near
+
+
+@dataclass(frozen=True, eq=False)
+class ReachableMap:
+    """The planner's 2D map and the robot's reachable region on it.
+
+    ``grid`` shows reachable free space as free, everything unreachable as unknown,
+    walls as occupied. ``passable`` marks where the robot's centre can go (connected
+    to ``robot_cell``).
+    """
+
+    grid: Grid2D
+    passable: np.ndarray
+    robot_cell: tuple[int, int]
+
+
+def reachable_map(
+    grid: Grid2D, robot_xy: tuple[float, float], radius_m: float, snap_m: float | None = None
+) -> ReachableMap:
+    """Restrict a 2D map to what the robot can reach from ``robot_xy``.
+
+    The robot's own footprint is known free (the robot stands there), so unknown
+    cells within its radius are treated as free. A robot whose centre is closer than
+    its radius to a wall is moved to the nearest passable cell within ``snap_m``
+    (default: the radius plus one cell) so that a noisy map does not strand it.
+
+    Raises
+    ------
+    PoseError
+        If the robot is outside the map, on an occupied cell, or has no passable
+        cell within ``snap_m``.
+    """
+    robot_cell = grid.cell_of(robot_xy, "robot")
+    if grid.states[robot_cell] == OCCUPIED:
+        raise PoseError(
+            f"robot ({robot_xy[0]:g}, {robot_xy[1]:g}) is inside an obstacle (cell {robot_cell})"
+        )
+    r_cells = radius_m / grid.resolution
+    states = grid.states.copy()
+    _stamp(states, robot_cell, disk(r_cells), where=states == UNKNOWN, value=FREE)
+    grid = grid.with_states(states)
+    passable = passable_cells(grid, radius_m)
+    if not passable[robot_cell]:
+        robot_cell = _nearest_true(passable, robot_cell, (snap_m or radius_m + grid.resolution))
+        if robot_cell is None:
+            raise PoseError(
+                f"robot ({robot_xy[0]:g}, {robot_xy[1]:g}) has no room: no cell within "
+                f"{radius_m:g} m of it is farther than the robot radius from the walls"
+            )
+        robot_cell = robot_cell[0] // 1, robot_cell[1] // 1
+    labels, _ = ndimage.label(passable, structure=_FOUR)
+    reach = labels == labels[robot_cell]
+    body = dilate_disk(reach, r_cells) & (states == FREE)
+    out = np.where(states == OCCUPIED, OCCUPIED, np.where(body, FREE, UNKNOWN)).astype(np.uint8)
+    return ReachableMap(grid.with_states(out), reach, (int(robot_cell[0]), int(robot_cell[1])))
+
+
+def _stamp(states: np.ndarray, cell, mask: np.ndarray, where: np.ndarray, value: int) -> None:
+    """Set ``states`` to ``value`` under ``mask`` centred on ``cell``, where ``where`` holds."""
+    h = mask.shape[0] // 2
+    x0, y0 = cell[0] - h, cell[1] - h
+    xs = slice(max(x0, 0), min(x0 + mask.shape[0], states.shape[0]))
+    ys = slice(max(y0, 0), min(y0 + mask.shape[1], states.shape[1]))
+    m = mask[xs.start - x0 : xs.stop - x0, ys.start - y0 : ys.stop - y0] & where[xs, ys]
+    states[xs, ys][m] = value
+
+
+def _nearest_true(mask: np.ndarray, cell, max_dist_m_cells: float) -> tuple[int, int] | None:
+    """Nearest ``True`` cell of ``mask`` to ``cell`` within a radius (in the mask's units)."""
+    r = int(np.ceil(max_dist_m_cells)) + 1
+    x0, y0 = max(cell[0] - r, 0), max(cell[1] - r, 0)
+    sub = mask[x0 : cell[0] + r + 1, y0 : cell[1] + r + 1]
+    xs, ys = np.nonzero(sub)
+    if len(xs) == 0:
+        return None
+    d2 = (xs + x0 - cell[0]) ** 2 + (ys + y0 - cell[1]) ** 2
+    order = np.lexsort((ys, xs, d2))
+    i = order[0]
+    if d2[i] > max_dist_m_cells**2 + 1e-9:
+        return None
+    return int(xs[i] + x0), int(ys[i] + y0)

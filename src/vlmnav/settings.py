@@ -1,0 +1,240 @@
+"""Every tunable parameter of vlmnav, in one typed place.
+
+Defaults come from the paper (Schwartz, Kondo, How: window of 60 x 60 cells
+covering 24 x 24 m, n = 3 samples, image format, GPT-4.1) and from the DYNUS
+configuration of the paper's office world (flight band, 10 m sensor range,
+1.0 m/s, 3.0 m/s^2, 4.0 m/s^3). Each pipeline stage reads its own section.
+
+Settings load from YAML or TOML with :func:`load_settings`; unknown keys are
+rejected so that a typo in a config file is an error, not a silent default.
+
+>>> s = Settings()
+>>> (s.window.size_cells, s.window.size_m, s.vlm.samples)
+(60, 24.0, 3)
+>>> Settings.model_validate({"robot": {"radius_m": 0.25}}).robot.radius_m
+0.25
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from vlmnav.errors import ConfigError
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RobotSettings(_Section):
+    """The robot's body: how big it is and which height band it occupies."""
+
+    radius_m: float = Field(0.3, gt=0, description="Obstacles are inflated by this radius.")
+    z_min_m: float = Field(1.0, description="Bottom of the height band the robot sweeps.")
+    z_max_m: float = Field(2.0, description="Top of the height band the robot sweeps.")
+    min_free_fraction: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description=(
+            "A 2D cell is free only if at least this fraction of the voxels of its height "
+            "band have been observed free (and none is occupied)."
+        ),
+    )
+
+    @model_validator(mode="after")
+    def _band_ordered(self) -> RobotSettings:
+        if not self.z_max_m > self.z_min_m:
+            raise ValueError(f"z_max_m ({self.z_max_m}) must be above z_min_m ({self.z_min_m})")
+        return self
+
+
+class WindowSettings(_Section):
+    """The map the VLM sees (paper eq. 1)."""
+
+    size_cells: int = Field(60, ge=8, le=512, description="S_cells: cells per side.")
+    size_m: float = Field(24.0, gt=0, description="S_m: desired metres per side.")
+    mode: Literal["robot", "fit"] = Field(
+        "robot",
+        description="'robot': centred on the robot (paper). 'fit': robot, goal and known map in view.",
+    )
+    free_fraction: float = Field(
+        0.5, gt=0, le=1, description="A down-sampled block is free if this fraction of it is free."
+    )
+
+
+class CandidateSettings(_Section):
+    """Frontier candidates (paper III-D)."""
+
+    min_cluster_length_m: float = Field(
+        0.6, ge=0, description="Frontier clusters shorter than this (about the robot width) are dropped."
+    )
+    dedup_distance_m: float = Field(
+        3.0, ge=0, description="Candidates closer than this through known free space may be merged."
+    )
+    dedup_detour_ratio: float = Field(
+        1.3,
+        ge=1,
+        description="...but only if their geodesic distance is at most this times their straight-line one.",
+    )
+    max_candidates: int = Field(8, ge=1, le=26, description="Cap on the number of candidates.")
+
+
+class RenderSettings(_Section):
+    """How the window is drawn for the VLM."""
+
+    format: Literal["image", "string"] = Field("image", description="Map format sent to the VLM.")
+    image_px: int = Field(768, ge=240, description="Side of the rendered map image in pixels.")
+
+
+class VLMSettings(_Section):
+    """Sampling the vision-language model."""
+
+    model: str | None = Field(
+        None,
+        description="Model spec 'provider:name', e.g. 'openai:gpt-4.1-2025-04-14'. None: offline scorer.",
+    )
+    samples: int = Field(3, ge=1, le=32, description="n: samples per decision, sent concurrently.")
+    temperature: float | None = Field(
+        1.0, ge=0, le=2, description="Sampling temperature (reasoning models accept only 1)."
+    )
+    max_output_tokens: int = Field(4096, ge=64)
+    request_timeout_s: float = Field(60.0, gt=0, description="Timeout of one request.")
+    decision_deadline_s: float = Field(
+        90.0, gt=0, description="A decision returns by then, with the fallback if need be."
+    )
+    max_retries: int = Field(3, ge=0, description="Retries per request on 429 / 5xx / connection errors.")
+    backoff_initial_s: float = Field(0.5, ge=0)
+    backoff_max_s: float = Field(8.0, ge=0)
+    max_concurrency: int = Field(8, ge=1, description="Requests in flight at once.")
+    base_url: str | None = Field(None, description="Override of the provider's endpoint.")
+    transcript: Path | None = Field(None, description="JSONL file every request and answer is appended to.")
+    cache_dir: Path | None = Field(None, description="Content-addressed answer cache.")
+    prices_per_mtok: dict[str, tuple[float, float]] = Field(
+        default_factory=lambda: {
+            # USD per million (input, output) tokens, list prices when this was written.
+            "gpt-4.1-2025-04-14": (2.0, 8.0),
+            "gpt-4.1": (2.0, 8.0),
+            "gpt-4.1-mini": (0.4, 1.6),
+            "gpt-4o": (2.5, 10.0),
+            "gpt-5": (1.25, 10.0),
+            "claude-sonnet-4-5": (3.0, 15.0),
+            "gemini-2.5-pro": (1.25, 10.0),
+        },
+        description="Price table for cost estimates: model name -> (input, output) USD per 1M tokens.",
+    )
+
+
+class PlannerSettings(_Section):
+    """When the high-level planner decides again (DESIGN.md, 'When to decide again')."""
+
+    scorer: Literal["auto", "vlm", "offline", "greedy", "oracle"] = Field(
+        "auto", description="'auto': the VLM when a model is configured, else the offline scorer."
+    )
+    subgoal_reached_m: float = Field(0.5, gt=0, description="A subgoal this close is reached.")
+    redecide_period_s: float | None = Field(
+        None, gt=0, description="Decide again after this much time even if nothing changed."
+    )
+    blocking: bool = Field(False, description="True: the robot waits for each decision.")
+
+
+class MotionSettings(_Section):
+    """Dynamic limits and the DYNUS-like local planner (DESIGN.md section 3)."""
+
+    max_velocity: float = Field(1.0, gt=0)
+    max_acceleration: float = Field(3.0, gt=0)
+    max_jerk: float = Field(4.0, gt=0)
+    horizon_m: float = Field(8.0, gt=0, description="DYNUS projects the goal this far ahead.")
+    local_resolution_m: float = Field(0.2, gt=0, description="DYNUS local map resolution.")
+    local_inflation_m: float = Field(0.1, ge=0, description="DYNUS local map inflation.")
+    local_min_extent_m: float = Field(15.0, gt=0)
+    local_margin_m: float = Field(3.0, ge=0)
+
+
+class SensorSettings(_Section):
+    """The simulated range sensor."""
+
+    range_m: float = Field(10.0, gt=0, description="DYNUS's LiDAR range.")
+    rays: int = Field(720, ge=8, description="Rays per revolution (2D) or per ring (3D).")
+    vertical_fov_deg: tuple[float, float] = Field((-15.0, 15.0), description="3D LiDAR field of view.")
+    rings: int = Field(16, ge=1)
+    range_noise_m: float = Field(0.0, ge=0)
+    dropout: float = Field(0.0, ge=0, le=1)
+
+
+class SimSettings(_Section):
+    """Episode budgets and sensing noise."""
+
+    step_m: float = Field(0.5, gt=0, description="Distance driven between two sensor updates.")
+    max_steps: int = Field(4000, ge=1)
+    max_sim_time_s: float = Field(1800.0, gt=0)
+    start_jitter_m: float = Field(0.0, ge=0)
+    goal_tolerance_m: float = Field(0.5, gt=0)
+
+
+class Settings(_Section):
+    """All of vlmnav's settings, one section per pipeline stage."""
+
+    robot: RobotSettings = RobotSettings()
+    window: WindowSettings = WindowSettings()
+    candidates: CandidateSettings = CandidateSettings()
+    render: RenderSettings = RenderSettings()
+    vlm: VLMSettings = VLMSettings()
+    planner: PlannerSettings = PlannerSettings()
+    motion: MotionSettings = MotionSettings()
+    sensor: SensorSettings = SensorSettings()
+    sim: SimSettings = SimSettings()
+
+    def updated(self, **sections: dict) -> Settings:
+        """Return a copy with some fields of some sections replaced.
+
+        >>> Settings().updated(vlm={"samples": 5}).vlm.samples
+        5
+        """
+        data = self.model_dump()
+        for name, values in sections.items():
+            if name not in data:
+                raise ConfigError(f"unknown settings section {name!r}")
+            data[name].update(values)
+        return validate_settings(data)
+
+
+def validate_settings(data: dict) -> Settings:
+    """Build :class:`Settings` from a plain mapping, raising :class:`ConfigError` on bad values."""
+    try:
+        return Settings.model_validate(data)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc']) or '<root>'}: {e['msg']}" for e in exc.errors()
+        )
+        raise ConfigError(f"invalid settings: {problems}") from None
+
+
+def load_settings(path: str | Path | None) -> Settings:
+    """Read settings from a YAML (``.yaml``/``.yml``) or TOML (``.toml``) file.
+
+    ``None`` gives the defaults. Keys left out keep their defaults.
+    """
+    if path is None:
+        return Settings()
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"settings file not found: {path}")
+    text = path.read_text(encoding="utf-8")
+    try:
+        if path.suffix.lower() == ".toml":
+            data = tomllib.loads(text)
+        elif path.suffix.lower() in (".yaml", ".yml"):
+            data = yaml.safe_load(text) or {}
+        else:
+            raise ConfigError(f"settings file must end in .yaml, .yml or .toml: {path}")
+    except (yaml.YAMLError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"cannot parse settings file {path}: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"settings file {path} must hold a mapping of sections")
+    return validate_settings(data)
