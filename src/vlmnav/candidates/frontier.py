@@ -8,10 +8,11 @@
   in a wall or in unknown space. A cluster with no reachable cell has none.
 
 >>> import numpy as np
->>> from vlmnav.maps.grid import FREE, UNKNOWN
->>> s = np.full((5, 3), FREE, np.uint8); s[4, :] = UNKNOWN   # unknown beyond x = 4
+>>> from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN
+>>> s = np.full((7, 3), OCCUPIED, np.uint8)
+>>> s[1:5, 1] = FREE; s[5, 1] = UNKNOWN     # a walled corridor, unknown at x = 5
 >>> frontier_mask(s)[:, 1].tolist()
-[False, False, False, True, False]
+[False, False, False, False, True, False, False]
 """
 
 from __future__ import annotations
@@ -61,15 +62,15 @@ def frontier_clusters(
     if n == 0:
         return []
     out = []
-    slices = ndimage.find_objects(labels)
-    for i, sl in enumerate(slices, start=1):
-        sub = labels[sl] == i
-        xs, ys = np.nonzero(sub)
-        xs = xs + sl[0].start
-        ys = ys + sl[1].start
-        length = float(np.hypot(xs.max() - xs.min() + 1, ys.max() - ys.min() + 1))
+    for i, sl in enumerate(ndimage.find_objects(labels), start=1):
+        # the bounding box gives the length without touching the cells: most clusters
+        # on a real map are specks next to unobserved pockets and stop here
+        length = float(np.hypot(sl[0].stop - sl[0].start, sl[1].stop - sl[1].start))
         if length < min_length_cells:
             continue
+        xs, ys = np.nonzero(labels[sl] == i)
+        xs = xs + sl[0].start
+        ys = ys + sl[1].start
         ok = reachable[xs, ys]
         rep = None
         if ok.any():

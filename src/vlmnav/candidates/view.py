@@ -253,11 +253,16 @@ def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:
     xs = np.floor((rx + ts * dx - grid.origin[0]) / grid.resolution).astype(int)
     ys = np.floor((ry + ts * dy - grid.origin[1]) / grid.resolution).astype(int)
     inside = (xs >= 0) & (xs < grid.shape[0]) & (ys >= 0) & (ys < grid.shape[1])
-    last = (int(xs[0]), int(ys[0]))
-    for ix, iy, ok in zip(xs, ys, inside, strict=True):
-        if ok and grid.states[ix, iy] == OCCUPIED:
-            return Target("K", grid.cell_to_world(last), last, window.rc_of_cell(last))
-        last = (int(ix), int(iy))
+    hit = np.zeros(len(xs), bool)
+    hit[inside] = grid.states[xs[inside], ys[inside]] == OCCUPIED
+    if hit.any():
+        first = int(np.argmax(hit))
+        # the last sample before the wall that lies in another cell than the wall
+        before = np.nonzero((xs[:first] != xs[first]) | (ys[:first] != ys[first]))[0]
+        j = int(before[-1]) if before.size else 0
+        last = (int(xs[j]), int(ys[j]))
+        return Target("K", grid.cell_to_world(last), last, window.rc_of_cell(last))
+    last = (int(xs[-1]), int(ys[-1]))
     world = (rx + ts[-1] * dx, ry + ts[-1] * dy)
     return Target("P", world, last, window.rc_of_cell(last))
 

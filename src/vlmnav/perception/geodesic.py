@@ -58,12 +58,13 @@ class GridGraph:
                 ok = ok & p[1 + dx : nx + 1 + dx, 1:-1] & p[1:-1, 1 + dy : ny + 1 + dy]
             allowed.append(ok.ravel())
         allowed = np.stack(allowed, axis=1)  # (n, 8)
-        flat = np.arange(nx * ny).reshape(nx * ny, 1)
-        offsets = np.array([dx * ny + dy for dx, dy in steps])
+        flat = np.arange(nx * ny, dtype=np.int32).reshape(nx * ny, 1)
+        offsets = np.array([dx * ny + dy for dx, dy in steps], dtype=np.int32)
         weights = np.array([SQRT2 if dx and dy else 1.0 for dx, dy in steps])
         indices = (flat + offsets)[allowed]
         data = np.broadcast_to(weights, allowed.shape)[allowed]
-        indptr = np.concatenate([[0], np.cumsum(allowed.sum(axis=1))])
+        indptr = np.zeros(nx * ny + 1, np.int32)
+        np.cumsum(np.count_nonzero(allowed, axis=1), out=indptr[1:])
         self._matrix = csr_matrix((data, indices, indptr), shape=(nx * ny, nx * ny))
 
     def _flat(self, cells: Iterable[Sequence[int]]) -> list[int]:

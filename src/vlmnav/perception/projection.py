@@ -146,13 +146,15 @@ def reachable_map(
     grid = grid.with_states(states)
     passable = passable_cells(grid, radius_m)
     if not passable[robot_cell]:
-        robot_cell = _nearest_true(passable, robot_cell, (snap_m or radius_m + grid.resolution))
-        if robot_cell is None:
+        snap_cells = (snap_m if snap_m is not None else radius_m + grid.resolution) / grid.resolution
+        snapped = _nearest_true(passable, robot_cell, snap_cells)
+        if snapped is None:
             raise PoseError(
                 f"robot ({robot_xy[0]:g}, {robot_xy[1]:g}) has no room: no cell within "
-                f"{radius_m:g} m of it is farther than the robot radius from the walls"
+                f"{snap_cells * grid.resolution:g} m of it is farther than the robot radius "
+                "from the walls"
             )
-        robot_cell = robot_cell[0] // 1, robot_cell[1] // 1
+        robot_cell = snapped
     labels, _ = ndimage.label(passable, structure=_FOUR)
     reach = labels == labels[robot_cell]
     body = dilate_disk(reach, r_cells) & (states == FREE)
@@ -170,9 +172,9 @@ def _stamp(states: np.ndarray, cell, mask: np.ndarray, where: np.ndarray, value:
     states[xs, ys][m] = value
 
 
-def _nearest_true(mask: np.ndarray, cell, max_dist_m_cells: float) -> tuple[int, int] | None:
-    """Nearest ``True`` cell of ``mask`` to ``cell`` within a radius (in the mask's units)."""
-    r = int(np.ceil(max_dist_m_cells)) + 1
+def _nearest_true(mask: np.ndarray, cell, max_cells: float) -> tuple[int, int] | None:
+    """Nearest ``True`` cell of ``mask`` to ``cell`` within ``max_cells`` cells (ties: lowest index)."""
+    r = int(np.ceil(max_cells)) + 1
     x0, y0 = max(cell[0] - r, 0), max(cell[1] - r, 0)
     sub = mask[x0 : cell[0] + r + 1, y0 : cell[1] + r + 1]
     xs, ys = np.nonzero(sub)
@@ -181,6 +183,6 @@ def _nearest_true(mask: np.ndarray, cell, max_dist_m_cells: float) -> tuple[int,
     d2 = (xs + x0 - cell[0]) ** 2 + (ys + y0 - cell[1]) ** 2
     order = np.lexsort((ys, xs, d2))
     i = order[0]
-    if d2[i] > max_dist_m_cells**2 + 1e-9:
+    if d2[i] > max_cells**2 + 1e-9:
         return None
     return int(xs[i] + x0), int(ys[i] + y0)

@@ -1,0 +1,68 @@
+"""Geodesic distances: exact sqrt(2) diagonals, no corner cutting, paths that stay on free cells."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vlmnav.errors import MapError
+from vlmnav.perception.geodesic import GridGraph, distance_field, path_length, shortest_path
+
+
+def test_open_grid_octile_distance():
+    free = np.ones((6, 4), bool)
+    d = distance_field(free, [(0, 0)])
+    # octile distance: max(dx, dy) - min(dx, dy) + sqrt2 * min(dx, dy)
+    for ix in range(6):
+        for iy in range(4):
+            lo, hi = sorted((ix, iy))
+            assert d[ix, iy] == pytest.approx(hi - lo + math.sqrt(2) * lo)
+
+
+def test_no_slipping_between_diagonal_walls():
+    # a diagonal wall drawn with 1-px steps: (1,0),(0,1) occupied -> (0,0) is sealed off from (1,1)
+    free = np.ones((3, 3), bool)
+    free[1, 0] = free[0, 1] = False
+    assert np.isinf(distance_field(free, [(0, 0)])[1, 1])
+
+
+def test_no_corner_cutting_around_a_single_block():
+    # going from (0,0) to (1,1) past a block at (1,0): the diagonal is forbidden, the detour is 2
+    free = np.ones((3, 3), bool)
+    free[1, 0] = False
+    assert distance_field(free, [(0, 0)])[1, 1] == pytest.approx(2.0)
+
+
+def test_path_stays_on_free_cells_and_matches_distance():
+    rng = np.random.default_rng(3)
+    free = rng.random((40, 30)) > 0.25
+    free[0, 0] = free[39, 29] = True
+    g = GridGraph(free)
+    d = g.distances([(0, 0)])
+    res = g.path((0, 0), (39, 29))
+    if np.isfinite(d[39, 29]):
+        cells, length = res
+        assert free[cells[:, 0], cells[:, 1]].all()
+        assert length == pytest.approx(d[39, 29])
+        assert path_length(cells) == pytest.approx(length)
+        steps = np.abs(np.diff(cells, axis=0))
+        assert steps.max() <= 1
+        # every diagonal step has both orthogonal cells free
+        for (a, b), s in zip(zip(cells[:-1], cells[1:], strict=True), steps, strict=True):
+            if s.sum() == 2:
+                assert free[b[0], a[1]] and free[a[0], b[1]]
+    else:
+        assert res is None
+
+
+def test_unreachable_goal_gives_none():
+    free = np.ones((5, 5), bool)
+    free[2, :] = False
+    assert shortest_path(free, (0, 0), (4, 4)) is None
+
+
+def test_bad_inputs():
+    with pytest.raises(MapError, match="2D"):
+        GridGraph(np.ones((2, 2, 2), bool))
+    with pytest.raises(MapError, match="outside"):
+        distance_field(np.ones((3, 3), bool), [(5, 0)])

@@ -1,0 +1,192 @@
+"""3D -> 2D, reachability and the down-sampled window, on hand-made maps with worked answers."""
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from vlmnav.errors import MapError, PoseError
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
+from vlmnav.perception.projection import flatten_band, passable_cells, reachable_map
+from vlmnav.perception.window import downsample, downsample_factor, fit_window, robot_window
+
+
+def room_with_table():
+    """A 4 x 4 m room, 0.1 m voxels, 2.0 m high; a 1 x 1 m table whose top is at z 0.7-0.8 m
+    (layer 7) on four legs at its corners."""
+    s = np.full((40, 40, 20), FREE, np.uint8)
+    s[0, :, :] = s[-1, :, :] = s[:, 0, :] = s[:, -1, :] = OCCUPIED
+    s[15:25, 15:25, 7] = OCCUPIED  # table top
+    for x, y in itertools.product((15, 24), (15, 24)):
+        s[x, y, :7] = OCCUPIED  # legs
+    return VoxelGrid(s, 0.1)
+
+
+def test_table_ground_robot_fits_under_tall_robot_does_not():
+    v = room_with_table()
+    # a 0.4 m tall ground robot sweeps layers 0..3 (centres 0.05..0.35 m): only the legs block it
+    low = flatten_band(v, 0.0, 0.4)
+    assert low.states[20, 20] == FREE
+    assert low.states[15, 15] == OCCUPIED
+    # a 1.2 m tall robot sweeps layer 7, the table top: the whole table is an obstacle
+    tall = flatten_band(v, 0.0, 1.2)
+    assert (tall.states[15:25, 15:25] == OCCUPIED).all()
+    assert tall.states[10, 10] == FREE
+
+
+def test_band_needs_enough_observed_free_voxels():
+    s = np.full((3, 1, 10), UNKNOWN, np.uint8)
+    s[0, 0, :] = FREE  # fully observed
+    s[1, 0, :4] = FREE  # 4 of the 10 band layers observed
+    s[2, 0, :6] = FREE  # 6 of 10
+    g = flatten_band(VoxelGrid(s, 0.1), 0.0, 1.0, min_free_fraction=0.5)
+    assert g.states[:, 0].tolist() == [FREE, UNKNOWN, FREE]
+
+
+def test_band_outside_grid_is_an_error():
+    with pytest.raises(MapError, match="height band"):
+        flatten_band(room_with_table(), 5.0, 6.0)
+
+
+def test_unreachable_free_pocket_is_shown_unknown():
+    s = np.full((60, 40), FREE, np.uint8)
+    s[0, :] = s[-1, :] = s[:, 0] = s[:, -1] = OCCUPIED
+    s[40:52, 10:22] = OCCUPIED
+    s[42:50, 12:20] = FREE  # a sealed closet inside the walls
+    rm = reachable_map(Grid2D(s, 0.1), (1.0, 1.0), radius_m=0.3)
+    assert (rm.grid.states[42:50, 12:20] == UNKNOWN).all()
+    assert rm.grid.states[10, 10] == FREE and rm.grid.states[30, 30] == FREE
+    assert (rm.grid.states[s == OCCUPIED] == OCCUPIED).all()
+    assert not rm.passable[42:50, 12:20].any()
+
+
+def test_passable_keeps_radius_clearance():
+    s = np.full((21, 21), FREE, np.uint8)
+    s[10, 10] = OCCUPIED
+    p = passable_cells(Grid2D(s, 0.1), 0.3)
+    # cells whose centre is within 0.3 m of the obstacle's centre are not passable
+    assert not p[13, 10] and p[14, 10] and not p[12, 12] and p[13, 12]
+
+
+def test_robot_footprint_is_known_free():
+    s = np.full((40, 40), UNKNOWN, np.uint8)
+    rm = reachable_map(Grid2D(s, 0.1), (2.0, 2.0), radius_m=0.3)
+    assert rm.grid.states[20, 20] == FREE and rm.passable[20, 20]
+
+
+def test_robot_poses_that_cannot_plan():
+    s = np.full((40, 40), FREE, np.uint8)
+    s[20, 20] = OCCUPIED
+    g = Grid2D(s, 0.1)
+    with pytest.raises(PoseError, match="inside an obstacle"):
+        reachable_map(g, (2.05, 2.05), 0.3)
+    with pytest.raises(PoseError, match="outside the map"):
+        reachable_map(g, (9.0, 1.0), 0.3)
+    narrow = np.full((40, 5), FREE, np.uint8)
+    narrow[:, 0] = narrow[:, -1] = OCCUPIED  # 0.3 m wide: a 0.3 m-radius robot has no room
+    with pytest.raises(PoseError, match="no room"):
+        reachable_map(Grid2D(narrow, 0.1), (2.0, 0.25), 0.3)
+
+
+def test_robot_near_a_wall_is_snapped_to_free_space():
+    s = np.full((40, 40), FREE, np.uint8)
+    s[0, :] = OCCUPIED  # a wall at x = 0
+    rm = reachable_map(Grid2D(s, 0.1), (0.15, 2.0), 0.3)  # centre 0.1 m from the wall
+    assert rm.passable[rm.robot_cell] and rm.robot_cell[0] == 4
+
+
+def test_downsample_factor_is_eq1():
+    # S_m = k * S_cells * r: 24 m / (60 * 0.05 m) = 8, / (60 * 0.1 m) = 4
+    assert downsample_factor(24.0, 60, 0.05) == 8
+    assert downsample_factor(24.0, 60, 0.1) == 4
+    assert downsample_factor(24.0, 60, 0.5) == 1
+
+
+def test_block_rules():
+    s = np.full((8, 4), UNKNOWN, np.uint8)
+    s[0:4, 0:4] = FREE
+    s[0, 0] = OCCUPIED  # one wall cell makes the block occupied
+    s[4:6, 0:4] = FREE  # half free -> free (free_fraction 0.5)
+    w = downsample(Grid2D(s, 0.1), (0, 0), k=4, size_cells=2)
+    assert w.grid.states[0, 0] == OCCUPIED
+    assert w.grid.states[1, 0] == FREE
+    assert w.grid.states[0, 1] == UNKNOWN and w.grid.states[1, 1] == UNKNOWN  # off the map
+
+
+@pytest.mark.parametrize("door_offset, wall_offset", itertools.product(range(4), range(4)))
+def test_07m_doorway_stays_open_at_k4(door_offset, wall_offset):
+    """Two rooms split by a 0.2 m wall with a 0.7 m door, at every alignment to the 4-cell blocks:
+    the coarse map must connect the rooms through free blocks."""
+    r = 0.1
+    s = np.full((240, 240), FREE, np.uint8)
+    s[0, :] = s[-1, :] = s[:, 0] = s[:, -1] = OCCUPIED
+    wx = 120 + wall_offset
+    s[wx : wx + 2, :] = OCCUPIED
+    dy = 100 + door_offset
+    s[wx : wx + 2, dy : dy + 7] = FREE  # 7 cells = 0.7 m
+    rm = reachable_map(Grid2D(s, r), (10.0, 10.0), radius_m=0.3)
+    assert rm.grid.states[200, 100] == FREE  # the far room is reachable at full resolution
+    w = robot_window(rm.grid, rm.robot_cell, size_cells=60, size_m=24.0)
+    assert w.k == 4
+    free = w.grid.states == FREE
+    labels, _ = ndimage.label(free, structure=ndimage.generate_binary_structure(2, 1))
+    near = w.block_of_cell((60, 100))
+    far = w.block_of_cell((200, 100))
+    assert labels[near] != 0 and labels[near] == labels[far]
+
+
+def test_walls_never_vanish_when_downsampling():
+    s = np.full((240, 240), FREE, np.uint8)
+    s[121, :] = OCCUPIED  # a 0.1 m wall, one cell thick
+    w = robot_window(Grid2D(s, 0.1), (100, 120), size_cells=60, size_m=24.0)
+    col = w.block_of_cell((121, 0))[0]
+    assert (w.grid.states[col, :] == OCCUPIED).all()
+
+
+def test_robot_window_is_centred_and_aligned():
+    g = Grid2D(np.full((400, 400), FREE, np.uint8), 0.1)
+    for cell in [(200, 200), (201, 203), (37, 390)]:
+        w = robot_window(g, cell, size_cells=60, size_m=24.0)
+        assert w.cell0[0] % 4 == 0 and w.cell0[1] % 4 == 0
+        row, col = w.rc_of_cell(cell)
+        assert abs(row - 29.5) <= 1 and abs(col - 29.5) <= 1
+
+
+def test_fit_window_shows_robot_goal_and_known_map():
+    s = np.full((600, 300), UNKNOWN, np.uint8)
+    s[20:580, 100:140] = FREE
+    g = Grid2D(s, 0.1)
+    w = fit_window(g, [(30, 120), (590, 290)], size_cells=60, size_m=24.0)
+    assert w.k >= 10  # 58 m of content on 60 cells
+    for cell in [(30, 120), (590, 290), (20, 100), (579, 139)]:
+        assert w.contains_cell(cell)
+
+
+def test_rows_count_from_the_top():
+    s = np.full((8, 8), FREE, np.uint8)
+    s[0, 7] = OCCUPIED  # min x, max y: top-left of the picture
+    w = downsample(Grid2D(s, 0.1), (0, 0), k=1, size_cells=8)
+    assert w.image()[0, 0] == OCCUPIED
+    assert w.rc_of_cell((0, 7)) == (0, 0)
+    assert w.world_of_rc((0, 0)) == pytest.approx((0.05, 0.75))
+
+
+@pytest.mark.parametrize(
+    "make, needle",
+    [
+        (lambda: Grid2D(np.zeros((4, 4), np.float32), 0.1), "integers"),
+        (lambda: Grid2D(np.zeros((4, 4, 4), np.uint8), 0.1), "2 dimensions"),
+        (lambda: Grid2D([[0, 1]], 0.1), "numpy array"),
+        (lambda: Grid2D(np.zeros((0, 4), np.uint8), 0.1), "empty"),
+        (lambda: Grid2D(np.full((4, 4), 7, np.uint8), 0.1), "found 7"),
+        (lambda: Grid2D(np.zeros((4, 4), np.uint8), float("nan")), "resolution"),
+        (lambda: Grid2D(np.zeros((4, 4), np.uint8), 0.0), "resolution"),
+        (lambda: Grid2D(np.zeros((4, 4), np.uint8), 0.1, (0.0, float("inf"))), "origin"),
+        (lambda: VoxelGrid(np.zeros((4, 4), np.uint8), 0.1), "3 dimensions"),
+        (lambda: VoxelGrid(np.zeros((4, 4, 4), np.uint8), "a"), "resolution"),
+    ],
+)
+def test_bad_grids(make, needle):
+    with pytest.raises(MapError, match=needle):
+        make()
