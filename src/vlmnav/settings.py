@@ -113,6 +113,14 @@ class VLMSettings(_Section):
     backoff_max_s: float = Field(8.0, ge=0)
     max_concurrency: int = Field(8, ge=1, description="Requests in flight at once.")
     base_url: str | None = Field(None, description="Override of the provider's endpoint.")
+    developer_role: Literal["auto", "developer", "system"] = Field(
+        "auto",
+        description=(
+            "Chat Completions role of the developer prompt. 'auto': 'developer' on OpenAI's API, "
+            "'system' on other OpenAI-compatible servers (vLLM, Ollama, llama.cpp), whose chat "
+            "templates may reject 'developer'."
+        ),
+    )
     transcript: Path | None = Field(None, description="JSONL file every request and answer is appended to.")
     cache_dir: Path | None = Field(None, description="Content-addressed answer cache.")
     prices_per_mtok: dict[str, tuple[float, float]] = Field(
@@ -122,11 +130,20 @@ class VLMSettings(_Section):
             "gpt-4.1": (2.0, 8.0),
             "gpt-4.1-mini": (0.4, 1.6),
             "gpt-4o": (2.5, 10.0),
+            "gpt-4.1-nano": (0.1, 0.4),
+            "gpt-4o-mini": (0.15, 0.6),
+            "o4-mini": (1.1, 4.4),
             "gpt-5": (1.25, 10.0),
+            "gpt-5-mini": (0.25, 2.0),
             "claude-sonnet-4-5": (3.0, 15.0),
+            "claude-haiku-4-5": (1.0, 5.0),
             "gemini-2.5-pro": (1.25, 10.0),
+            "gemini-2.5-flash": (0.3, 2.5),
         },
-        description="Price table for cost estimates: model name -> (input, output) USD per 1M tokens.",
+        description=(
+            "Price table for cost estimates: model name -> (input, output) USD per 1M tokens. "
+            "A dated snapshot (gpt-4.1-2025-04-14) uses its base name's entry."
+        ),
     )
 
 
@@ -154,6 +171,9 @@ class MotionSettings(_Section):
     local_inflation_m: float = Field(0.1, ge=0, description="DYNUS local map inflation.")
     local_min_extent_m: float = Field(15.0, gt=0)
     local_margin_m: float = Field(3.0, ge=0)
+    subgoal_free_box_m: float = Field(
+        0.4, ge=0, description="DYNUS forces a box of this half-size around its local subgoal free."
+    )
 
 
 class SensorSettings(_Section):
@@ -175,6 +195,56 @@ class SimSettings(_Section):
     max_sim_time_s: float = Field(1800.0, gt=0)
     start_jitter_m: float = Field(0.0, ge=0)
     goal_tolerance_m: float = Field(0.5, gt=0)
+    stuck_steps: int = Field(
+        60, ge=2, description="End the episode when the robot stayed within stuck_radius_m this many steps."
+    )
+    stuck_radius_m: float = Field(1.0, gt=0)
+
+
+class OfflineScorerSettings(_Section):
+    """The offline structural scorer (DESIGN.md section 2).
+
+    The defaults were chosen on procedurally generated offices and the paper's
+    Willow Garage route only, never on the maps it is evaluated on.
+    """
+
+    region_m: float = Field(
+        48.0, gt=0, description="Side of the square, containing the window, in which routes are estimated."
+    )
+    wall_completion_m: float = Field(
+        1.0, ge=0, description="Unknown gaps up to twice this wide between seen walls are taken as wall."
+    )
+    enclosure_reach_m: float = Field(
+        4.0, gt=0, description="A ray that meets a wall within this distance counts as enclosing."
+    )
+    enclosure_rays: int = Field(16, ge=8, le=64, description="Rays cast around a candidate (a multiple of 4).")
+    unknown_radius_m: float = Field(
+        5.0, gt=0, description="Unknown space beyond a frontier is measured within this radius."
+    )
+    unknown_reference_m2: float = Field(
+        20.0, gt=0, description="Unknown area beyond a frontier at which it no longer looks like a pocket."
+    )
+    enclosure_penalty_m: float = Field(
+        8.0, ge=0, description="Expected detour, metres, of a fully enclosed candidate far from the goal."
+    )
+    pocket_penalty_m: float = Field(
+        6.0, ge=0, description="Expected detour, metres, of a frontier with no unknown space beyond it."
+    )
+    goal_near_m: float = Field(
+        6.0, gt=0, description="Room penalties fade out as a candidate comes this close to the goal."
+    )
+    near_weight: float = Field(
+        0.1, ge=0, description="Extra cost per metre from the robot: the nearer of similar options wins."
+    )
+    temperature_m: float = Field(
+        2.0, gt=0, description="Softmax temperature: cost difference, metres, for a factor e in belief."
+    )
+
+    @model_validator(mode="after")
+    def _rays_by_side(self) -> OfflineScorerSettings:
+        if self.enclosure_rays % 4:
+            raise ValueError(f"enclosure_rays ({self.enclosure_rays}) must be a multiple of 4")
+        return self
 
 
 class Settings(_Section):
@@ -189,6 +259,7 @@ class Settings(_Section):
     motion: MotionSettings = MotionSettings()
     sensor: SensorSettings = SensorSettings()
     sim: SimSettings = SimSettings()
+    offline: OfflineScorerSettings = OfflineScorerSettings()
 
     def updated(self, **sections: dict) -> Settings:
         """Return a copy with some fields of some sections replaced.

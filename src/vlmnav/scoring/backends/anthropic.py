@@ -1,0 +1,105 @@
+"""Anthropic's Messages API through the ``anthropic`` SDK (optional extra ``anthropic``).
+
+The map goes as a base64 image block, the answer schema as the native
+structured output ``output_config.format`` (type ``json_schema``), after the
+SDK's own ``transform_schema`` has moved the constraints the API does not
+enforce (numeric bounds) into descriptions. The API version the SDK 2.x sends
+(2026-10-21) rejects sampling parameters, so no temperature is sent: Claude
+samples at its default.
+"""
+
+from __future__ import annotations
+
+import base64
+import os
+import time
+
+from vlmnav.errors import BackendError, missing_extra
+from vlmnav.scoring.backends._openai import error_message
+from vlmnav.scoring.backends.base import RequestFailed, VLMRequest, VLMResponse, status_failure
+
+_CREDENTIAL_VARIABLES = ("ANTHROPIC_API_KEY", "ANTHROPIC_AUTH_TOKEN", "ANTHROPIC_PROFILE")
+
+
+def _sdk():
+    try:
+        import anthropic
+    except ImportError:
+        raise missing_extra("anthropic", "anthropic") from None
+    return anthropic
+
+
+class AnthropicBackend:
+    """``anthropic:NAME``: one Messages call per sample."""
+
+    def __init__(self, model: str, base_url: str | None = None) -> None:
+        self._anthropic = _sdk()
+        if not any(os.environ.get(v) for v in _CREDENTIAL_VARIABLES):
+            raise BackendError(f"no Anthropic credentials: set one of {', '.join(_CREDENTIAL_VARIABLES)}")
+        self.model = model
+        self.spec = f"anthropic:{model}"
+        self.base_url = base_url
+
+    def client(self):
+        kwargs: dict = {"max_retries": 0}
+        if self.base_url:
+            kwargs["base_url"] = self.base_url
+        return self._anthropic.AsyncAnthropic(**kwargs)
+
+    def parameters(self, request: VLMRequest) -> dict:
+        return {"max_tokens": request.max_output_tokens}
+
+    def body(self, request: VLMRequest) -> dict:
+        """The keyword arguments of ``messages.create`` (without the timeout)."""
+        content: list[dict] = []
+        if request.image_png is not None:
+            data = base64.b64encode(request.image_png).decode("ascii")
+            # Anthropic recommends the image before the text that refers to it.
+            content.append(
+                {"type": "image", "source": {"type": "base64", "media_type": "image/png", "data": data}}
+            )
+        content.append({"type": "text", "text": request.user_text})
+        return {
+            "model": self.model,
+            "system": request.developer,
+            "messages": [{"role": "user", "content": content}],
+            "output_config": {
+                "format": {
+                    "type": "json_schema",
+                    "schema": self._anthropic.transform_schema(request.schema),
+                }
+            },
+            **self.parameters(request),
+        }
+
+    async def complete(self, client, request: VLMRequest) -> VLMResponse:
+        sdk = self._anthropic
+        t0 = time.perf_counter()
+        try:
+            resp = await client.messages.create(**self.body(request), timeout=request.timeout_s)
+        except sdk.APITimeoutError as exc:
+            raise RequestFailed(f"timeout after {request.timeout_s:g} s", retryable=True) from exc
+        except sdk.APIConnectionError as exc:
+            cause = exc.__cause__ or exc.__context__
+            detail = f"{type(cause).__name__}: {cause}" if cause else str(exc)
+            raise RequestFailed(f"connection error ({detail})", retryable=True) from exc
+        except sdk.APIStatusError as exc:
+            raise status_failure(
+                exc.status_code, error_message(exc.body, exc), exc.response.headers
+            ) from exc
+        except Exception as exc:  # every SDK failure becomes a counted RequestFailed
+            raise RequestFailed(f"{type(exc).__name__}: {exc}", retryable=False) from exc
+        latency = time.perf_counter() - t0
+        if resp.stop_reason == "refusal":
+            raise RequestFailed("model refused", retryable=False)
+        text = "".join(b.text for b in resp.content or [] if getattr(b, "type", None) == "text")
+        usage = resp.usage
+        return VLMResponse(
+            text=text,
+            input_tokens=(usage.input_tokens or 0) if usage else 0,
+            output_tokens=(usage.output_tokens or 0) if usage else 0,
+            latency_s=latency,
+            model=resp.model or self.model,
+            request_id=getattr(resp, "_request_id", None) or resp.id,
+            finish_reason=resp.stop_reason,
+        )

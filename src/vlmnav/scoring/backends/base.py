@@ -1,0 +1,181 @@
+"""The one interface every VLM backend implements, and the data crossing it.
+
+A backend turns a :class:`VLMRequest` (developer prompt, user text, optional
+PNG, answer schema, sampling parameters) into one provider call and returns a
+:class:`VLMResponse`. It never retries and never sleeps: the scorer does that,
+so that every attempt is counted, logged and bounded by the decision deadline.
+Whatever goes wrong with a call is raised as :class:`RequestFailed`, which says
+whether trying again can help and how long the server asked us to wait.
+
+One SDK client serves one decision: :meth:`Backend.client` opens it (an async
+context manager) and every sample of that decision shares it. SDK clients are
+bound to the event loop that created them, and building one costs tens of
+milliseconds, so neither one client per request nor one per process fits.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import math
+from contextlib import AbstractAsyncContextManager
+from dataclasses import asdict, dataclass
+from datetime import UTC
+from typing import Any, Protocol, runtime_checkable
+
+
+@dataclass(frozen=True)
+class VLMRequest:
+    """One sample's request, independent of the provider.
+
+    ``temperature`` is ``None`` when the model must use its default (reasoning
+    models accept only 1). ``prompt_hash`` identifies the prompt's content and
+    ``sample_index`` the sample, which together key the cache and the replay.
+    """
+
+    model: str
+    developer: str
+    user_text: str
+    image_png: bytes | None
+    schema: dict
+    schema_name: str
+    temperature: float | None
+    max_output_tokens: int
+    timeout_s: float
+    prompt_hash: str
+    sample_index: int = 0
+
+    @property
+    def image_sha256(self) -> str | None:
+        return hashlib.sha256(self.image_png).hexdigest() if self.image_png is not None else None
+
+    def image_data_url(self) -> str:
+        """The PNG as a ``data:image/png;base64,...`` URL (OpenAI's image input form).
+
+        >>> VLMRequest("m", "", "", b"abc", {}, "s", None, 64, 1.0, "h").image_data_url()
+        'data:image/png;base64,YWJj'
+        """
+        if self.image_png is None:
+            raise ValueError("this request carries no image")
+        return "data:image/png;base64," + base64.b64encode(self.image_png).decode("ascii")
+
+
+@dataclass(frozen=True)
+class VLMResponse:
+    """What one call returned: the raw text and its accounting.
+
+    ``model`` is the model name the server reported (it may be a dated snapshot
+    of the requested name), ``request_id`` the provider's id of the call.
+    """
+
+    text: str
+    input_tokens: int = 0
+    output_tokens: int = 0
+    latency_s: float = 0.0
+    model: str = ""
+    request_id: str | None = None
+    finish_reason: str | None = None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> VLMResponse:
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
+
+
+class RequestFailed(Exception):
+    """A call produced no answer text.
+
+    ``retryable`` is true for rate limits, server errors, timeouts and lost
+    connections; ``retry_after_s`` is the wait the server asked for, if any.
+    """
+
+    def __init__(self, reason: str, *, retryable: bool, retry_after_s: float | None = None):
+        super().__init__(reason)
+        self.reason = reason
+        self.retryable = retryable
+        self.retry_after_s = retry_after_s
+
+
+@runtime_checkable
+class Backend(Protocol):
+    """A provider: ``spec`` is the model spec that selected it (``openai:gpt-4.1``),
+    ``model`` the provider's model name."""
+
+    spec: str
+    model: str
+
+    def client(self) -> AbstractAsyncContextManager[Any]:
+        """An SDK client for the samples of one decision."""
+        ...
+
+    async def complete(self, client: Any, request: VLMRequest) -> VLMResponse:
+        """Send one request, raise :class:`RequestFailed` if no answer text came back."""
+        ...
+
+    def parameters(self, request: VLMRequest) -> dict:
+        """The sampling parameters actually sent, for the transcript and the cache key."""
+        ...
+
+
+def retry_after_seconds(headers: Any) -> float | None:
+    """The wait a response's headers ask for, in seconds, or ``None``.
+
+    Honours ``retry-after-ms`` (OpenAI's, more precise) before ``retry-after``,
+    which is either seconds or an HTTP date.
+
+    >>> retry_after_seconds({"retry-after": "2"})
+    2.0
+    >>> retry_after_seconds({"retry-after-ms": "250", "retry-after": "1"})
+    0.25
+    >>> retry_after_seconds({}) is None
+    True
+    """
+    if headers is None:
+        return None
+    get = headers.get
+    ms = get("retry-after-ms")
+    if ms is not None:
+        try:
+            value = float(ms) / 1000.0
+            if math.isfinite(value) and value >= 0:
+                return value
+        except ValueError:
+            pass
+    raw = get("retry-after")
+    if raw is None:
+        return None
+    try:
+        value = float(raw)
+        return value if math.isfinite(value) and value >= 0 else None
+    except ValueError:
+        pass
+    from datetime import datetime
+    from email.utils import parsedate_to_datetime
+
+    try:
+        when = parsedate_to_datetime(raw)
+    except (TypeError, ValueError):
+        return None
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=UTC)
+    return max((when - datetime.now(UTC)).total_seconds(), 0.0)
+
+
+def status_failure(status: int, message: str, headers: Any = None) -> RequestFailed:
+    """The :class:`RequestFailed` for an HTTP error status: 408, 409, 429 and 5xx are
+    worth retrying, other 4xx (bad request, auth, not found) are not.
+
+    >>> f = status_failure(429, "slow down", {"retry-after": "3"})
+    >>> f.retryable, f.retry_after_s, f.reason
+    (True, 3.0, 'HTTP 429: slow down')
+    >>> status_failure(400, "bad schema").retryable
+    False
+    """
+    retryable = status in (408, 409, 429) or status >= 500
+    return RequestFailed(
+        f"HTTP {status}: {message}",
+        retryable=retryable,
+        retry_after_s=retry_after_seconds(headers) if retryable else None,
+    )
