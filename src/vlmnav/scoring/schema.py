@@ -1,0 +1,224 @@
+"""The structured answer: a JSON schema built per decision, and a strict parser.
+
+The schema asks for a free-text ``analysis`` first, so that the model reasons
+before it commits, then one object per candidate label with its
+``justification`` before its ``belief``. It keeps to the subset of JSON Schema
+that OpenAI's strict structured outputs accept (every object lists all its
+properties as required and sets ``additionalProperties: false``; no numeric
+bounds, whose support differs between providers and OpenAI-compatible servers):
+the range 0..1 is stated in the description and checked here.
+
+A schema cannot make beliefs sum to 1, so :func:`parse_answer` renormalizes
+every answer and rejects what cannot be renormalized honestly: beliefs that are
+negative, NaN or infinite, not numbers, or all zero; labels missing or extra;
+malformed or empty text. Each rejection is an :class:`AnswerError` with a short
+machine-readable ``reason`` for compliance counts.
+
+>>> schema = answer_schema(["C1", "G"])
+>>> list(schema["properties"]), schema["required"]
+(['analysis', 'C1', 'G'], ['analysis', 'C1', 'G'])
+
+A model that answers in percent, 20 and 60, is renormalized to 20/80 and 60/80:
+
+>>> a = parse_answer('{"analysis": "corridor", "C1": {"justification": "room", "belief": 20},'
+...                  ' "G": {"justification": "open", "belief": 60}}', ["C1", "G"])
+>>> a.beliefs, a.raw_beliefs["G"]
+({'C1': 0.25, 'G': 0.75}, 60.0)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import asdict, dataclass
+
+from vlmnav.errors import VlmnavError
+
+#: Name of the schema, for APIs that want one (OpenAI's ``json_schema.name``).
+SCHEMA_NAME = "candidate_beliefs"
+
+#: Every reason an answer can be rejected for.
+REASONS = (
+    "empty",
+    "malformed_json",
+    "not_object",
+    "missing_labels",
+    "extra_labels",
+    "bad_entry",
+    "non_numeric_belief",
+    "negative_belief",
+    "nan_belief",
+    "zero_sum",
+)
+
+
+class AnswerError(VlmnavError, ValueError):
+    """A model's answer cannot be used; ``reason`` is one of :data:`REASONS`."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(f"{reason}: {message}")
+        self.reason = reason
+
+
+def _check_labels(labels) -> list[str]:
+    labels = list(labels)
+    if not labels:
+        raise VlmnavError("an answer schema needs at least one candidate label")
+    for label in labels:
+        if not isinstance(label, str) or not label:
+            raise VlmnavError(f"candidate labels must be non-empty strings, got {label!r}")
+    if len(set(labels)) != len(labels):
+        raise VlmnavError(f"candidate labels must be unique, got {labels}")
+    if "analysis" in labels:
+        raise VlmnavError("'analysis' cannot be a candidate label: it names the analysis field")
+    return labels
+
+
+def answer_schema(labels) -> dict:
+    """JSON schema of the answer for these candidate labels, in their order.
+
+    Valid for OpenAI strict structured outputs; usable as is by providers that take
+    a plain JSON schema.
+
+    >>> s = answer_schema(["C1"])
+    >>> s["properties"]["C1"]["required"], s["properties"]["C1"]["additionalProperties"]
+    (['justification', 'belief'], False)
+    """
+    labels = _check_labels(labels)
+    properties: dict = {
+        "analysis": {
+            "type": "string",
+            "description": "Your evaluation and comparison of the candidate moves, before any belief.",
+        }
+    }
+    for label in labels:
+        properties[label] = {
+            "type": "object",
+            "description": f"Candidate move {label}.",
+            "properties": {
+                "justification": {
+                    "type": "string",
+                    "description": f"Brief justification of the belief in {label}.",
+                },
+                "belief": {
+                    "type": "number",
+                    "description": (
+                        f"Belief between 0 and 1 that {label} is strictly better than the other "
+                        "moves; the beliefs of all candidates sum to exactly 1."
+                    ),
+                },
+            },
+            "required": ["justification", "belief"],
+            "additionalProperties": False,
+        }
+    return {
+        "type": "object",
+        "properties": properties,
+        "required": ["analysis", *labels],
+        "additionalProperties": False,
+    }
+
+
+@dataclass(frozen=True)
+class ParsedAnswer:
+    """One valid answer: ``beliefs`` renormalized to sum to 1, ``raw_beliefs`` as given.
+
+    All dictionaries are keyed by label in the order of the labels asked for.
+    """
+
+    analysis: str
+    beliefs: dict[str, float]
+    raw_beliefs: dict[str, float]
+    justifications: dict[str, str]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+_FENCE = re.compile(r"```(?:json|JSON)?[ \t]*\r?\n?(.*?)```", re.DOTALL)
+
+
+def _load_json(text: str):
+    """The JSON value of a model's text: the whole text, a fenced block, or the
+    outermost ``{...}`` (non-strict backends wrap JSON in prose or fences)."""
+    attempts = [text]
+    attempts += [m.group(1) for m in _FENCE.finditer(text)]
+    first, last = text.find("{"), text.rfind("}")
+    if 0 <= first < last:
+        attempts.append(text[first : last + 1])
+    error = None
+    for attempt in attempts:
+        try:
+            return json.loads(attempt)
+        except json.JSONDecodeError as exc:
+            error = error or exc
+    raise AnswerError("malformed_json", f"the answer is not valid JSON ({error.msg} at char {error.pos})")
+
+
+def _belief(label: str, value) -> float:
+    # bool is an int subclass in Python, but true/false is no belief
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise AnswerError("non_numeric_belief", f"belief of {label} is not a number: {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise AnswerError("nan_belief", f"belief of {label} is {value}")
+    if value < 0:
+        raise AnswerError("negative_belief", f"belief of {label} is negative: {value:g}")
+    return value
+
+
+def parse_answer(text: str | None, labels) -> ParsedAnswer:
+    """Parse and validate a model's answer for these candidate labels.
+
+    Accepted: the schema's JSON, alone, in a fenced code block or surrounded by
+    prose. Beliefs may be any non-negative numbers (a model that answers in
+    percent is renormalized like any other); ``analysis`` and a justification may
+    be missing (backends without strict schemas drop them), the beliefs may not.
+    Raises :class:`AnswerError` otherwise.
+
+    >>> parse_answer('{"C1": {"belief": 0}}', ["C1"])
+    Traceback (most recent call last):
+    ...
+    vlmnav.scoring.schema.AnswerError: zero_sum: all beliefs are zero
+    """
+    labels = _check_labels(labels)
+    if text is None or not text.strip():
+        raise AnswerError("empty", "the answer is empty")
+    data = _load_json(text.strip())
+    if not isinstance(data, dict):
+        raise AnswerError("not_object", f"the answer must be a JSON object, got {type(data).__name__}")
+    keys = [k for k in data if k != "analysis"]
+    missing = [label for label in labels if label not in data]
+    extra = [k for k in keys if k not in labels]
+    if missing:
+        also = f" (and unexpected {extra})" if extra else ""
+        raise AnswerError("missing_labels", f"no entry for {missing}{also}")
+    if extra:
+        raise AnswerError("extra_labels", f"entries for labels that are no candidates: {extra}")
+    analysis = data.get("analysis", "")
+    if not isinstance(analysis, str):
+        raise AnswerError("bad_entry", f"analysis must be a string, got {type(analysis).__name__}")
+    raw: dict[str, float] = {}
+    justifications: dict[str, str] = {}
+    for label in labels:
+        item = data[label]
+        if not isinstance(item, dict) or "belief" not in item:
+            raise AnswerError("bad_entry", f"entry of {label} must be an object with a belief, got {item!r}")
+        justification = item.get("justification", "")
+        if not isinstance(justification, str):
+            raise AnswerError("bad_entry", f"justification of {label} must be a string")
+        raw[label] = _belief(label, item["belief"])
+        justifications[label] = justification
+    try:
+        total = math.fsum(raw.values())
+    except OverflowError:
+        raise AnswerError("nan_belief", "beliefs too large to add up") from None
+    if total <= 0:
+        raise AnswerError("zero_sum", "all beliefs are zero")
+    return ParsedAnswer(
+        analysis=analysis,
+        beliefs={label: raw[label] / total for label in labels},
+        raw_beliefs=raw,
+        justifications=justifications,
+    )
