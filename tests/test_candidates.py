@@ -1,0 +1,161 @@
+"""Frontier candidates: definitions, representatives, de-duplication, goal / P / K, labels."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from maps_handmade import corridor, twin_corridors
+
+from vlmnav.candidates.frontier import frontier_clusters, frontier_mask
+from vlmnav.candidates.view import build_planning_view
+from vlmnav.errors import PoseError
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
+from vlmnav.settings import Settings
+
+NO_DEDUP = Settings().updated(candidates={"dedup_distance_m": 0.0})
+
+
+def test_frontier_cells_are_free_with_an_unknown_8_neighbour():
+    s = np.full((7, 7), OCCUPIED, np.uint8)
+    s[1:6, 1:6] = FREE
+    s[5, 5] = UNKNOWN  # a single unknown corner cell
+    f = frontier_mask(s)
+    # its free 8-neighbours are (4,4), (4,5), (5,4)
+    assert sorted(zip(*np.nonzero(f), strict=True)) == [(4, 4), (4, 5), (5, 4)]
+
+
+def test_clusters_are_8_connected_and_short_ones_dropped():
+    s = np.full((20, 20), OCCUPIED, np.uint8)
+    s[1:19, 1:19] = FREE
+    s[19, 2:12] = UNKNOWN  # a 1.0 m opening on the east side ...
+    s[0, 15] = UNKNOWN  # ... and a one-cell hole in the west wall
+    reach = np.ones((20, 20), bool)
+    clusters = frontier_clusters(s, reach, min_length_cells=0)
+    sizes = sorted(c.size for c in clusters)
+    # east: the cells x = 18, y = 1..12 touch the opening (y 2..11 plus diagonals 1 and 12) = 12
+    # west: x = 1, y = 14..16 = 3
+    assert sizes == [3, 12]
+    long_only = frontier_clusters(s, reach, min_length_cells=6)  # 0.6 m at 0.1 m cells
+    assert [c.size for c in long_only] == [12]
+
+
+def test_representative_is_a_reachable_cell_of_its_cluster_nearest_the_centroid():
+    s = np.full((20, 20), OCCUPIED, np.uint8)
+    s[1:19, 1:19] = FREE
+    s[19, 2:12] = UNKNOWN
+    reach = np.ones((20, 20), bool)
+    (c,) = frontier_clusters(s, reach, 0)
+    assert tuple(c.representative) == (18, 6)  # centroid y = 6.5, ties to the lower index
+    reach[18, 5:9] = False  # the middle is out of reach: the nearest reachable cell wins
+    (c,) = frontier_clusters(s, reach, 0)
+    assert tuple(c.representative) in {(18, 4), (18, 9)}
+    assert any((cell == c.representative).all() for cell in c.cells)
+    reach[:] = False
+    (c,) = frontier_clusters(s, reach, 0)
+    assert c.representative is None
+
+
+def test_corridor_end_split_by_a_speck_is_one_candidate():
+    g = corridor(speck=50)
+    goal = (18.0, 4.45)  # east, in unknown space; the straight line passes beside the speck
+    raw = build_planning_view(g, (3.0, 5.0), goal, NO_DEDUP)
+    ends = [c for c in raw.candidates if c.kind == "frontier" and c.cell[0] == 149]
+    assert len(ends) == 2
+    a, b = ends
+    assert math.dist(a.world, b.world) == pytest.approx(1.0, abs=0.15)
+    merged = build_planning_view(g, (3.0, 5.0), goal)
+    ends = [c for c in merged.candidates if c.kind == "frontier" and c.cell[0] == 149]
+    assert len(ends) == 1
+
+
+def test_candidates_on_either_side_of_a_wall_are_kept():
+    g = twin_corridors()
+    view = build_planning_view(g, (6.0, 4.5), (18.0, 4.5))
+    ends = sorted(c.cell[1] for c in view.candidates if c.kind == "frontier" and c.cell[0] == 149)
+    assert len(ends) == 2 and ends[0] < 55 < 57 <= ends[1]
+
+
+def test_goal_candidate_when_reachable_in_window():
+    g = corridor(east_open=False)
+    view = build_planning_view(g, (3.0, 5.0), (12.0, 5.0))
+    assert view.goal_reachable
+    (goal,) = [c for c in view.candidates if c.kind == "goal"]
+    assert goal.label == "G" and goal.cell == (120, 50)
+    assert goal.geodesic_m == pytest.approx(9.0)
+
+
+def test_projection_p_on_the_window_border():
+    s = np.full((600, 200), FREE, np.uint8)
+    g = Grid2D(s, 0.1)
+    view = build_planning_view(g, (10.0, 10.0), (50.0, 10.0))
+    # window: 240 cells centred on cell 100 -> cells x -20 .. 219; the segment leaves at x = 22 m
+    assert view.target.label == "P"
+    assert view.target.cell == (219, 100)
+    assert view.target.map_rc == (view.robot_rc[0], 59)
+    (p,) = [c for c in view.candidates if c.kind == "projection"]
+    assert p.label == "P" and p.cell == (219, 100)
+
+
+def test_projection_k_stops_at_the_wall():
+    s = np.full((600, 200), FREE, np.uint8)
+    s[150:152, :] = OCCUPIED  # a wall at x = 15.0 .. 15.2 m
+    g = Grid2D(s, 0.1)
+    view = build_planning_view(g, (10.0, 10.05), (50.0, 10.05))
+    assert view.target.label == "K"
+    assert view.target.cell == (149, 100)  # the last cell before the wall
+    (k,) = [c for c in view.candidates if c.kind == "projection"]
+    # the candidate is the nearest cell the robot's centre can reach: 0.3 m + a cell from the wall
+    assert k.label == "K" and k.cell == (146, 100)
+
+
+def test_labels_follow_reading_order_and_cap():
+    g = twin_corridors()
+    view = build_planning_view(g, (1.5, 5.5), (18.0, 5.5))
+    frontier = [c for c in view.candidates if c.kind == "frontier"]
+    assert [c.label for c in frontier] == [f"C{i}" for i in range(1, len(frontier) + 1)]
+    assert [c.map_rc for c in frontier] == sorted(c.map_rc for c in frontier)
+    capped = build_planning_view(
+        g, (1.5, 5.5), (18.0, 5.5), Settings().updated(candidates={"max_candidates": 1})
+    )
+    assert len(capped.candidates) == 1
+
+
+def test_goal_outside_the_map_and_robot_in_a_wall():
+    g = corridor()
+    with pytest.raises(PoseError, match="goal .* outside the map"):
+        build_planning_view(g, (3.0, 5.0), (40.0, 5.0))
+    with pytest.raises(PoseError, match="robot .* inside an obstacle"):
+        build_planning_view(g, (3.05, 3.95), (10.0, 5.0))
+    with pytest.raises(PoseError, match="robot .* outside the map"):
+        build_planning_view(g, (-3.0, 5.0), (10.0, 5.0))
+    with pytest.raises(PoseError, match="position must be finite"):
+        build_planning_view(g, (float("nan"), 5.0), (10.0, 5.0))
+
+
+SCRIPT = """
+import json, numpy as np
+from vlmnav.candidates.view import build_planning_view
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, VoxelGrid
+d = np.load({path!r})
+s = np.where(d["occupancy"], OCCUPIED, FREE).astype(np.uint8)
+ix, iy = np.mgrid[0 : s.shape[0], 0 : s.shape[1]]
+s[(ix - 306) ** 2 + (iy - 159) ** 2 > 100 ** 2] = UNKNOWN
+view = build_planning_view(VoxelGrid(s, float(d["resolution"]), tuple(d["origin"])), (30, 10), (36, 42))
+print(json.dumps([[c.label, list(c.cell), list(c.map_rc)] for c in view.candidates]))
+"""
+
+
+def test_identical_labels_and_order_across_processes(willow_npz):
+    script = SCRIPT.format(path=str(willow_npz))
+    outs = [
+        subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
+                       env={"PYTHONHASHSEED": str(seed), "PATH": ""}).stdout
+        for seed in (1, 2)
+    ]
+    assert outs[0] == outs[1]
+    cands = json.loads(outs[0])
+    assert len(cands) >= 4  # a 10 m disc in the office shows several openings
+    assert [c[0] for c in cands if c[0].startswith("C")] == [f"C{i}" for i in range(1, len(cands))]
