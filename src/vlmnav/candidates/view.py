@@ -138,11 +138,11 @@ def build_planning_view(
     else:
         window = fit_window(grid, [robot_cell, goal_cell], ws.size_cells, ws.size_m, ws.free_fraction)
 
-    # Geodesic search region: the window with a margin of a quarter of its span, cut to
+    # Geodesic search region: the window with a margin of an eighth of its span, cut to
     # the map. Paths that leave it are rare and only make a candidate look farther.
     span = window.k * window.size_cells
     x0, y0 = window.cell0
-    margin = span // 4
+    margin = span // 8
     region = (
         slice(max(x0 - margin, 0), min(x0 + span + margin, grid.shape[0])),
         slice(max(y0 - margin, 0), min(y0 + span + margin, grid.shape[1])),

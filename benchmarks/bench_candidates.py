@@ -1,0 +1,61 @@
+"""Time DESIGN.md steps 1-3 (3D -> 2D, window, candidates) on the Willow Garage 3D grid.
+
+Two cases: the fully known building, and only a 10 m disc around the robot observed
+(line of sight ignored: the disc is the worst case for the number of frontiers).
+Prints the median of repeated runs in milliseconds. Run it on one core:
+
+    taskset -c 0 python benchmarks/bench_candidates.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import time
+
+import numpy as np
+
+from vlmnav.candidates.view import build_planning_view
+from vlmnav.maps.grid import UNKNOWN, VoxelGrid
+from vlmnav.maps.load import load_map
+from vlmnav.settings import Settings
+
+ROBOT, GOAL = (30.0, 10.0), (36.0, 42.0)
+
+
+def median_ms(fn, repeats: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1000 * statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30)
+    args = parser.parse_args()
+    settings = Settings()
+    full = load_map("willow")
+    assert isinstance(full, VoxelGrid)
+    ix, iy = np.mgrid[0 : full.shape[0], 0 : full.shape[1]]
+    cx, cy = full.footprint().world_to_cell(ROBOT)
+    outside = (ix - cx) ** 2 + (iy - cy) ** 2 > (10.0 / full.resolution) ** 2
+    states = full.states.copy()
+    states[outside] = UNKNOWN
+    partial = VoxelGrid(states, full.resolution, full.origin)
+    print(f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}")
+    print(f"Willow Garage grid {full.shape[0]} x {full.shape[1]} x {full.shape[2]} voxels of "
+          f"{full.resolution} m, robot {ROBOT}, goal {GOAL}, {args.repeats} repeats")
+    for name, grid in (("fully known", full), ("10 m disc observed", partial)):
+        view = build_planning_view(grid, ROBOT, GOAL, settings)
+        ms = median_ms(lambda g=grid: build_planning_view(g, ROBOT, GOAL, settings), args.repeats)
+        print(f"{name:>20}: median {ms:6.1f} ms  ({len(view.candidates)} candidates; "
+              f"{ms / 50:.2f} x the 50 ms budget of DESIGN.md section 6)")
+
+
+if __name__ == "__main__":
+    main()
