@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -287,6 +288,14 @@ def read_bag_occupancy_grids(
         Read only this topic; by default every ``nav_msgs/msg/OccupancyGrid`` topic.
     occupied_threshold, free_threshold : int
         As in :func:`from_occupancy_grid`.
+
+    Raises
+    ------
+    MapError
+        A missing or unreadable bag, or no OccupancyGrid topic (``topic``) in it; the
+        message lists the bag's topics. Checked at the call, before iterating.
+    BackendError
+        ``rosbags`` is not installed.
     """
     try:
         from rosbags.highlevel import AnyReader
@@ -295,30 +304,46 @@ def read_bag_occupancy_grids(
     path = Path(bag_path)
     if not path.exists():
         raise MapError(f"bag {str(path)!r} does not exist")
-    try:
-        with AnyReader([path]) as reader:
-            connections = [c for c in reader.connections if c.msgtype == OCCUPANCY_GRID_TYPE]
-            if topic is not None:
-                connections = [c for c in connections if c.topic == topic]
-            if not connections:
-                found = ", ".join(sorted({f"{c.topic} ({c.msgtype})" for c in reader.connections}))
-                wanted = f"topic {topic!r} of type" if topic is not None else "topic of type"
+    _check_thresholds(occupied_threshold, free_threshold)
+    with _bag_errors(path), AnyReader([path]) as reader:
+        topics = {c.topic for c in reader.connections if c.msgtype == OCCUPANCY_GRID_TYPE}
+        if topic is not None:
+            topics &= {topic}
+        if not topics:
+            found = ", ".join(sorted({f"{c.topic} ({c.msgtype})" for c in reader.connections}))
+            wanted = f"topic {topic!r} of type" if topic is not None else "topic of type"
+            raise MapError(
+                f"bag {str(path)!r} has no {wanted} {OCCUPANCY_GRID_TYPE}; its topics: {found or 'none'}"
+            )
+    return _bag_grids(AnyReader, path, topics, occupied_threshold, free_threshold)
+
+
+def _bag_grids(
+    reader_type: Any, path: Path, topics: set[str], occupied_threshold: int, free_threshold: int
+) -> Iterator[tuple[int, Grid2D]]:
+    with _bag_errors(path), reader_type([path]) as reader:
+        connections = [
+            c for c in reader.connections if c.msgtype == OCCUPANCY_GRID_TYPE and c.topic in topics
+        ]
+        for connection, timestamp, raw in reader.messages(connections=connections):
+            msg = reader.deserialize(raw, connection.msgtype)
+            try:
+                grid = from_occupancy_grid(msg, occupied_threshold, free_threshold)
+            except MapError as exc:
                 raise MapError(
-                    f"bag {str(path)!r} has no {wanted} {OCCUPANCY_GRID_TYPE}; "
-                    f"its topics: {found or 'none'}"
-                )
-            for connection, timestamp, raw in reader.messages(connections=connections):
-                msg = reader.deserialize(raw, connection.msgtype)
-                try:
-                    grid = from_occupancy_grid(msg, occupied_threshold, free_threshold)
-                except MapError as exc:
-                    raise MapError(
-                        f"bag {str(path)!r}, topic {connection.topic!r} at {timestamp} ns: {exc}"
-                    ) from None
-                yield int(timestamp), grid
+                    f"bag {str(path)!r}, topic {connection.topic!r} at {timestamp} ns: {exc}"
+                ) from None
+            yield int(timestamp), grid
+
+
+@contextmanager
+def _bag_errors(path: Path) -> Iterator[None]:
+    """Turn rosbags' own reader errors (and OSError on broken files) into MapError."""
+    try:
+        yield
     except MapError:
         raise
-    except Exception as exc:  # rosbags raises its own reader errors and OSError on broken bags
+    except Exception as exc:
         raise MapError(f"cannot read bag {str(path)!r}: {type(exc).__name__}: {exc}") from exc
 
 
