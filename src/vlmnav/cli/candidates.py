@@ -61,8 +61,12 @@ def observed_part(
     from vlmnav.maps.visibility import visible_cells_2d
 
     flat = to_2d(occupancy, settings)
-    robot_cell = flat.cell_of(robot_xy, "robot")
-    seen = visible_cells_2d(flat.states == OCCUPIED, robot_cell, radius_m / flat.resolution)
+    flat.cell_of(robot_xy, "robot")  # raises when the robot is off the map
+    sensor = (
+        (robot_xy[0] - flat.origin[0]) / flat.resolution,
+        (robot_xy[1] - flat.origin[1]) / flat.resolution,
+    )
+    seen = visible_cells_2d(flat.states == OCCUPIED, sensor, radius_m / flat.resolution)
     states = occupancy.states.copy()
     states[~seen] = UNKNOWN
     if isinstance(occupancy, VoxelGrid):

@@ -1,0 +1,73 @@
+"""`vlmnav candidates` on the bundled Willow Garage map, as a user runs it."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from vlmnav.cli.main import main
+
+
+def test_json_on_willow_with_observed_radius(capsys, tmp_path):
+    out = tmp_path / "annotated.png"
+    code = main(
+        ["candidates", "willow", "--robot", "30", "10", "--goal", "36", "42",
+         "--observed-radius", "10", "--json", "--out", str(out)]
+    )
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    cands = data["candidates"]
+    assert 3 <= len(cands) <= 8
+    for c in cands:
+        assert set(c) >= {"label", "kind", "world"}
+        # everything lies within the sensor's 10 m (plus the robot radius of snapping)
+        assert np.hypot(c["world"][0] - 30, c["world"][1] - 10) <= 10.5
+    assert data["target"]["label"] in {"P", "K"}  # the goal is 33 m away: outside the window
+    img = Image.open(out)
+    assert img.size[0] >= 720
+
+
+def test_complete_map_without_observed_radius_goes_direct(capsys):
+    assert main(["candidates", "willow-2d", "--robot", "30", "10", "--goal", "36", "42", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["goal"]["reachable"] is True
+
+
+def test_table_output_and_config(capsys, tmp_path):
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text("candidates:\n  max_candidates: 2\n")
+    assert main(["candidates", "willow", "--robot", "30", "10", "--goal", "36", "42",
+                 "--observed-radius", "10", "--config", str(cfg)]) == 0
+    text = capsys.readouterr().out
+    assert "2 candidates" in text and "C1" in text
+
+
+ROBOT_GOAL = ["--robot", "30", "10", "--goal", "36", "42"]
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["nosuchmap", *ROBOT_GOAL], "no map file or bundled map named 'nosuchmap'"),
+        (["willow", "--robot", "-50", "10", "--goal", "36", "42"], "robot (-50, 10) is outside"),
+        (["willow", "--robot", "30", "10", "--goal", "500", "42"], "goal (500, 42) is outside"),
+        (["willow", *ROBOT_GOAL, "--observed-radius", "-1"], "--observed-radius must be positive"),
+    ],
+)
+def test_errors_are_one_line(capsys, argv, needle):
+    assert main(["candidates", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("vlmnav candidates: error:") and needle in err
+    assert "Traceback" not in err and err.count("\n") == 1
+
+
+def test_console_script_runs():
+    r = subprocess.run(
+        [sys.executable, "-m", "vlmnav", "candidates", "willow", "--robot", "30", "10",
+         "--goal", "36", "42", "--observed-radius", "8", "--json"],
+        capture_output=True, text=True, check=True,
+    )
+    assert json.loads(r.stdout)["candidates"]
