@@ -24,7 +24,7 @@ from vlmnav.maps import (
     write_map_yaml,
 )
 
-F, O, U = int(FREE), int(OCCUPIED), int(UNKNOWN)
+F, X, U = int(FREE), int(OCCUPIED), int(UNKNOWN)  # free, occupied (X), unknown
 
 
 def pgm(path, rows, maxval=255):
@@ -55,7 +55,7 @@ def test_trinary_pgm_rows_flipped_and_geometry(tmp_path):
     pgm(tmp_path / "m.pgm", [[0, 254, 205], [254, 254, 0]])
     g = read_map_yaml(map_yaml(tmp_path / "m.yaml", "m.pgm"))
     # states[ix] = [bottom row pixel, top row pixel]
-    assert g.states.tolist() == [[F, O], [F, F], [O, U]]
+    assert g.states.tolist() == [[F, X], [F, F], [X, U]]
     assert g.resolution == 0.5 and g.origin == (1.0, -2.0)
     # the top-right pixel (unknown) is cell (2, 1): centre (1 + 2.5 * 0.5, -2 + 1.5 * 0.5)
     assert g.cell_to_world((2, 1)) == (2.25, -1.25)
@@ -69,19 +69,19 @@ def test_image_path_relative_to_yaml_not_cwd(tmp_path, monkeypatch):
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
-    assert read_map_yaml(y).states.tolist() == [[O], [F]]
+    assert read_map_yaml(y).states.tolist() == [[X], [F]]
     # an absolute image path is used as it is
     y2 = map_yaml(tmp_path / "abs.yaml", str(tmp_path / "maps" / "img" / "m.pgm"))
-    assert read_map_yaml(y2).states.tolist() == [[O], [F]]
+    assert read_map_yaml(y2).states.tolist() == [[X], [F]]
 
 
 def test_negate(tmp_path):
     # negate 1: p = shade. 0 -> 0 free; 254 -> 0.996 occupied; 100 -> 0.392 unknown
     pgm(tmp_path / "m.pgm", [[0, 254, 100]])
-    assert read_map_yaml(map_yaml(tmp_path / "a.yaml", "m.pgm", negate=1)).states.ravel().tolist() == [F, O, U]
-    assert read_map_yaml(map_yaml(tmp_path / "b.yaml", "m.pgm", negate=True)).states.ravel().tolist() == [F, O, U]
+    assert read_map_yaml(map_yaml(tmp_path / "a.yaml", "m.pgm", negate=1)).states.ravel().tolist() == [F, X, U]
+    assert read_map_yaml(map_yaml(tmp_path / "b.yaml", "m.pgm", negate=True)).states.ravel().tolist() == [F, X, U]
     # negate 0: 0 -> p = 1 occupied, 254 -> 0.004 free, 100 -> 0.608 unknown
-    assert read_map_yaml(map_yaml(tmp_path / "c.yaml", "m.pgm", negate=0)).states.ravel().tolist() == [O, F, U]
+    assert read_map_yaml(map_yaml(tmp_path / "c.yaml", "m.pgm", negate=0)).states.ravel().tolist() == [X, F, U]
 
 
 def test_thresholds_and_their_strictness(tmp_path):
@@ -90,7 +90,7 @@ def test_thresholds_and_their_strictness(tmp_path):
     default = read_map_yaml(map_yaml(tmp_path / "d.yaml", "m.pgm")).states.ravel().tolist()
     assert default == [U, U, U]
     custom = map_yaml(tmp_path / "c.yaml", "m.pgm", occupied_thresh=0.5, free_thresh=0.3)
-    assert read_map_yaml(custom).states.ravel().tolist() == [O, F, U]
+    assert read_map_yaml(custom).states.ravel().tolist() == [X, F, U]
     # comparisons are strict: 102 -> p = 153/255 = 0.6 exactly is not "> 0.6"; 153 -> p = 0.4
     pgm(tmp_path / "e.pgm", [[102, 153]])
     edge = map_yaml(tmp_path / "e.yaml", "e.pgm", occupied_thresh=0.6, free_thresh=0.4)
@@ -103,7 +103,7 @@ def test_optional_fields_default_like_map_server(tmp_path):
     meta = read_map_metadata(y)
     assert (meta.negate, meta.occupied_thresh, meta.free_thresh, meta.mode) == (False, 0.65, 0.196, "trinary")
     # 205 gives p = 50/255 = 0.19608 > 0.196: unknown, as map_saver intends
-    assert read_map_yaml(y).states.ravel().tolist() == [O, F, U]
+    assert read_map_yaml(y).states.ravel().tolist() == [X, F, U]
 
 
 def test_trinary_averages_alpha_in(tmp_path):
@@ -113,14 +113,14 @@ def test_trinary_averages_alpha_in(tmp_path):
     a = np.array([[[254, 255], [254, 0], [0, 255], [0, 0]]], np.uint8)
     Image.fromarray(a, "LA").save(tmp_path / "m.png")
     g = read_map_yaml(map_yaml(tmp_path / "m.yaml", "m.png", mode="trinary"))
-    assert g.states.ravel().tolist() == [F, U, O, O]
+    assert g.states.ravel().tolist() == [F, U, X, X]
 
 
 def test_rgb_mean_of_channels(tmp_path):
     # red: shade 255/765 = 1/3 -> p 0.667 occupied; yellow: 2/3 -> p 0.333 unknown; near white free
     a = np.array([[[255, 0, 0], [255, 255, 0], [254, 254, 254]]], np.uint8)
     Image.fromarray(a, "RGB").save(tmp_path / "m.png")
-    assert read_map_yaml(map_yaml(tmp_path / "m.yaml", "m.png")).states.ravel().tolist() == [O, U, F]
+    assert read_map_yaml(map_yaml(tmp_path / "m.yaml", "m.png")).states.ravel().tolist() == [X, U, F]
     # RGBA in trinary: (255, 255, 255, 0) -> shade 765/1020 = 0.75 -> p 0.25 unknown
     b = np.array([[[255, 255, 255, 0], [255, 255, 255, 255]]], np.uint8)
     Image.fromarray(b, "RGBA").save(tmp_path / "n.png")
@@ -139,8 +139,8 @@ def test_scale_mode_values_alpha_and_thresholds(tmp_path):
     msg = read_map_server_message(y)
     assert msg.data.tolist() == [100, 0, 91, 39, -1, -1]
     # states with the OccupancyGrid thresholds (>= 65 occupied, <= 25 free)
-    assert read_map_yaml(y).states.ravel().tolist() == [O, F, O, U, U, U]
-    assert read_map_yaml(y, occupied_threshold=95, free_threshold=40).states.ravel().tolist() == [O, F, U, F, U, U]
+    assert read_map_yaml(y).states.ravel().tolist() == [X, F, X, U, U, U]
+    assert read_map_yaml(y, occupied_threshold=95, free_threshold=40).states.ravel().tolist() == [X, F, U, F, U, U]
 
 
 def test_scale_mode_without_alpha_is_opaque(tmp_path):
@@ -155,8 +155,8 @@ def test_raw_mode(tmp_path):
     pgm(tmp_path / "m.pgm", [[0, 37, 100, 101, 255]])
     y = map_yaml(tmp_path / "m.yaml", "m.pgm", mode="raw")
     assert read_map_server_message(y).data.tolist() == [0, 37, 100, -1, -1]
-    assert read_map_yaml(y).states.ravel().tolist() == [F, U, O, U, U]
-    assert read_map_yaml(y, free_threshold=40).states.ravel().tolist() == [F, F, O, U, U]
+    assert read_map_yaml(y).states.ravel().tolist() == [F, U, X, U, U]
+    assert read_map_yaml(y, free_threshold=40).states.ravel().tolist() == [F, F, X, U, U]
     # negate does not apply in raw mode (Nav2)
     y2 = map_yaml(tmp_path / "n.yaml", "m.pgm", mode="raw", negate=1)
     assert read_map_server_message(y2).data.tolist() == [0, 37, 100, -1, -1]
@@ -174,7 +174,7 @@ def test_message_layout_matches_occupancy_grid(tmp_path):
 def test_sixteen_bit_pgm(tmp_path):
     # 16-bit: full scale 65535; 254 * 257 and 205 * 257 are the 8-bit levels scaled
     pgm(tmp_path / "m.pgm", [[0, 254 * 257, 205 * 257]], maxval=65535)
-    assert read_map_yaml(map_yaml(tmp_path / "m.yaml", "m.pgm")).states.ravel().tolist() == [O, F, U]
+    assert read_map_yaml(map_yaml(tmp_path / "m.yaml", "m.pgm")).states.ravel().tolist() == [X, F, U]
 
 
 def test_number_written_as_pyyaml_string(tmp_path):
@@ -193,11 +193,11 @@ def test_tiny_yaw_accepted_real_yaw_rejected(tmp_path):
 
 @pytest.mark.parametrize("fmt", ["pgm", "png"])
 def test_write_then_read_round_trip(tmp_path, fmt):
-    states = np.array([[O, F, U], [F, F, O]], np.uint8)  # nx = 2, ny = 3
+    states = np.array([[X, F, U], [F, F, X]], np.uint8)  # nx = 2, ny = 3
     g = Grid2D(states, resolution=0.05, origin=(-12.35, 4.1))
     image = write_map_yaml(g, tmp_path / "saved.yaml", image_format=fmt)
     assert image == tmp_path / f"saved.{fmt}"
-    # the picture: row 0 is iy = 2 (max y): [U, O]; row 2 is iy = 0: [O, F]
+    # the picture: row 0 is iy = 2 (max y): [U, X]; row 2 is iy = 0: [X, F]
     pic = np.asarray(Image.open(image))
     assert pic.tolist() == [[205, 0], [254, 254], [0, 254]]
     if fmt == "pgm":

@@ -23,7 +23,7 @@ from vlmnav.maps import (
     to_rosbags_occupancy_grid,
 )
 
-F, O, U = int(FREE), int(OCCUPIED), int(UNKNOWN)
+F, X, U = int(FREE), int(OCCUPIED), int(UNKNOWN)  # free, occupied (X), unknown
 
 
 def duck(width, height, data, resolution=0.5, x=2.0, y=-1.0, q=(0.0, 0.0, 0.0, 1.0)):
@@ -43,7 +43,7 @@ def test_index_order_and_origin():
     msg = duck(3, 2, [0, 100, -1, 100, 0, 0])
     g = from_occupancy_grid(msg)
     assert g.shape == (3, 2)
-    assert g.states.tolist() == [[F, O], [O, F], [U, F]]
+    assert g.states.tolist() == [[F, X], [X, F], [U, F]]
     assert g.origin == (2.0, -1.0) and g.resolution == 0.5  # position.z is ignored
     # world (3.1, -0.6) is 1.1 m right of and 0.4 m above the origin: cell (2, 0) = data[2]
     assert g.world_to_cell((3.1, -0.6)) == (2, 0)
@@ -52,12 +52,12 @@ def test_index_order_and_origin():
 
 def test_thresholds_inclusive_and_configurable():
     values = [-1, 0, 25, 26, 64, 65, 100, 101, -128, 127]
-    assert occupancy_to_states(np.array(values)).tolist() == [U, F, F, U, U, O, O, U, U, U]
+    assert occupancy_to_states(np.array(values)).tolist() == [U, F, F, U, U, X, X, U, U, U]
     g = from_occupancy_grid(duck(10, 1, values), occupied_threshold=50, free_threshold=10)
-    assert g.states.ravel().tolist() == [U, F, U, U, O, O, O, U, U, U]
+    assert g.states.ravel().tolist() == [U, F, U, U, X, X, X, U, U, U]
     # a mapper emitting probabilities: with free <= 49 and occupied >= 50 nothing stays unknown but -1
     g = from_occupancy_grid(duck(4, 1, [-1, 49, 50, 100]), occupied_threshold=50, free_threshold=49)
-    assert g.states.ravel().tolist() == [U, F, O, O]
+    assert g.states.ravel().tolist() == [U, F, X, X]
 
 
 @pytest.mark.parametrize("occ, free", [(25, 25), (30, 40), (101, 10), (65, -1), ("a", 3)])
@@ -78,7 +78,7 @@ def test_bad_thresholds(occ, free):
 )
 def test_data_containers(data):
     g = from_occupancy_grid(duck(2, 2, data))
-    assert g.states.tolist() == [[F, U], [O, U]]
+    assert g.states.tolist() == [[F, U], [X, U]]
 
 
 def test_round_trip_random_grid():
@@ -90,7 +90,7 @@ def test_round_trip_random_grid():
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 1)
     assert msg.header.frame_id == "map"
     assert msg.data.dtype == np.int8 and msg.data.size == 35
-    value = {U: -1, F: 0, O: 100}
+    value = {U: -1, F: 0, X: 100}
     for ix in range(7):
         for iy in range(5):
             assert msg.data[ix + iy * 7] == value[int(states[ix, iy])]
@@ -150,7 +150,7 @@ def test_rosbags_message_serializes_and_reads_back():
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    g = Grid2D(np.array([[O, F, U], [F, F, O]], np.uint8), resolution=0.05, origin=(1.5, -2.0))
+    g = Grid2D(np.array([[X, F, U], [F, F, X]], np.uint8), resolution=0.05, origin=(1.5, -2.0))
     msg = to_rosbags_occupancy_grid(g, frame_id="map", stamp_ns=3_000_000_007, typestore=ts)
     raw = ts.serialize_cdr(msg, msg.__msgtype__)
     decoded = ts.deserialize_cdr(raw, "nav_msgs/msg/OccupancyGrid")
@@ -181,8 +181,8 @@ def _write_bag(path, storage, grids):
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
 def test_bag_round_trip(tmp_path, storage):
     pytest.importorskip("rosbags")
-    a = Grid2D(np.array([[O, F], [U, F]], np.uint8), 0.05, (0.0, 0.0))
-    b = Grid2D(np.array([[F, F, F], [O, U, O]], np.uint8), 0.1, (-4.0, 2.5))
+    a = Grid2D(np.array([[X, F], [U, F]], np.uint8), 0.05, (0.0, 0.0))
+    b = Grid2D(np.array([[F, F, F], [X, U, X]], np.uint8), 0.1, (-4.0, 2.5))
     bag = tmp_path / f"bag_{storage}"
     _write_bag(bag, storage, [(1_000, a), (2_000_000_000, b)])
 
