@@ -141,8 +141,8 @@ def _legend(map_format: MapFormat) -> str:
         lines.append(f"- **{name}**: {e.meaning}")
     if map_format == "image":
         lines.append(
-            "- **Thin blue lines**: coordinate grid every few cells, matching the numbers "
-            "along the edges (not walls)"
+            "- **Thin blue lines**: coordinate grid (not walls), along the top edge of every "
+            "numbered row and the left edge of every numbered column"
         )
         lines.append(
             "- A marker fills its cell; its label (R, G, P, K or the candidate's name) "
