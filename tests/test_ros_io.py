@@ -195,6 +195,21 @@ def test_bag_round_trip(tmp_path, storage):
     assert [t for t, _ in read_bag_occupancy_grids(bag)] == [5, 1_000, 2_000_000_000]
 
 
+def test_ros1_bag(tmp_path):
+    pytest.importorskip("rosbags")
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    g = Grid2D(np.array([[X, F], [U, F], [F, F]], np.uint8), 0.05, (-1.0, 0.5))
+    msg = to_rosbags_occupancy_grid(g, stamp_ns=42, typestore=ts)
+    with Writer(tmp_path / "maps.bag") as writer:
+        conn = writer.add_connection("/map", "nav_msgs/msg/OccupancyGrid", typestore=ts, latching=1)
+        writer.write(conn, 42, ts.serialize_ros1(msg, msg.__msgtype__))
+    [(t, got)] = list(read_bag_occupancy_grids(tmp_path / "maps.bag"))
+    assert t == 42 and np.array_equal(got.states, g.states) and got.origin == g.origin
+
+
 def test_bag_errors(tmp_path):
     pytest.importorskip("rosbags")
     bag = tmp_path / "bag"

@@ -31,6 +31,7 @@ import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
+from dataclasses import fields as dataclass_fields
 from pathlib import Path
 from typing import Any
 
@@ -238,8 +239,10 @@ def to_rosbags_occupancy_grid(
 ) -> Any:
     """A real ``rosbags`` ``nav_msgs/msg/OccupancyGrid`` of ``grid`` (needs the ``ros`` extra).
 
-    ``typestore`` defaults to rosbags' latest ROS 2 type store. The message can be
-    serialized with ``typestore.serialize_cdr(msg, msg.__msgtype__)`` and written to a bag.
+    ``typestore`` defaults to rosbags' latest ROS 2 type store; a ROS 1 store (e.g.
+    ``Stores.ROS1_NOETIC``) gives a ROS 1 message. Serialize it with
+    ``typestore.serialize_cdr(msg, msg.__msgtype__)`` (ROS 2) or ``serialize_ros1`` (ROS 1)
+    to write it to a bag.
     """
     if typestore is None:
         typestore = _rosbags_typestore()
@@ -247,8 +250,12 @@ def to_rosbags_occupancy_grid(
     plain = to_occupancy_grid(grid, frame_id, stamp_ns)
     time = t["builtin_interfaces/msg/Time"]
     info = plain.info
+    header_type = t["std_msgs/msg/Header"]
+    # ROS 1's Header also carries a sequence number
+    seq = {"seq": 0} if "seq" in {f.name for f in dataclass_fields(header_type)} else {}
     return t[OCCUPANCY_GRID_TYPE](
-        header=t["std_msgs/msg/Header"](
+        header=header_type(
+            **seq,
             stamp=time(sec=plain.header.stamp.sec, nanosec=plain.header.stamp.nanosec),
             frame_id=plain.header.frame_id,
         ),
