@@ -159,3 +159,17 @@ def test_identical_labels_and_order_across_processes(willow_npz):
     cands = json.loads(outs[0])
     assert len(cands) >= 4  # a 10 m disc in the office shows several openings
     assert [c[0] for c in cands if c[0].startswith("C")] == [f"C{i}" for i in range(1, len(cands))]
+
+
+def test_long_frontier_arc_is_split_into_pieces():
+    # an open hall 30 m wide seen up to x = 8 m: a 30 m straight frontier at the range limit
+    s = np.full((200, 302), UNKNOWN, np.uint8)
+    s[0:80, :] = OCCUPIED
+    s[1:80, 1:301] = FREE  # walled on three sides, open to unknown at x = 80
+    reach = np.ones(s.shape, bool)
+    whole = frontier_clusters(s, reach, 6, max_length_cells=np.inf)
+    assert [c.size for c in whole] == [300]
+    pieces = frontier_clusters(s, reach, 6, max_length_cells=60)
+    assert [c.size for c in pieces] == [60] * 5
+    for c in pieces:
+        assert any((cell == c.representative).all() for cell in c.cells)

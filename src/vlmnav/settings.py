@@ -74,6 +74,11 @@ class CandidateSettings(_Section):
     min_cluster_length_m: float = Field(
         0.6, ge=0, description="Frontier clusters shorter than this (about the robot width) are dropped."
     )
+    max_cluster_length_m: float = Field(
+        6.0,
+        gt=0,
+        description="Longer frontier clusters (a sensor's range arc in a hall) are cut into pieces.",
+    )
     dedup_distance_m: float = Field(
         3.0, ge=0, description="Candidates closer than this through known free space may be merged."
     )
@@ -171,6 +176,9 @@ class MotionSettings(_Section):
     local_inflation_m: float = Field(0.1, ge=0, description="DYNUS local map inflation.")
     local_min_extent_m: float = Field(15.0, gt=0)
     local_margin_m: float = Field(3.0, ge=0)
+    corner_deviation_m: float = Field(
+        0.1, gt=0, description="Time parameterization: how far a corner may be cut; sets corner speeds."
+    )
     subgoal_free_box_m: float = Field(
         0.4, ge=0, description="DYNUS forces a box of this half-size around its local subgoal free."
     )
@@ -182,9 +190,12 @@ class SensorSettings(_Section):
     range_m: float = Field(10.0, gt=0, description="DYNUS's LiDAR range.")
     rays: int = Field(720, ge=8, description="Rays per revolution (2D) or per ring (3D).")
     vertical_fov_deg: tuple[float, float] = Field((-15.0, 15.0), description="3D LiDAR field of view.")
-    rings: int = Field(16, ge=1)
-    range_noise_m: float = Field(0.0, ge=0)
-    dropout: float = Field(0.0, ge=0, le=1)
+    rings: int = Field(16, ge=1, description="3D LiDAR rings, evenly spread over the field of view.")
+    height_m: float = Field(1.5, description="Height of the 3D LiDAR (DYNUS flies at 1.5 m).")
+    range_noise_m: float = Field(
+        0.0, ge=0, description="Std. dev. of a return's range noise (returns never land behind a wall)."
+    )
+    dropout: float = Field(0.0, ge=0, le=1, description="Probability that a ray gives no return at all.")
 
 
 class SimSettings(_Section):
@@ -195,6 +206,9 @@ class SimSettings(_Section):
     max_sim_time_s: float = Field(1800.0, gt=0)
     start_jitter_m: float = Field(0.0, ge=0)
     goal_tolerance_m: float = Field(0.5, gt=0)
+    extrude_height_m: float | None = Field(
+        None, gt=0, description="Extrude 2D worlds to 3D walls this high and sense them in 3D."
+    )
     stuck_steps: int = Field(
         60, ge=2, description="End the episode when the robot stayed within stuck_radius_m this many steps."
     )
@@ -212,26 +226,38 @@ class OfflineScorerSettings(_Section):
         48.0, gt=0, description="Side of the square, containing the window, in which routes are estimated."
     )
     wall_completion_m: float = Field(
-        1.0, ge=0, description="Unknown gaps up to twice this wide between seen walls are taken as wall."
+        2.0, ge=0, description="Unknown gaps up to this long in a straight seen wall are taken as wall."
     )
     enclosure_reach_m: float = Field(
-        4.0, gt=0, description="A ray that meets a wall within this distance counts as enclosing."
+        5.0, gt=0, description="A side is open when a ray on it runs farther than this without a wall."
     )
-    enclosure_rays: int = Field(16, ge=8, le=64, description="Rays cast around a candidate (a multiple of 4).")
+    enclosure_rays: int = Field(32, ge=8, le=128, description="Rays cast around a candidate (a multiple of 4).")
+    clearance_cell_m: float = Field(
+        0.1, gt=0, description="Cell size, metres, of the map on which passage widths are measured."
+    )
+    opening_widths_m: tuple[float, ...] = Field(
+        (0.6, 0.8, 1.0, 1.2, 1.5, 2.0, 3.0), min_length=1, description="Passage widths tried, metres."
+    )
+    door_width_m: float = Field(
+        1.2, gt=0, description="A candidate reached only through a narrower passage is behind a door."
+    )
     unknown_radius_m: float = Field(
         5.0, gt=0, description="Unknown space beyond a frontier is measured within this radius."
     )
     unknown_reference_m2: float = Field(
         20.0, gt=0, description="Unknown area beyond a frontier at which it no longer looks like a pocket."
     )
-    enclosure_penalty_m: float = Field(
-        8.0, ge=0, description="Expected detour, metres, of a fully enclosed candidate far from the goal."
+    side_penalty_m: float = Field(
+        4.0, ge=0, description="Expected detour, metres, per walled side beyond two (a corridor's)."
+    )
+    door_penalty_m: float = Field(
+        4.0, ge=0, description="Expected detour, metres, of a candidate behind a door."
     )
     pocket_penalty_m: float = Field(
         6.0, ge=0, description="Expected detour, metres, of a frontier with no unknown space beyond it."
     )
     goal_near_m: float = Field(
-        6.0, gt=0, description="Room penalties fade out as a candidate comes this close to the goal."
+        6.0, gt=0, description="Dead-end penalties fade out as a candidate comes this close to the goal."
     )
     near_weight: float = Field(
         0.1, ge=0, description="Extra cost per metre from the robot: the nearer of similar options wins."

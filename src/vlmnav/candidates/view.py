@@ -201,7 +201,8 @@ def build_planning_view(
         sub_states = grid.states[wx0:wx1, wy0:wy1]
         sub_reach = passable[wx0:wx1, wy0:wy1] & np.isfinite(distance[wx0:wx1, wy0:wy1])
         min_len = settings.candidates.min_cluster_length_m / r
-        for cl in frontier_clusters(sub_states, sub_reach, min_len):
+        max_len = settings.candidates.max_cluster_length_m / r
+        for cl in frontier_clusters(sub_states, sub_reach, min_len, max_len):
             if cl.representative is None:
                 continue
             cell = (cl.representative[0] + wx0, cl.representative[1] + wy0)
