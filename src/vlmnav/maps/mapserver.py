@@ -27,9 +27,10 @@ states with the thresholds of :func:`vlmnav.maps.ros.occupancy_to_states`, so ``
 and ``raw`` maps are read exactly like an OccupancyGrid with values between 0 and 100.
 
 Map_server itself requires ``negate``, ``occupied_thresh`` and ``free_thresh``; here
-they default to 0, 0.65 and 0.196 (the values its documentation and ``map_saver`` use:
-with 0.196 the unknown grey 205, ``p = 50/255 = 0.19608``, stays unknown).
-:func:`write_map_yaml` writes trinary maps with every field given.
+they default to 0, 0.65 and 0.196 (the values of the map_server documentation and of
+ROS 1's ``map_saver``: with 0.196 the unknown grey 205, ``p = 50/255 = 0.19608``, stays
+unknown; Nav2's ``map_saver`` writes 0.25, which reads that grey back as free).
+:func:`write_map_yaml` writes trinary maps with every field given, free_thresh 0.196.
 
 >>> import numpy as np, tempfile, pathlib
 >>> from vlmnav.maps.grid import Grid2D
