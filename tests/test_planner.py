@@ -1,0 +1,109 @@
+"""The library entry point: one decision per call, whatever the scorer or the map does."""
+
+import asyncio
+
+import numpy as np
+import pytest
+from maps_handmade import corridor, twin_corridors
+
+from vlmnav.planner.planner import Planner
+from vlmnav.scoring.base import CandidateScore, ScoreResult
+from vlmnav.scoring.greedy import GreedyFrontierScorer
+
+
+class FixedScorer:
+    """Gives all belief to one label (or fails in a chosen way)."""
+
+    name = "fixed"
+
+    def __init__(self, label=None, error=None, empty=False):
+        self.label, self.error, self.empty = label, error, empty
+        self.calls = 0
+
+    def score(self, view):
+        self.calls += 1
+        if self.error:
+            raise self.error
+        if self.empty:
+            return ScoreResult(scores=[], source=self.name, fallback_reason="model said nothing",
+                               samples_requested=3, samples_failed=3, input_tokens=100)
+        return ScoreResult(
+            scores=[CandidateScore(c.label, 1.0 if c.label == self.label else 0.0)
+                    for c in view.candidates],
+            source=self.name,
+        )
+
+
+def test_goal_reachable_goes_direct_without_asking():
+    scorer = FixedScorer("C1")
+    d = Planner(scorer=scorer).decide(corridor(east_open=False), (3.0, 5.0), (12.0, 5.0))
+    assert d.source == "direct" and d.label == "G" and d.subgoal_xy == (12.0, 5.0)
+    assert scorer.calls == 0
+
+
+def test_the_scorer_decides():
+    view_labels = Planner(scorer=GreedyFrontierScorer()).view(twin_corridors(), (6.0, 4.5), (18.0, 4.5)).labels
+    for label in view_labels:
+        d = Planner(scorer=FixedScorer(label)).decide(twin_corridors(), (6.0, 4.5), (18.0, 4.5))
+        assert d.source == "fixed" and d.label == label
+        assert d.subgoal is not None and d.subgoal_xy == d.subgoal.world
+
+
+@pytest.mark.parametrize(
+    "scorer, reason",
+    [
+        (FixedScorer(error=RuntimeError("socket closed")), "RuntimeError: socket closed"),
+        (FixedScorer(empty=True), "model said nothing"),
+        (FixedScorer(label="nonexistent"), "fixed returned no usable beliefs"),
+    ],
+)
+def test_fallback_when_the_scorer_fails(scorer, reason):
+    d = Planner(scorer=scorer, fallback=GreedyFrontierScorer()).decide(
+        twin_corridors(), (6.0, 4.5), (18.0, 4.5)
+    )
+    assert d.source == "fallback" and d.scorer == "greedy" and reason in d.fallback_reason
+    assert d.label in {c.label for c in d.candidates}
+    if scorer.empty:  # the failed samples and their tokens are still accounted for
+        assert d.samples_failed == 3 and d.input_tokens == 100
+
+
+def test_fallback_failing_too_ends_with_greedy():
+    d = Planner(scorer=FixedScorer(error=ValueError("a")), fallback=FixedScorer(error=ValueError("b"))).decide(
+        twin_corridors(), (6.0, 4.5), (18.0, 4.5)
+    )
+    assert d.source == "fallback" and d.scorer == "greedy" and "fixed failed too" in d.fallback_reason
+
+
+def test_bad_map_or_pose_still_gives_a_decision():
+    d = Planner(scorer=GreedyFrontierScorer()).decide(corridor(), (-5.0, 5.0), (12.0, 5.0))
+    assert d.source == "fallback" and "outside the map" in d.fallback_reason
+    assert d.subgoal_xy == (12.0, 5.0)
+    d = Planner(scorer=GreedyFrontierScorer()).decide("not a map", (1.0, 1.0), (2.0, 2.0))
+    assert d.source == "fallback" and "Grid2D" in d.fallback_reason
+
+
+def test_no_candidate_heads_for_the_goal():
+    s = corridor(east_open=False).states.copy()
+    s[80:90, 40:60] = 2  # wall the corridor off between robot and goal
+    from vlmnav.maps.grid import Grid2D
+
+    d = Planner(scorer=FixedScorer("C1")).decide(Grid2D(s, 0.1), (3.0, 5.0), (12.0, 5.0))
+    assert d.source == "fallback" and d.label == "" and "no reachable candidate" in d.fallback_reason
+
+
+def test_async_decide_matches_sync():
+    planner = Planner(scorer=GreedyFrontierScorer())
+    a = planner.decide(twin_corridors(), (6.0, 4.5), (18.0, 4.5))
+    b = asyncio.run(planner.adecide(twin_corridors(), (6.0, 4.5), (18.0, 4.5)))
+    assert (a.label, a.subgoal_xy, a.source) == (b.label, b.subgoal_xy, b.source)
+    assert b.timings["total_s"] >= b.timings["perception_s"] > 0
+
+
+def test_decision_json_round_trip():
+    import json
+
+    d = Planner(scorer=GreedyFrontierScorer()).decide(twin_corridors(), (6.0, 4.5), (18.0, 4.5))
+    data = json.loads(json.dumps(d.to_dict()))
+    assert data["subgoal"]["label"] == d.label and data["source"] == "greedy"
+    beliefs = [c["belief"] for c in data["candidates"]]
+    assert np.isclose(sum(beliefs), 1.0)
