@@ -1,0 +1,395 @@
+"""The DYNUS-like local planner (DESIGN.md section 3).
+
+What DYNUS does in goal mode, and what this module reproduces on a 2D map:
+
+1. **Projection.** Each replan the local subgoal is ``A + horizon * unit(target - A)``
+   (``A``: the robot's position, ``horizon``: 8 m), or the target itself when it is
+   nearer (:func:`project_subgoal`). It is not snapped to free space: in a box of
+   ``subgoal_free_box_m`` (0.4 m) half-size around it the inflation is lifted before
+   the search (DYNUS forces the whole box free; keeping the walls in it stops the
+   search from planning through a thin wall the box straddles).
+2. **Local map.** Per axis the local map spans
+   ``max(extent of A, subgoal and last path + 2 (margin + |v|), min_extent)``
+   (3 m, 15 m), at ``local_resolution_m`` (0.2 m) (:func:`local_region`). The robot's
+   finer belief map is down-sampled by the integer factor ``k = round(0.2 m / r)``:
+   a coarse cell is occupied if any of its fine cells is, known free if all are.
+3. **Search** on the inflated coarse map with **unknown treated as free**, with
+   :mod:`vlmnav.perception.geodesic` (exact sqrt 2 diagonals, no corner cutting).
+4. **Execution.** Only the prefix of the path that runs through known-free cells of
+   the fine belief map is executed: the path is cut where it first touches a cell
+   that is not known free (:func:`known_free_prefix`, exact cell traversal).
+
+Inflation. Coarse obstacles are grown by ``robot.radius_m + local_inflation_m``
+minus half a coarse cell, measured between coarse cell centres. The "any fine cell
+occupied" rule already moves every wall outwards by between 0 and one coarse cell
+(half a cell on average), so subtracting half a cell keeps the mean clearance
+between the path and a wall at radius + inflation (0.4 m with the defaults), while
+a 0.9 m door (the Willow Garage office's) stays open: with 0.2 m cells the grown
+radius is 1.5 cells, one ring of cells around each obstacle cell. Away from the
+robot's own cell and the subgoal's box, a path point lies in a passable coarse cell,
+at least one whole coarse cell (0.2 m) from every cell holding a believed-occupied
+fine cell. Whatever the search returns, the known-free cut admits only cells observed
+free, so the executed path never touches an occupied cell of the belief, nor -- with a
+sensor that marks free only what its rays crossed -- one of the ground truth.
+
+>>> import numpy as np
+>>> from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
+>>> from vlmnav.settings import Settings
+>>> s = np.full((100, 60), FREE, np.uint8)
+>>> s[50, :40] = OCCUPIED                        # a wall x = 5.0-5.1 m, y < 4 m
+>>> plan = plan_local(Grid2D(s, 0.1), (2.0, 2.0), (8.0, 2.0), Settings())
+>>> plan.ok, plan.reached_target, round(float(plan.executed_xy[:, 1].max()), 2)
+(True, True, 4.3)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from vlmnav.errors import MapError
+from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
+from vlmnav.perception.geodesic import GridGraph
+from vlmnav.perception.projection import dilate_disk
+from vlmnav.settings import Settings
+
+#: A path stops this many cells (of the fine map) before the first cell it may not touch.
+_STOP_BEFORE_CELLS = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class LocalPlan:
+    """One replan of the local planner.
+
+    ``path_xy`` is the whole searched path from the robot to ``subgoal_xy`` (unknown
+    treated as free), ``executed_xy`` its known-free prefix, the part the robot may
+    drive (it starts at the robot). ``reached_target`` is true when the executed part
+    ends at ``target_xy`` itself. When the search fails, ``path_xy`` and
+    ``executed_xy`` hold the robot's position only and ``failure`` says why.
+    """
+
+    target_xy: tuple[float, float]
+    subgoal_xy: tuple[float, float]
+    path_xy: np.ndarray
+    executed_xy: np.ndarray
+    reached_target: bool
+    failure: str | None = None
+    whole_map: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return self.failure is None
+
+    @property
+    def length_m(self) -> float:
+        """Length of the executed part."""
+        return polyline_length(self.executed_xy)
+
+
+def polyline_length(xy: np.ndarray) -> float:
+    """Length of a polyline of points ``(N, 2)``.
+
+    >>> polyline_length(np.array([[0.0, 0.0], [3.0, 4.0], [3.0, 5.0]]))
+    6.0
+    """
+    xy = np.asarray(xy, float)
+    if len(xy) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
+
+
+def project_subgoal(
+    a_xy: Sequence[float], target_xy: Sequence[float], horizon_m: float
+) -> tuple[float, float]:
+    """DYNUS's local subgoal: ``A + horizon * unit(target - A)``, or the target if nearer.
+
+    >>> project_subgoal((0.0, 0.0), (30.0, 40.0), 8.0)
+    (4.8, 6.4)
+    >>> project_subgoal((0.0, 0.0), (3.0, 4.0), 8.0)
+    (3.0, 4.0)
+    """
+    ax, ay = float(a_xy[0]), float(a_xy[1])
+    tx, ty = float(target_xy[0]), float(target_xy[1])
+    d = math.hypot(tx - ax, ty - ay)
+    if d <= horizon_m:
+        return (tx, ty)
+    f = horizon_m / d
+    return (ax + f * (tx - ax), ay + f * (ty - ay))
+
+
+def local_region(
+    points: np.ndarray, speed: float, margin_m: float, min_extent_m: float
+) -> tuple[float, float, float, float]:
+    """World bounds ``(x_min, x_max, y_min, y_max)`` of DYNUS's local map.
+
+    Per axis the size is ``max(extent of points + 2 (margin + |speed|), min_extent)``,
+    centred on the points' bounding box.
+
+    >>> local_region(np.array([[0.0, 0.0], [8.0, 0.0]]), 1.0, 3.0, 15.0)
+    (-4.0, 12.0, -7.5, 7.5)
+    """
+    pts = np.asarray(points, float).reshape(-1, 2)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    size = np.maximum(hi - lo + 2.0 * (margin_m + abs(speed)), min_extent_m)
+    centre = (lo + hi) / 2.0
+    x0, y0 = centre - size / 2.0
+    x1, y1 = centre + size / 2.0
+    return (float(x0), float(x1), float(y0), float(y1))
+
+
+def coarse_factor(resolution: float, local_resolution_m: float) -> int:
+    """Integer down-sampling factor from the belief's resolution to the local one.
+
+    >>> coarse_factor(0.1, 0.2), coarse_factor(0.05, 0.2), coarse_factor(0.03, 0.2), coarse_factor(0.25, 0.2)
+    (2, 4, 7, 1)
+    """
+    return max(1, round(local_resolution_m / resolution))
+
+
+@dataclass(frozen=True, eq=False)
+class CoarseMap:
+    """A block of the belief down-sampled by ``k``: ``occupied`` if any fine cell is,
+    ``known_free`` if all are. ``block0`` is the coarse index (on the lattice of
+    multiples of ``k`` from the map's corner) of ``occupied[0, 0]``."""
+
+    occupied: np.ndarray
+    known_free: np.ndarray
+    k: int
+    block0: tuple[int, int]
+    resolution: float
+    map_origin: tuple[float, float]
+
+    def cell_of(self, xy: Sequence[float]) -> tuple[int, int]:
+        """Coarse cell (local indices) containing ``xy``, clipped to the block."""
+        ix = math.floor((xy[0] - self.map_origin[0]) / self.resolution) - self.block0[0]
+        iy = math.floor((xy[1] - self.map_origin[1]) / self.resolution) - self.block0[1]
+        nx, ny = self.occupied.shape
+        return (min(max(ix, 0), nx - 1), min(max(iy, 0), ny - 1))
+
+    def centres(self, cells: np.ndarray) -> np.ndarray:
+        """World centres of local coarse cells ``(N, 2)``."""
+        cells = np.asarray(cells, float)
+        origin = np.asarray(self.map_origin) + np.asarray(self.block0) * self.resolution
+        return origin + (cells + 0.5) * self.resolution
+
+
+def downsample(grid: Grid2D, k: int, bounds: tuple[float, float, float, float] | None = None) -> CoarseMap:
+    """Down-sample ``grid`` by ``k`` over ``bounds`` (world, clipped to the map; default all).
+
+    Blocks that stick out of the map are completed with occupied cells: the map's
+    edge is a wall.
+
+    >>> from vlmnav.maps.grid import UNKNOWN
+    >>> s = np.full((4, 4), FREE, np.uint8); s[0, 0] = OCCUPIED; s[3, 3] = UNKNOWN
+    >>> c = downsample(Grid2D(s, 0.1), 2)
+    >>> c.occupied.astype(int).tolist(), c.known_free.astype(int).tolist()
+    ([[1, 0], [0, 0]], [[0, 1], [1, 0]])
+    """
+    nx, ny = grid.shape
+    r = grid.resolution
+    nbx, nby = -(-nx // k), -(-ny // k)
+    if bounds is None:
+        bx0, bx1, by0, by1 = 0, nbx, 0, nby
+    else:
+        x0, x1, y0, y1 = bounds
+        ox, oy = grid.origin
+        bx0 = max(math.floor((x0 - ox) / (r * k)), 0)
+        bx1 = min(math.ceil((x1 - ox) / (r * k)), nbx)
+        by0 = max(math.floor((y0 - oy) / (r * k)), 0)
+        by1 = min(math.ceil((y1 - oy) / (r * k)), nby)
+        if bx1 <= bx0 or by1 <= by0:
+            raise MapError(f"local map bounds {bounds} do not overlap the map {grid.extent}")
+    fine = grid.states[bx0 * k : bx1 * k, by0 * k : by1 * k]
+    want = ((bx1 - bx0) * k, (by1 - by0) * k)
+    if fine.shape != want:
+        fine = np.pad(
+            fine,
+            ((0, want[0] - fine.shape[0]), (0, want[1] - fine.shape[1])),
+            constant_values=OCCUPIED,
+        )
+    blocks = fine.reshape(bx1 - bx0, k, by1 - by0, k)
+    occupied = (blocks == OCCUPIED).any(axis=(1, 3))
+    known_free = (blocks == FREE).all(axis=(1, 3))
+    return CoarseMap(occupied, known_free, k, (bx0, by0), r * k, grid.origin)
+
+
+def inflation_cells(settings: Settings, coarse_resolution: float) -> float:
+    """Obstacle growth radius in coarse cells (see the module docstring for why).
+
+    >>> round(inflation_cells(Settings(), 0.2), 6)
+    1.5
+    """
+    grow_m = settings.robot.radius_m + settings.motion.local_inflation_m - coarse_resolution / 2
+    return max(grow_m, 0.0) / coarse_resolution
+
+
+def known_free_prefix(grid: Grid2D, polyline: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The longest prefix of ``polyline`` that touches only known-free cells of ``grid``.
+
+    A segment *touches* every cell whose closed square it meets, corners included,
+    so a path that grazes the corner of an unknown or occupied cell is cut there.
+    The prefix stops a hair (a millionth of a cell) before the first such cell.
+    Returns ``(prefix (M, 2), cut)`` where ``cut`` says whether the polyline was
+    shortened; a prefix of one point means the robot cannot move at all.
+
+    >>> from vlmnav.maps.grid import UNKNOWN
+    >>> s = np.full((10, 1), FREE, np.uint8); s[6] = UNKNOWN
+    >>> prefix, cut = known_free_prefix(Grid2D(s, 1.0), np.array([[0.5, 0.5], [9.5, 0.5]]))
+    >>> prefix.round(3).tolist(), cut
+    ([[0.5, 0.5], [6.0, 0.5]], True)
+    """
+    pts = np.asarray(polyline, float).reshape(-1, 2)
+    origin = np.asarray(grid.origin)
+    r = grid.resolution
+    states = grid.states
+    nx, ny = states.shape
+    if len(pts) == 1:
+        u = (pts[0] - origin) / r
+        return pts.copy(), _first_bad_crossing(states, nx, ny, u, u) is not None
+    out = [pts[0]]
+    for p0, p1 in zip(pts[:-1], pts[1:], strict=True):
+        u0, u1 = (p0 - origin) / r, (p1 - origin) / r
+        t_bad = _first_bad_crossing(states, nx, ny, u0, u1)
+        if t_bad is None:
+            out.append(p1)
+            continue
+        seg = np.hypot(*(u1 - u0))
+        t_stop = max(t_bad - _STOP_BEFORE_CELLS / max(seg, 1e-12), 0.0)
+        if t_stop > 0.0:
+            out.append(p0 + t_stop * (p1 - p0))
+        return np.asarray(out), True
+    return np.asarray(out), False
+
+
+def _first_bad_crossing(states, nx, ny, u0, u1) -> float | None:
+    """Segment parameter at which the segment ``u0 -> u1`` (cell units) first touches a
+    cell that is not FREE or is off the map; ``None`` if it never does."""
+    d = u1 - u0
+    ts = [np.array([0.0, 1.0])]
+    for ax in (0, 1):
+        if d[ax] != 0.0:
+            lo, hi = sorted((u0[ax], u1[ax]))
+            lines = np.arange(math.ceil(lo), math.floor(hi) + 1, dtype=float)
+            ts.append((lines - u0[ax]) / d[ax])
+    t = np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+    at = u0 + t[:, None] * d  # break points: on cell boundaries (or the end points)
+    mid = u0 + ((t[:-1] + t[1:]) / 2.0)[:, None] * d  # inside one cell each
+    eps = 1e-9
+    times, ix, iy = [], [], []
+    # cells whose closed square contains a break point: floor(u -/+ eps) on each axis
+    for sx in (-eps, eps):
+        for sy in (-eps, eps):
+            times.append(t)
+            ix.append(np.floor(at[:, 0] + sx))
+            iy.append(np.floor(at[:, 1] + sy))
+    times.append(t[:-1])
+    ix.append(np.floor(mid[:, 0]))
+    iy.append(np.floor(mid[:, 1]))
+    times = np.concatenate(times)
+    ix = np.concatenate(ix).astype(np.int64)
+    iy = np.concatenate(iy).astype(np.int64)
+    inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+    bad = ~inside
+    bad[inside] = states[ix[inside], iy[inside]] != FREE
+    if not bad.any():
+        return None
+    return float(times[bad].min())
+
+
+def plan_local(
+    belief: Grid2D,
+    robot_xy: Sequence[float],
+    target_xy: Sequence[float],
+    settings: Settings,
+    speed: float = 0.0,
+    last_path: np.ndarray | None = None,
+) -> LocalPlan:
+    """One DYNUS-like replan on the robot's 2D belief map toward ``target_xy``.
+
+    The local subgoal can land where the local map gives no way to it: inside a wall
+    (it is not snapped) or in an enclosed pocket (the unobserved inside of a thick
+    wall). DYNUS's local map then grows with its last path; here the search is run
+    on the whole belief map toward the target itself, so that the robot follows the
+    optimistic route instead of spinning in place. Only when the target cannot be
+    reached even so is the plan a failure: the target is walled off in the belief.
+
+    Examples
+    --------
+    A corridor whose far end is unknown: the search runs through the unknown part,
+    the robot may drive only to where the known free space ends.
+
+    >>> from vlmnav.maps.grid import UNKNOWN
+    >>> s = np.full((200, 30), OCCUPIED, np.uint8)
+    >>> s[:100, 5:25] = FREE; s[100:190, 5:25] = UNKNOWN
+    >>> plan = plan_local(Grid2D(s, 0.1), (4.0, 1.5), (18.0, 1.5), Settings())
+    >>> plan.ok, plan.subgoal_xy, round(float(plan.executed_xy[-1, 0]), 2), plan.reached_target
+    (True, (12.0, 1.5), 10.0, False)
+    """
+    m = settings.motion
+    a = (float(robot_xy[0]), float(robot_xy[1]))
+    target = (float(target_xy[0]), float(target_xy[1]))
+    subgoal = project_subgoal(a, target, m.horizon_m)
+    points = [np.asarray([a, subgoal])]
+    if last_path is not None and len(last_path):
+        points.append(np.asarray(last_path, float).reshape(-1, 2))
+    bounds = local_region(np.concatenate(points), speed, m.local_margin_m, m.local_min_extent_m)
+    k = coarse_factor(belief.resolution, m.local_resolution_m)
+    plan = _search(belief, downsample(belief, k, bounds), a, target, subgoal, settings)
+    if plan is None:
+        plan = _search(belief, downsample(belief, k), a, target, target, settings, whole_map=True)
+    if plan is None:
+        here = np.asarray([a])
+        return LocalPlan(
+            target, subgoal, here, here.copy(), False,
+            failure=(
+                f"no path from ({a[0]:.2f}, {a[1]:.2f}) to ({target[0]:.2f}, {target[1]:.2f}) "
+                "even with unknown space as free: the target is walled off in the robot's map"
+            ),
+            whole_map=True,
+        )
+    return plan
+
+
+def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=False):
+    """Search ``a -> subgoal`` on ``coarse``; ``None`` when the subgoal cannot be reached."""
+    passable = ~dilate_disk(coarse.occupied, inflation_cells(settings, coarse.resolution))
+    # DYNUS forces a box around its (unsnapped) subgoal free, so that a subgoal near a
+    # wall can be reached; here the box lifts the inflation but keeps the obstacles,
+    # so that a thin wall inside the box is not planned through. The robot's own cell
+    # is where the search starts, even when the robot is nearer a wall than the
+    # inflation. Neither lets the robot touch a wall: only the known-free prefix runs.
+    b = settings.motion.subgoal_free_box_m
+    gx0, gy0 = coarse.cell_of((subgoal[0] - b, subgoal[1] - b))
+    gx1, gy1 = coarse.cell_of((subgoal[0] + b, subgoal[1] + b))
+    box = (slice(gx0, gx1 + 1), slice(gy0, gy1 + 1))
+    passable[box] |= ~coarse.occupied[box]
+    start = coarse.cell_of(a)
+    goal = coarse.cell_of(subgoal)
+    passable[start] = True
+    if subgoal == target and belief.states[belief.cell_of(target, "target")] != OCCUPIED:
+        passable[goal] = True  # its coarse cell may hold a wall beside a free target
+    found = GridGraph(passable).path(start, goal)
+    if found is None:
+        return None
+    cells, _ = found
+    centres = coarse.centres(cells)
+    # The robot lies inside the first cell: drive from it to the second cell's centre
+    # directly (the segment stays in the first two cells, or in the 2 x 2 block a
+    # corner-safe diagonal step spans), not back to the first cell's centre.
+    inner = centres[1:]
+    if subgoal == target:
+        # likewise end at the target itself, from the second-to-last cell's centre
+        inner = np.vstack([inner[:-1], np.asarray([target])])
+    polyline = _drop_repeats(np.vstack([np.asarray([a]), inner]))
+    executed, cut = known_free_prefix(belief, polyline)
+    reached = (not cut) and subgoal == target
+    return LocalPlan(target, subgoal, polyline, executed, reached, whole_map=whole_map)
+
+
+def _drop_repeats(xy: np.ndarray) -> np.ndarray:
+    keep = np.ones(len(xy), bool)
+    keep[1:] = np.any(np.abs(np.diff(xy, axis=0)) > 1e-12, axis=1)
+    return xy[keep]
