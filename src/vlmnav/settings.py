@@ -223,7 +223,7 @@ class OfflineScorerSettings(_Section):
     """
 
     region_m: float = Field(
-        48.0, gt=0, description="Side of the square, containing the window, in which routes are estimated."
+        36.0, gt=0, description="Side of the square, containing the window, in which routes are estimated."
     )
     wall_completion_m: float = Field(
         2.0, ge=0, description="Unknown gaps up to this long in a straight seen wall are taken as wall."
@@ -232,11 +232,14 @@ class OfflineScorerSettings(_Section):
         5.0, gt=0, description="A side is open when a ray on it runs farther than this without a wall."
     )
     enclosure_rays: int = Field(32, ge=8, le=128, description="Rays cast around a candidate (a multiple of 4).")
+    exit_band_m: float = Field(
+        2.0, gt=0, description="Accuracy, metres, of the straight line on from the region's border."
+    )
     clearance_cell_m: float = Field(
-        0.1, gt=0, description="Cell size, metres, of the map on which passage widths are measured."
+        0.2, gt=0, description="Cell size, metres, of the map on which passage widths are measured."
     )
     opening_widths_m: tuple[float, ...] = Field(
-        (0.6, 0.8, 1.0, 1.2, 1.5, 2.0, 3.0), min_length=1, description="Passage widths tried, metres."
+        (0.6, 0.9, 1.2, 1.8, 2.4), min_length=1, description="Passage widths tried, metres."
     )
     door_width_m: float = Field(
         1.2, gt=0, description="A candidate reached only through a narrower passage is behind a door."

@@ -1,0 +1,617 @@
+"""The offline structural scorer: the no-network default high-level planner.
+
+It weighs what the paper's prompt asks the VLM to weigh, from the planning
+view alone (what the robot has observed), in milliseconds:
+
+* **progress** -- an estimate of the route to the goal through each candidate:
+  the known geodesic from the robot, then the shortest way to the goal on a
+  coarse map where unknown space is passable, known walls are not, and gaps
+  between seen walls that no sensor ray has crossed are taken as wall
+  (:func:`complete_walls`: walls continue behind shadows). Beyond the region
+  searched, the straight line.
+* **enclosure** -- rays cast from the candidate (:func:`cast_rays`): how many
+  sides are walled (:func:`walled_sides`: "room-like" when three or more), the
+  narrowest cross-section (:func:`cross_section`: corridor vs room vs open).
+* **dead-end risk** -- how much unknown space lies beyond the frontier without
+  crossing a seen wall (:func:`unknown_beyond`): a frontier into a small pocket
+  of unknown space bounded by seen walls is likely a dead end.
+* **distance from the robot** -- a small extra cost per metre, so that the
+  nearer of two similar options wins.
+
+The estimated cost of a candidate is the estimated route plus the expected
+detour of a dead end (enclosure and pocket penalties, which fade as the
+candidate comes near the goal: the goal may lie in that very room). Beliefs are
+a softmax over the costs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy import ndimage
+
+from vlmnav.candidates.model import Candidate
+from vlmnav.candidates.view import PlanningView
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN
+from vlmnav.perception.geodesic import GridGraph
+from vlmnav.perception.projection import _nearest_true, dilate_disk, disk
+from vlmnav.perception.window import MapWindow, downsample
+from vlmnav.scoring.base import CandidateScore, ScoreResult
+from vlmnav.settings import OfflineScorerSettings, Settings
+
+_FOUR = ndimage.generate_binary_structure(2, 1)
+_SIDES = ("east", "north", "west", "south")
+
+
+def route_region(view: PlanningView, span_m: float) -> MapWindow:
+    """The coarse map on which routes are estimated.
+
+    A square of about ``span_m`` metres (at least the VLM window), on the window's
+    block lattice and with its down-sampling factor, that contains the window and
+    reaches as far toward the goal as it can. A block is occupied if any of its
+    cells is, else free if any is free, else unknown: an unknown block is one into
+    which no sensor ray has gone.
+
+    Examples
+    --------
+    >>> from vlmnav.maps.grid import Grid2D
+    >>> from vlmnav.candidates.view import build_planning_view
+    >>> s = np.full((600, 600), UNKNOWN, np.uint8); s[100:200, 100:200] = FREE
+    >>> view = build_planning_view(Grid2D(s, 0.1), (15.0, 15.0), (55.0, 15.0))
+    >>> region = route_region(view, 48.0)
+    >>> region.k, region.size_cells, [round(b, 1) for b in region.world_bounds()]
+    (4, 120, [3.2, 51.2, -9.2, 38.8])
+    """
+    w = view.window
+    k, n_win = w.k, w.size_cells
+    n = max(n_win, int(math.ceil(span_m / (k * view.map.resolution))))
+    # block offset of the region's corner from the window's corner: the window sits
+    # inside the region, shifted toward the goal as far as the region allows
+    slack = n - n_win
+    goal_block = w.block_of_cell(view.goal_cell)
+    offset = []
+    for axis in (0, 1):
+        toward = goal_block[axis] - n_win // 2  # > 0: the goal lies on the high side
+        shift = slack // 2 + int(np.clip(toward, -(slack // 2), slack - slack // 2))
+        offset.append(slack - shift)
+    cell0 = (w.cell0[0] - k * offset[0], w.cell0[1] - k * offset[1])
+    return downsample(view.map, cell0, k, n, free_fraction=1.0 / (k * k))
+
+
+_DIRECTIONS = ((1, 0), (0, 1), (1, 1), (1, -1))
+
+
+def _shifted(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    """``out[x, y] = mask[x + dx, y + dy]``, ``False`` where that falls outside."""
+    out = np.zeros_like(mask)
+    nx, ny = mask.shape
+    out[max(-dx, 0) : nx - max(dx, 0), max(-dy, 0) : ny - max(dy, 0)] = mask[
+        max(dx, 0) : nx + min(dx, 0), max(dy, 0) : ny + min(dy, 0)
+    ]
+    return out
+
+
+def line_dilate(mask: np.ndarray, direction: tuple[int, int], half: int) -> np.ndarray:
+    """Dilation by a line of ``2 half + 1`` cells along ``direction`` (cells off the array
+    count as ``False``).
+
+    >>> m = np.zeros((5, 5), bool); m[2, 2] = True
+    >>> line_dilate(m, (1, 1), 1).astype(int)[[1, 2, 3], [1, 2, 3]].tolist()
+    [1, 1, 1]
+    """
+    out = mask.copy()
+    for t in range(1, half + 1):
+        for sign in (1, -1):
+            out |= _shifted(mask, sign * t * direction[0], sign * t * direction[1])
+    return out
+
+
+def line_erode(mask: np.ndarray, direction: tuple[int, int], half: int) -> np.ndarray:
+    """Erosion by a line of ``2 half + 1`` cells along ``direction`` (cells off the array
+    count as ``True``, so nothing erodes from the border)."""
+    return ~line_dilate(~mask, direction, half)
+
+
+def complete_walls(states: np.ndarray, gap_cells: int, min_run_cells: int = 3) -> np.ndarray:
+    """Unknown cells in a gap of at most ``gap_cells`` in a straight seen wall.
+
+    Walls continue behind shadows: for each of four directions (x, y and the two
+    diagonals), the wall pieces that run along it (at least ``min_run_cells``
+    occupied cells in a row) are closed by a line of ``gap_cells + 2`` cells along
+    it, and the closing is kept where the map is unknown (``min_run_cells`` is
+    rounded up and ``gap_cells`` down to an odd number). Gaps *across* a corridor
+    are never bridged, because the corridor's walls do not run across it; known
+    free cells (a doorway a ray went through) stay open.
+
+    Examples
+    --------
+    A corridor along x (walls at y = 0 and y = 6) with a 3-cell shadow in one wall,
+    and an unseen stretch of floor between its two seen walls:
+
+    >>> s = np.full((14, 7), FREE, np.uint8)
+    >>> s[:, 0] = s[:, 6] = OCCUPIED
+    >>> s[5:8, 6] = UNKNOWN                        # the shadow in the y = 6 wall
+    >>> s[10:, 1:6] = UNKNOWN                      # floor no ray has reached
+    >>> inferred = complete_walls(s, 4)
+    >>> inferred[5:8, 6].tolist(), bool(inferred[10:, 1:6].any())
+    ([True, True, True], False)
+    """
+    occupied = states == OCCUPIED
+    unknown = states == UNKNOWN
+    out = np.zeros(states.shape, bool)
+    if gap_cells < 1:
+        return out
+    pad = gap_cells + 2
+    padded = np.pad(occupied, pad)  # no walls are invented against the border
+    run_half, gap_half = min_run_cells // 2, gap_cells // 2 + 1
+    for d in _DIRECTIONS:
+        runs = line_dilate(line_erode(padded, d, run_half), d, run_half)
+        closed = line_erode(line_dilate(runs, d, gap_half), d, gap_half)
+        out |= closed[pad:-pad, pad:-pad]
+    return out & unknown
+
+
+def ray_offsets(n_rays: int, max_cells: int) -> np.ndarray:
+    """Cell offsets along ``n_rays`` rays: array ``(n_rays, steps, 2)``.
+
+    Ray ``j`` points at ``(j + 0.5) 360 / n_rays`` degrees from +x (counter-clockwise),
+    so that each of the four sides (east, north, west, south) gets ``n_rays / 4`` rays.
+    Steps are half a cell long; step ``i`` lies ``(i + 1) / 2`` cells from the start.
+
+    >>> ray_offsets(4, 2)[0].tolist()          # 45 degrees, 4 half-cell steps
+    [[0, 0], [1, 1], [1, 1], [1, 1]]
+    """
+    angles = (np.arange(n_rays) + 0.5) * (2 * math.pi / n_rays)
+    t = (np.arange(2 * max_cells) + 1) / 2.0
+    dx = np.floor(0.5 + np.outer(np.cos(angles), t)).astype(int)
+    dy = np.floor(0.5 + np.outer(np.sin(angles), t)).astype(int)
+    return np.stack([dx, dy], axis=2)
+
+
+def cast_rays(blocked: np.ndarray, cell, offsets: np.ndarray) -> np.ndarray:
+    """Distance in cells along each ray from ``cell`` to the first ``blocked`` cell.
+
+    ``offsets`` come from :func:`ray_offsets`; a ray that meets nothing (or leaves
+    the array, beyond which nothing is known) gets its full length.
+
+    >>> b = np.zeros((9, 9), bool); b[7, :] = True           # a wall at x = 7
+    >>> cast_rays(b, (4, 4), ray_offsets(4, 5)).tolist()     # 45 deg: 3 cells in x, 4.2 along
+    [4.0, 5.0, 5.0, 4.0]
+    """
+    nx, ny = blocked.shape
+    xs = offsets[:, :, 0] + int(cell[0])
+    ys = offsets[:, :, 1] + int(cell[1])
+    inside = (xs >= 0) & (xs < nx) & (ys >= 0) & (ys < ny)
+    hit = np.zeros(xs.shape, bool)
+    hit[inside] = blocked[xs[inside], ys[inside]]
+    steps = offsets.shape[1]
+    return np.where(hit.any(axis=1), (hit.argmax(axis=1) + 1) / 2.0, steps / 2.0)
+
+
+def walled_sides(ray_cells: np.ndarray, reach_cells: float) -> int:
+    """How many of the four sides (east, north, west, south) are walled.
+
+    A side is *open* when at least one of its rays goes farther than
+    ``reach_cells`` (through free or unknown space), so a room with a door is
+    walled on three sides and a corridor on two. Rays are ordered as
+    :func:`ray_offsets` makes them: consecutive quarters are east, north, west,
+    south.
+
+    >>> walled_sides(np.array([1, 1, 1, 1, 9, 1, 1, 1.0]), 3)   # a door to the west
+    3
+    """
+    return 4 - len(open_sides(ray_cells, reach_cells))
+
+
+def open_sides(ray_cells: np.ndarray, reach_cells: float) -> list[str]:
+    """Names of the sides that are open (see :func:`walled_sides`).
+
+    >>> open_sides(np.array([9, 1, 1, 1, 9, 1, 1, 1.0]), 3)
+    ['east', 'west']
+    """
+    quarters = np.asarray(ray_cells).reshape(4, -1)
+    is_open = (quarters > reach_cells).any(axis=1)
+    return [name for name, o in zip(_SIDES, is_open, strict=True) if o]
+
+
+def cross_section(ray_cells: np.ndarray) -> float:
+    """The narrowest width through the ray origin: ``min_j d_j + d_(j + n/2)`` (cells).
+
+    >>> cross_section(np.array([1, 5, 2, 5, 2, 5, 1, 5.0]))      # 3 wide, 10 long
+    3.0
+    """
+    d = np.asarray(ray_cells, float)
+    half = len(d) // 2
+    return float((d[:half] + d[half:]).min())
+
+
+def opening_widths(
+    free: np.ndarray,
+    occupied: np.ndarray,
+    start,
+    ends,
+    widths: tuple[float, ...],
+    cell_m: float,
+) -> np.ndarray:
+    """Width (metres) of the narrowest passage on the widest route from ``start`` to each end.
+
+    The route runs through ``free`` cells. A passage at least ``w`` wide between
+    wall-cell centres lets a disk of radius ``w / 2 - cell_m / 2`` pass without
+    touching an ``occupied`` cell's centre. The answer is the largest of ``widths``
+    that connects, 0 when even the smallest does not. Ends (and the start) in a
+    narrower spot themselves, e.g. next to a wall, join a route that passes within
+    the route's half-width.
+
+    >>> free = np.ones((30, 9), bool); free[:, 0] = free[:, 8] = False
+    >>> free[15, :] = False; free[15, 3:6] = True                  # a 3-cell door
+    >>> # widths between wall-cell centres: the corridor 0.8 m, the door 0.4 m
+    >>> opening_widths(free, ~free, (5, 4), [(10, 4), (25, 4)], (0.4, 0.6, 0.8), 0.1).tolist()
+    [0.8, 0.4]
+    """
+    ends = [tuple(int(v) for v in e) for e in ends]
+    out = np.zeros(len(ends))
+    alive = list(range(len(ends)))
+    for width in sorted(widths):
+        radius = width / (2 * cell_m)
+        mask = free & ~dilate_disk(occupied, radius - 0.5)
+        labels, _ = ndimage.label(mask, structure=_FOUR)
+        at_start = _labels_near(labels, start, radius)
+        connected = [i for i in alive if at_start & _labels_near(labels, ends[i], radius)]
+        if not connected:
+            break
+        out[connected] = width
+        alive = connected
+    return out
+
+
+def _labels_near(labels: np.ndarray, cell, radius_cells: float) -> set[int]:
+    """Component labels within ``radius_cells`` of ``cell`` (0, the background, excluded)."""
+    xs, ys, near = _disk_crop(labels.shape, cell, radius_cells)
+    found = labels[xs, ys][near]
+    return set(np.unique(found[found > 0]).tolist())
+
+
+def unknown_beyond(passable_unknown: np.ndarray, cell, radius_cells: float) -> int:
+    """Unknown cells within ``radius_cells`` of ``cell`` that are connected to its
+    neighbourhood through unknown space (4-connected), i.e. what lies beyond a
+    frontier without crossing a seen wall.
+
+    >>> u = np.zeros((11, 11), bool); u[6:, :] = True         # unknown beyond x = 6
+    >>> u[6:, 5] = False                                      # a seen wall splits it
+    >>> unknown_beyond(u, (5, 2), 4)                          # only the side y < 5
+    16
+    """
+    xs, ys, near = _disk_crop(passable_unknown.shape, cell, radius_cells)
+    sub = passable_unknown[xs, ys] & near
+    labels, _ = ndimage.label(sub, structure=_FOUR)
+    cx, cy = int(cell[0]) - xs.start, int(cell[1]) - ys.start
+    touching = labels[max(cx - 1, 0) : cx + 2, max(cy - 1, 0) : cy + 2]
+    ids = np.unique(touching[touching > 0])
+    return int(np.isin(labels, ids).sum()) if ids.size else 0
+
+
+@lru_cache(maxsize=64)
+def _disk(radius_cells: float) -> np.ndarray:
+    """:func:`~vlmnav.perception.projection.disk`, kept per radius (read-only)."""
+    d = disk(radius_cells)
+    d.setflags(write=False)
+    return d
+
+
+def _disk_crop(shape, cell, radius_cells: float) -> tuple[slice, slice, np.ndarray]:
+    """Slices of an array of ``shape`` around ``cell`` and the disk mask cut to them."""
+    d = _disk(float(radius_cells))
+    r = d.shape[0] // 2
+    x0, y0 = int(cell[0]) - r, int(cell[1]) - r
+    xs = slice(max(x0, 0), min(x0 + 2 * r + 1, shape[0]))
+    ys = slice(max(y0, 0), min(y0 + 2 * r + 1, shape[1]))
+    return xs, ys, d[xs.start - x0 : xs.stop - x0, ys.start - y0 : ys.stop - y0]
+
+
+def remaining_routes(
+    graph: GridGraph, region: MapWindow, goal_xy, sources, band_m: float, bands: int = 4
+) -> np.ndarray:
+    """Estimated metres from each source block to the goal over ``graph`` (the region).
+
+    When the goal's block is in the region and reachable, the route ends there.
+    Otherwise it leaves the region through a border block ``b`` on a side that faces
+    the goal (so that the straight line does not cross the region again) and goes on
+    in a straight line: ``min_b d(source, b) + |b - goal|``. Border blocks are grouped in
+    ``bands`` bands of ``band_m`` by their straight line to the goal, one
+    multi-source search per band, each band counted at its nearest block, so the
+    estimate is at most ``band_m`` too short. Sources that reach no border block
+    of these bands (the side facing the goal is walled off) try the rest of the
+    border as one more band.
+
+    >>> from vlmnav.maps.grid import Grid2D
+    >>> g = Grid2D(np.full((10, 10), FREE, np.uint8), 1.0)
+    >>> region = MapWindow(g, 1, (0, 0))
+    >>> free = np.ones((10, 10), bool); free[5, 1:] = False         # a wall with a gap at y=0
+    >>> routes = remaining_routes(GridGraph(free), region, (20.5, 5.5), [(2, 5)], 1.0)
+    >>> # by hand: exact 22.91 via block (9, 0); band 0 (straight 11 to 12 m) holds
+    >>> # (9, 1), 11.24 from the source, counted at 11.0: 22.24 (within 1 m below)
+    >>> round(float(routes[0]), 2)
+    22.24
+    """
+    sources = [tuple(int(v) for v in b) for b in sources]
+    n = region.size_cells
+    b = region.grid.resolution
+    out = np.full(len(sources), np.inf)
+    if not sources:
+        return out
+    src = tuple(np.array(sources).T)
+    goal = region.grid.world_to_cell(goal_xy)
+    if 0 <= goal[0] < n and 0 <= goal[1] < n:
+        snapped = _nearest_true(graph.passable, goal, 2.0)
+        if snapped is not None:
+            out = graph.distances([snapped])[src] * b
+            if np.isfinite(out).all():
+                return out
+    ix, iy = np.nonzero(_facing_border(n, goal) & graph.passable)
+    if ix.size == 0:
+        return out
+    straight = np.hypot(
+        goal_xy[0] - (region.grid.origin[0] + (ix + 0.5) * b),
+        goal_xy[1] - (region.grid.origin[1] + (iy + 0.5) * b),
+    )
+    band = np.minimum(((straight - straight.min()) / band_m).astype(int), bands)
+    for j in np.unique(band):
+        if j == bands and np.isfinite(out).all():
+            break
+        members = band == j
+        d = graph.distances(list(zip(ix[members], iy[members], strict=True)))[src]
+        out = np.minimum(out, d * b + straight[members].min())
+    return out
+
+
+def _facing_border(n: int, goal_cell) -> np.ndarray:
+    """Border cells of an ``n x n`` region on the sides that face ``goal_cell`` (outside)."""
+    border = np.zeros((n, n), bool)
+    gx, gy = goal_cell
+    if gx < 0:
+        border[0, :] = True
+    if gx >= n:
+        border[-1, :] = True
+    if gy < 0:
+        border[:, 0] = True
+    if gy >= n:
+        border[:, -1] = True
+    return border
+
+
+@dataclass(frozen=True)
+class CandidateEvidence:
+    """What the offline scorer measured around one candidate (metres, square metres).
+
+    ``walled_sides`` of four, ``open_sides`` by name, ``width_m`` the narrowest
+    cross-section through the candidate, ``opening_m`` the narrowest passage on the
+    widest known route from the robot (0: narrower than the smallest width tried),
+    ``unknown_m2`` the unknown area beyond it within the scorer's radius,
+    ``remaining_m`` the estimated route on from it to the goal (``inf``: seen walls
+    block every way), ``to_goal_m`` the straight line to the goal.
+    """
+
+    walled_sides: int
+    open_sides: tuple[str, ...]
+    width_m: float
+    opening_m: float
+    unknown_m2: float
+    remaining_m: float
+    to_goal_m: float
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["open_sides"] = list(self.open_sides)
+        d["remaining_m"] = self.remaining_m if math.isfinite(self.remaining_m) else None
+        return d
+
+
+def candidate_evidence(view: PlanningView, p: OfflineScorerSettings) -> list[CandidateEvidence]:
+    """Measure every candidate of ``view`` (see the module docstring)."""
+    region = route_region(view, p.region_m)
+    states = region.grid.states
+    block_m = region.grid.resolution
+    inferred = complete_walls(states, int(round(p.wall_completion_m / block_m)))
+    blocked = (states == OCCUPIED) | inferred
+    traversable = ~blocked
+    open_unknown = (states == UNKNOWN) & traversable
+
+    blocks = [_block(region, traversable, c.cell) for c in view.candidates]
+    placed = [i for i, b in enumerate(blocks) if b is not None]
+    remaining = np.full(len(blocks), np.inf)
+    remaining[placed] = remaining_routes(
+        GridGraph(traversable), region, view.goal_xy, [blocks[i] for i in placed], p.exit_band_m
+    )
+    openings = _openings(view, p)
+
+    reach = p.enclosure_reach_m / block_m
+    offsets = ray_offsets(p.enclosure_rays, int(math.ceil(reach)) + 1)
+    out = []
+    for c, block, rest, opening in zip(view.candidates, blocks, remaining, openings, strict=True):
+        to_goal = math.hypot(view.goal_xy[0] - c.world[0], view.goal_xy[1] - c.world[1])
+        if block is None:
+            rays = np.full(p.enclosure_rays, np.inf)
+            unknown = 0.0
+        else:
+            rays = cast_rays(blocked, block, offsets)
+            unknown = unknown_beyond(open_unknown, block, p.unknown_radius_m / block_m) * block_m**2
+        out.append(
+            CandidateEvidence(
+                walled_sides=walled_sides(rays, reach),
+                open_sides=tuple(open_sides(rays, reach)),
+                width_m=cross_section(rays) * block_m,
+                opening_m=float(opening),
+                unknown_m2=float(unknown),
+                remaining_m=float(rest),
+                to_goal_m=to_goal,
+            )
+        )
+    return out
+
+
+def _openings(view: PlanningView, p: OfflineScorerSettings) -> np.ndarray:
+    """:func:`opening_widths` from the robot to each candidate, on a map of about
+    ``clearance_cell_m`` cells cut to the robot, the candidates and a margin."""
+    r = view.map.resolution
+    k = max(1, int(round(p.clearance_cell_m / r)))
+    cells = np.array([view.robot_cell] + [c.cell for c in view.candidates])
+    margin = int(math.ceil(max(p.opening_widths_m) / r)) + k
+    lo = cells.min(axis=0) - margin
+    n = int(math.ceil((cells.max(axis=0) + margin - lo).max() / k)) + 1
+    grid = downsample(view.map, (int(lo[0]), int(lo[1])), k, n, free_fraction=1.0 / (k * k))
+    states = grid.grid.states
+    return opening_widths(
+        states == FREE,
+        states == OCCUPIED,
+        grid.block_of_cell(view.robot_cell),
+        [grid.block_of_cell(c.cell) for c in view.candidates],
+        tuple(p.opening_widths_m),
+        grid.grid.resolution,
+    )
+
+
+def dead_end_penalty(c: Candidate, ev: CandidateEvidence, p: OfflineScorerSettings) -> float:
+    """Expected extra metres of a dead end behind ``c``.
+
+    Walled sides beyond two (a corridor has two), a narrow opening on the way (a
+    door) and a small pocket of unknown space beyond each add their part; all fade
+    as the candidate comes within ``goal_near_m`` of the goal, where the goal may be
+    in that very room. The goal itself carries none, and only a frontier (not a
+    goal projection inside known space) can open onto a pocket.
+    """
+    if c.kind == "goal":
+        return 0.0
+    fade = min(1.0, ev.to_goal_m / p.goal_near_m)
+    rooms = max(0, ev.walled_sides - 2) * p.side_penalty_m
+    door = p.door_penalty_m if ev.opening_m < p.door_width_m else 0.0
+    pocket = 0.0
+    if c.kind == "frontier":
+        pocket = p.pocket_penalty_m * (1.0 - min(1.0, ev.unknown_m2 / p.unknown_reference_m2))
+    return fade * (rooms + door + pocket)
+
+
+def describe(c: Candidate, ev: CandidateEvidence, penalty: float, view: PlanningView) -> str:
+    """The justification: the evidence in words.
+
+    For example ``"room-like: walls on 3 sides, open to the west, 0.9 m opening;
+    2 m^2 of unknown beyond; 14.2 m from the goal projection; ..."``.
+    """
+    opening = "open to the " + " and ".join(ev.open_sides) if ev.open_sides else "closed all round"
+    if ev.walled_sides >= 3:
+        place = f"room-like: walls on {ev.walled_sides} sides, {opening}"
+    elif ev.width_m <= 3.0:
+        place = f"corridor-like: {ev.width_m:.1f} m wide, {opening}"
+    else:
+        place = f"open space: walls on {ev.walled_sides} side{'s' if ev.walled_sides != 1 else ''}"
+    passage = (
+        f"{ev.opening_m:.1f} m opening on the way"
+        if ev.opening_m > 0
+        else "a very narrow opening on the way"
+    )
+    target = view.target
+    to_target = math.hypot(target.world[0] - c.world[0], target.world[1] - c.world[1])
+    target_name = {"G": "the goal", "P": "the goal projection", "K": "the goal projection (wall)"}
+    route = (
+        f"estimated route {c.geodesic_m + ev.remaining_m:.1f} m"
+        if math.isfinite(ev.remaining_m)
+        else "seen walls block every way on to the goal"
+    )
+    parts = [
+        place,
+        passage,
+        f"{ev.unknown_m2:.0f} m^2 of unknown beyond",
+        f"{to_target:.1f} m from {target_name[target.label]}",
+        f"{c.geodesic_m:.1f} m from the robot",
+        route,
+    ]
+    if penalty >= 0.05:
+        parts.append(f"dead-end risk +{penalty:.1f} m")
+    return "; ".join(parts)
+
+
+def softmax_beliefs(costs: np.ndarray, temperature: float) -> np.ndarray:
+    """Beliefs ``exp(-(cost - min) / temperature)``, normalised; infinite costs get 0
+    (all infinite: uniform).
+
+    >>> softmax_beliefs(np.array([10.0, 12.0, np.inf]), 2.0).round(3).tolist()
+    [0.731, 0.269, 0.0]
+    """
+    costs = np.asarray(costs, float)
+    finite = np.isfinite(costs)
+    if not finite.any():
+        return np.full(len(costs), 1.0 / len(costs))
+    w = np.zeros(len(costs))
+    w[finite] = np.exp(-(costs[finite] - costs[finite].min()) / temperature)
+    return w / w.sum()
+
+
+def _block(region: MapWindow, traversable: np.ndarray, cell) -> tuple[int, int] | None:
+    """The candidate's block, or the nearest traversable one (a candidate next to a wall
+    shares its block with the wall)."""
+    bx, by = region.block_of_cell(cell)
+    n = region.size_cells
+    if not (0 <= bx < n and 0 <= by < n):
+        return None
+    return _nearest_true(traversable, (bx, by), 2.0)
+
+
+class OfflineScorer:
+    """Beliefs from the observed map's structure: rooms, corridors, dead ends, progress.
+
+    The cost of a candidate is ``(1 + near_weight) geodesic + estimated remaining
+    route + dead-end penalty`` (metres); beliefs are a softmax over the costs with
+    temperature ``temperature_m``. It reads nothing but the planning view.
+
+    Parameters
+    ----------
+    settings
+        ``settings.offline`` holds the scorer's parameters (see
+        :class:`~vlmnav.settings.OfflineScorerSettings`).
+
+    Examples
+    --------
+    A corridor running east with a room on its north side, seen through the room's
+    door; the goal is far to the north-east, beyond the corridor's unseen end.
+
+    >>> from vlmnav.maps.grid import Grid2D
+    >>> from vlmnav.candidates.view import build_planning_view
+    >>> s = np.full((500, 300), UNKNOWN, np.uint8)
+    >>> s[20:220, 40:60] = FREE; s[20:220, 39] = s[20:220, 60] = OCCUPIED    # corridor
+    >>> s[140:180, 61:100] = FREE                                            # room
+    >>> s[139, 60:101] = s[180, 60:101] = s[139:181, 100] = OCCUPIED
+    >>> s[155:165, 60] = FREE                                                # its door
+    >>> s[165:180, 85:100] = UNKNOWN                                         # unseen corner
+    >>> view = build_planning_view(Grid2D(s, 0.1), (12.0, 5.0), (45.0, 28.0))
+    >>> result = OfflineScorer().score(view)
+    >>> room = next(c.label for c in view.candidates if c.world[1] > 6.0)
+    >>> end = next(c.label for c in view.candidates if c.world[0] > 21.0)
+    >>> result.beliefs[room] < 0.01 < result.beliefs[end]
+    True
+    >>> print(next(s for s in result.scores if s.label == room).justifications[0][:60])
+    room-like: walls on 3 sides, open to the west; 0.9 m opening
+    """
+
+    name = "offline"
+
+    def __init__(self, settings: Settings | None = None) -> None:
+        self.settings = settings or Settings()
+
+    def score(self, view: PlanningView) -> ScoreResult:
+        if not view.candidates:
+            return ScoreResult(scores=[], source=self.name, fallback_reason="no candidates")
+        p = self.settings.offline
+        evidence = candidate_evidence(view, p)
+        costs, notes = [], []
+        for c, ev in zip(view.candidates, evidence, strict=True):
+            penalty = dead_end_penalty(c, ev, p)
+            costs.append(c.geodesic_m * (1.0 + p.near_weight) + ev.remaining_m + penalty)
+            notes.append(describe(c, ev, penalty, view))
+        beliefs = softmax_beliefs(np.asarray(costs), p.temperature_m)
+        scores = [
+            CandidateScore(label=c.label, belief=float(b), median=float(b), justifications=[n])
+            for c, b, n in zip(view.candidates, beliefs, notes, strict=True)
+        ]
+        return ScoreResult(scores=scores, source=self.name)
