@@ -56,6 +56,16 @@ def openai_client(base_url: str | None):
     return openai.AsyncOpenAI(**kwargs)
 
 
+def warm_up(base_url: str | None, api: str) -> None:
+    """Build one client and touch its ``api`` resource (``chat`` or ``responses``) now.
+
+    The SDK imports its HTTP stack and resource modules lazily, on the first client
+    and the first call: over a second that must not count against the first
+    decision's deadline. The client holds no connection and is dropped.
+    """
+    getattr(openai_client(base_url), api)
+
+
 def check_credentials() -> None:
     """Fail at construction, not at every decision, when no key is configured."""
     if not os.environ.get("OPENAI_API_KEY"):

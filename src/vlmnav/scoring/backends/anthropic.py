@@ -39,6 +39,9 @@ class AnthropicBackend:
         self.model = model
         self.spec = f"anthropic:{model}"
         self.base_url = base_url
+        # The SDK imports its HTTP stack and resources on the first client and call:
+        # pay that (about a second) now, not inside the first decision's deadline.
+        _ = self.client().messages
 
     def client(self):
         kwargs: dict = {"max_retries": 0}

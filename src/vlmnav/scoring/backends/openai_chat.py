@@ -18,6 +18,7 @@ from vlmnav.scoring.backends._openai import (
     is_openai_platform,
     openai_client,
     sampling_temperature,
+    warm_up,
 )
 from vlmnav.scoring.backends.base import RequestFailed, VLMRequest, VLMResponse
 
@@ -53,6 +54,7 @@ class OpenAIChatBackend:
         self.model = model
         self.spec = f"openai:{model}"
         self.base_url = base_url
+        warm_up(base_url, "chat")
         platform = is_openai_platform(effective_base_url(base_url))
         self.role = developer_role if developer_role != "auto" else ("developer" if platform else "system")
         # OpenAI deprecated max_tokens for max_completion_tokens (reasoning models reject

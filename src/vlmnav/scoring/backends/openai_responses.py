@@ -16,6 +16,7 @@ from vlmnav.scoring.backends._openai import (
     is_openai_platform,
     openai_client,
     sampling_temperature,
+    warm_up,
 )
 from vlmnav.scoring.backends.base import RequestFailed, VLMRequest, VLMResponse
 
@@ -29,6 +30,7 @@ class OpenAIResponsesBackend:
         self.model = model
         self.spec = f"openai-responses:{model}"
         self.base_url = base_url
+        warm_up(base_url, "responses")
         # Do not leave answers stored on OpenAI's side; other servers may not know `store`.
         self.send_store = is_openai_platform(effective_base_url(base_url))
         self.image_detail = image_detail

@@ -1,0 +1,331 @@
+"""The paper's scorer: ask a vision-language model, n times at once, and aggregate.
+
+One decision (DESIGN.md 1.5-1.7):
+
+1. build the prompt (the paper's developer prompt, the map as an image or a
+   string, robot, goal or projection and candidates) and the answer schema;
+2. send ``vlm.samples`` requests **concurrently** (never one after another),
+   at most ``vlm.max_concurrency`` in flight, each bounded by
+   ``vlm.request_timeout_s``;
+3. retry a request on 429, 5xx, timeouts and lost connections with
+   exponential backoff and full jitter, waiting at least what ``retry-after``
+   (or ``retry-after-ms``) asks, at most ``vlm.max_retries`` times, and never
+   when the wait would pass the decision deadline;
+4. at ``vlm.decision_deadline_s`` use whatever has arrived and cancel the rest;
+5. parse every answer (renormalised, rejected when unusable), count the
+   failures, aggregate the good ones with median and MAD.
+
+Nothing a server or a network does raises: when no sample is usable the
+result has no scores and a ``fallback_reason``, and the planner's fallback
+decides. Every attempt is appended to the transcript (``vlm.transcript``);
+answers are reused from the cache (``vlm.cache_dir``) when present.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hashlib
+import json
+import random
+import time
+import uuid
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+from vlmnav.candidates.view import PlanningView
+from vlmnav.scoring.aggregate import AggregationError, aggregate
+from vlmnav.scoring.backends import make_backend
+from vlmnav.scoring.backends.base import Backend, RequestFailed, VLMRequest, VLMResponse
+from vlmnav.scoring.base import ScoreResult
+from vlmnav.scoring.cache import AnswerCache, cache_key
+from vlmnav.scoring.cost import cost_usd
+from vlmnav.scoring.prompt import build_prompt
+from vlmnav.scoring.schema import (
+    SCHEMA_NAME,
+    AnswerError,
+    ParsedAnswer,
+    answer_schema,
+    parse_answer,
+)
+from vlmnav.scoring.transcript import Transcript, redact
+from vlmnav.settings import Settings
+
+
+@dataclass
+class _Sample:
+    """How one sample went: its attempts, its answer, or why it has none."""
+
+    index: int
+    attempts: int = 0
+    responses: list[VLMResponse] = field(default_factory=list)
+    parsed: ParsedAnswer | None = None
+    failure: str | None = None
+    cached: bool = False
+    finished: bool = False
+
+
+def backoff_s(attempt: int, initial_s: float, max_s: float, rng: random.Random) -> float:
+    """Wait before retry ``attempt`` (1, 2, ...): full jitter over an exponential cap,
+    ``uniform(0, min(max_s, initial_s * 2**(attempt - 1)))``, so that samples that
+    failed together do not retry together.
+
+    >>> b = [backoff_s(a, 0.5, 8.0, random.Random(0)) for a in (1, 2, 6)]
+    >>> 0 <= b[0] <= 0.5 and 0 <= b[1] <= 1.0 and 0 <= b[2] <= 8.0
+    True
+    """
+    return rng.uniform(0.0, min(max_s, initial_s * 2 ** (attempt - 1)))
+
+
+class VLMScorer:
+    """Scores candidates by sampling a vision-language model (the paper's method).
+
+    Parameters
+    ----------
+    settings
+        ``settings.vlm`` configures sampling, timeouts, retries, transcript and cache;
+        ``settings.render`` the map format and image size.
+    backend
+        The provider; default: from the model spec ``settings.vlm.model``.
+
+    Raises :class:`~vlmnav.errors.BackendError` at construction when the model spec is
+    invalid, an optional SDK is missing or no credentials are set: those are the
+    user's to fix. After that, ``score`` never raises for what a server does.
+    """
+
+    name = "vlm"
+
+    def __init__(self, settings: Settings | None = None, backend: Backend | None = None) -> None:
+        self.settings = settings or Settings()
+        self.backend = backend if backend is not None else make_backend(self.settings.vlm)
+        vlm = self.settings.vlm
+        self.transcript = Transcript(vlm.transcript) if vlm.transcript else None
+        self.cache = AnswerCache(vlm.cache_dir) if vlm.cache_dir else None
+        self._rng = random.Random()
+
+    # -- entry points ----------------------------------------------------------
+
+    def score(self, view: PlanningView) -> ScoreResult:
+        """Blocking :meth:`ascore`; inside a running event loop it runs in a worker thread
+        (with its own loop) so that it neither blocks on nor nests in the caller's loop."""
+        try:
+            asyncio.get_running_loop()
+        except RuntimeError:
+            return asyncio.run(self.ascore(view))
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="vlmnav-vlm") as pool:
+            return pool.submit(asyncio.run, self.ascore(view)).result()
+
+    async def ascore(self, view: PlanningView) -> ScoreResult:
+        """One decision's beliefs, returned by the decision deadline whatever happens."""
+        t0 = time.perf_counter()
+        vlm = self.settings.vlm
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + vlm.decision_deadline_s
+        if not view.candidates:
+            return ScoreResult(scores=[], source=self.name, fallback_reason="no candidates to score")
+        prompt = build_prompt(view, self.settings.render.format, self.settings.render.image_px)
+        labels = list(prompt.labels)
+        schema = answer_schema(labels)
+        requests = [
+            VLMRequest(
+                model=self.backend.model,
+                developer=prompt.developer,
+                user_text=prompt.user_text,
+                image_png=prompt.image_png,
+                schema=schema,
+                schema_name=SCHEMA_NAME,
+                temperature=vlm.temperature,
+                max_output_tokens=vlm.max_output_tokens,
+                timeout_s=vlm.request_timeout_s,
+                prompt_hash=prompt.content_hash,
+                sample_index=j,
+            )
+            for j in range(vlm.samples)
+        ]
+        context = {
+            "decision": uuid.uuid4().hex[:12],
+            "spec": self.backend.spec,
+            "model": self.backend.model,
+            "prompt_hash": prompt.content_hash,
+            "image_sha256": prompt.image_sha256,
+            "map_format": prompt.map_format,
+            "labels": labels,
+        }
+        samples = [_Sample(j) for j in range(vlm.samples)]
+        limit = asyncio.Semaphore(vlm.max_concurrency)
+        try:
+            async with self.backend.client() as client:
+                tasks = [
+                    asyncio.create_task(self._run_sample(client, r, s, labels, limit, deadline, context))
+                    for r, s in zip(requests, samples, strict=True)
+                ]
+                _, pending = await asyncio.wait(tasks, timeout=max(deadline - loop.time(), 0.0))
+                for task in pending:
+                    task.cancel()
+                if pending:
+                    await asyncio.gather(*pending, return_exceptions=True)
+        except Exception as exc:  # opening or closing the SDK client: a backend problem
+            for s in samples:
+                if not s.finished:
+                    s.failure = s.failure or f"client error: {type(exc).__name__}: {exc}"
+        for s in samples:
+            if not s.finished:
+                s.failure = (
+                    f"deadline: no answer within {vlm.decision_deadline_s:g} s "
+                    f"(attempt {s.attempts})"
+                )
+                s.finished = True
+                self._record(context, requests[s.index], s, final=True)
+        return self._result(samples, labels, time.perf_counter() - t0)
+
+    # -- one sample ------------------------------------------------------------
+
+    async def _run_sample(
+        self,
+        client,
+        request: VLMRequest,
+        sample: _Sample,
+        labels: list[str],
+        limit: asyncio.Semaphore,
+        deadline: float,
+        context: dict,
+    ) -> None:
+        vlm = self.settings.vlm
+        loop = asyncio.get_running_loop()
+        key = None
+        if self.cache is not None:
+            key = self._cache_key(request)
+            cached = self.cache.get(key)
+            if cached is not None:
+                sample.cached = True
+                self._accept(sample, cached, labels)
+                self._record(context, request, sample, final=True)
+                return
+        while True:
+            sample.attempts += 1
+            response: VLMResponse | None = None
+            async with limit:
+                try:
+                    response = await asyncio.wait_for(
+                        self.backend.complete(client, request), timeout=vlm.request_timeout_s
+                    )
+                except RequestFailed as exc:
+                    failure = exc
+                except TimeoutError:
+                    failure = RequestFailed(f"timeout after {vlm.request_timeout_s:g} s", retryable=True)
+                except Exception as exc:  # a backend bug or an SDK surprise: count it, go on
+                    failure = RequestFailed(f"{type(exc).__name__}: {exc}", retryable=False)
+            if response is not None:
+                self._accept(sample, response, labels)
+                if key is not None:
+                    self.cache.put(key, response)
+                self._record(context, request, sample, final=True)
+                return
+            retries_left = sample.attempts <= vlm.max_retries
+            wait = backoff_s(sample.attempts, vlm.backoff_initial_s, vlm.backoff_max_s, self._rng)
+            if failure.retry_after_s is not None:
+                wait = max(wait, failure.retry_after_s)
+            if not failure.retryable:
+                sample.failure = failure.reason
+            elif not retries_left:
+                sample.failure = f"{failure.reason} (after {sample.attempts} attempts)"
+            elif loop.time() + wait >= deadline:
+                sample.failure = f"{failure.reason} (no retry: a {wait:.2g} s wait would pass the deadline)"
+            else:
+                sample.failure = failure.reason
+                self._record(context, request, sample, final=False)
+                await asyncio.sleep(wait)
+                continue
+            sample.finished = True
+            self._record(context, request, sample, final=True)
+            return
+
+    def _accept(self, sample: _Sample, response: VLMResponse, labels: list[str]) -> None:
+        sample.responses.append(response)
+        sample.finished = True
+        try:
+            sample.parsed = parse_answer(response.text, labels)
+            sample.failure = None
+        except AnswerError as exc:
+            sample.failure = str(exc)
+
+    def _cache_key(self, request: VLMRequest) -> str:
+        schema_hash = hashlib.sha256(json.dumps(request.schema, sort_keys=True).encode()).hexdigest()
+        parameters = {**self.backend.parameters(request), "schema_sha256": schema_hash}
+        return cache_key(self.backend.spec, parameters, request.prompt_hash, request.sample_index)
+
+    # -- accounting ------------------------------------------------------------
+
+    def _record(self, context: dict, request: VLMRequest, sample: _Sample, final: bool) -> None:
+        if self.transcript is None:
+            return
+        # a final record with a response: the text arrived (parsed, or rejected by the parser)
+        response = sample.responses[-1] if (final and sample.responses) else None
+        record = {
+            **context,
+            "event": "answer" if response is not None else ("failure" if final else "retry"),
+            "final": final,
+            "sample_index": request.sample_index,
+            "attempt": sample.attempts,
+            "cached": sample.cached,
+            "parameters": {**self.backend.parameters(request), "timeout_s": request.timeout_s},
+            "user_text": request.user_text,
+            "text": response.text if response is not None else None,
+            "beliefs": sample.parsed.beliefs if (final and sample.parsed) else None,
+            "failure": sample.failure,
+        }
+        if response is not None:
+            record.update(
+                latency_s=response.latency_s,
+                input_tokens=response.input_tokens,
+                output_tokens=response.output_tokens,
+                cost_usd=None
+                if sample.cached
+                else cost_usd(
+                    self.backend.model,
+                    response.input_tokens,
+                    response.output_tokens,
+                    self.settings.vlm.prices_per_mtok,
+                ),
+                request_id=response.request_id,
+                response_model=response.model,
+                finish_reason=response.finish_reason,
+            )
+        self.transcript.append(record)
+
+    def _result(self, samples: list[_Sample], labels: list[str], latency_s: float) -> ScoreResult:
+        good = [s for s in samples if s.parsed is not None]
+        # an error body may echo what it was sent: keep credentials out of the result too
+        failures = [redact(f"sample {s.index}: {s.failure}") for s in samples if s.parsed is None]
+        spent = [r for s in samples if not s.cached for r in s.responses]
+        input_tokens = sum(r.input_tokens for r in spent)
+        output_tokens = sum(r.output_tokens for r in spent)
+        cost = cost_usd(self.backend.model, input_tokens, output_tokens, self.settings.vlm.prices_per_mtok)
+        result = ScoreResult(
+            scores=[],
+            source=self.name,
+            samples_requested=len(samples),
+            samples_ok=len(good),
+            samples_failed=len(samples) - len(good),
+            failures=failures,
+            latency_s=latency_s,
+            input_tokens=input_tokens,
+            output_tokens=output_tokens,
+            cost_usd=cost or 0.0,
+        )
+        if not good:
+            result.fallback_reason = (
+                f"no usable VLM answer: {len(samples)} of {len(samples)} samples failed ("
+                + "; ".join(failures)
+                + ")"
+            )
+            return result
+        try:
+            scores = aggregate([s.parsed.beliefs for s in good], labels)
+        except AggregationError as exc:
+            result.fallback_reason = f"VLM answers unusable: {exc}"
+            return result
+        for score in scores:
+            score.justifications = [s.parsed.justifications.get(score.label, "") for s in good]
+        result.scores = scores
+        result.analysis = "\n\n".join(f"[sample {s.index}] {s.parsed.analysis}" for s in good)
+        return result
