@@ -1,0 +1,229 @@
+"""Suite files: parsing, validation, expansion into episodes, seeds and ids."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from importlib.resources import files
+from pathlib import Path
+
+import pytest
+
+from vlmnav.bench.suite import (
+    builtin_suites,
+    expand_suite,
+    load_suite,
+    parse_suite,
+    stable_int,
+)
+from vlmnav.errors import ConfigError
+
+HOUSE = """
+name: house
+trials: 3
+worlds:
+  - map: aws_small_house
+    pairs:
+      - {start: [2.0, 2.0], goal: [15.0, 8.0], name: across}
+      - {start: [3.0, 9.0], goal: [15.0, 2.0]}
+planners: [dynus, default]
+"""
+
+
+def test_builtin_suites_listed_and_valid():
+    assert builtin_suites() == ["dev-maps", "paper", "procedural", "willow-routes"]
+    for name in builtin_suites():
+        assert load_suite(name).name == name
+
+
+def test_paper_suite_is_the_paper_experiment():
+    suite = load_suite("paper")
+    specs = expand_suite(suite)
+    # 1 route x 2 planners x 15 trials
+    assert len(specs) == 30
+    assert {s.world for s in specs} == {"willow"}
+    assert {(s.start, s.goal) for s in specs} == {((30.0, 10.0), (36.0, 42.0))}
+    assert [s.planner_name for s in specs].count("dynus") == 15
+    # no model configured: "default" is the offline scorer
+    assert [s.planner_name for s in specs].count("offline") == 15
+    # trials spread: jitter and sensor noise are on
+    settings = specs[0].settings_model()
+    assert settings.sim.start_jitter_m > 0 and settings.sensor.range_noise_m > 0
+
+
+def test_willow_routes_are_the_readme_starts():
+    readme = (files("vlmnav") / "data" / "maps" / "willow_garage_office3d" / "README.md").read_text()
+    specs = expand_suite(load_suite("willow-routes"))
+    starts = sorted({s.start for s in specs})
+    # the table of starts in the README: (30, 10), (13, 2.5), (8, 2), (8, 1), (8, 0)
+    assert starts == [(8.0, 0.0), (8.0, 1.0), (8.0, 2.0), (13.0, 2.5), (30.0, 10.0)]
+    for x, y in starts:
+        assert f"({x:g}, {y:g})" in readme.replace(".0,", ",").replace(".0)", ")")
+    assert {s.goal for s in specs} == {(36.0, 42.0)}
+
+
+def test_dev_maps_suite_covers_every_dev_map():
+    index = (files("vlmnav") / "data" / "maps" / "dev" / "index.json").read_text()
+    import json
+
+    names = {m["name"] for m in json.loads(index)}
+    suite = load_suite("dev-maps")
+    assert {w.label for w in suite.worlds} == names
+    assert len(names) == 17
+    assert suite.sample.min_detour_ratio > 1
+
+
+def test_expansion_order_seeds_and_labels():
+    specs = expand_suite(parse_suite(HOUSE))
+    assert len(specs) == 2 * 2 * 3
+    # world, pair, planner, trial
+    assert [(s.pair, s.planner, s.trial) for s in specs[:6]] == [
+        (0, "dynus", 0), (0, "dynus", 1), (0, "dynus", 2),
+        (0, "default", 0), (0, "default", 1), (0, "default", 2),
+    ]
+    assert specs[0].pair_name == "across" and specs[6].pair_name == "aws_small_house#1"
+    # common random numbers: same trial, same seed for both planners; trials and pairs differ
+    by = {(s.pair, s.planner, s.trial): s.seed for s in specs}
+    assert by[(0, "dynus", 1)] == by[(0, "default", 1)]
+    assert len({by[(p, "dynus", t)] for p in (0, 1) for t in range(3)}) == 6
+    assert len({s.id for s in specs}) == len(specs)
+
+
+def test_ids_and_seeds_are_stable_across_processes():
+    # Python's str hash changes per process; ids and seeds must not.
+    code = (
+        "from vlmnav.bench.suite import expand_suite, parse_suite\n"
+        f"print([(s.id, s.seed) for s in expand_suite(parse_suite({HOUSE!r}))])"
+    )
+    outs = {
+        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                       env={"PYTHONHASHSEED": str(h), "PATH": "/usr/bin:/bin"}).stdout
+        for h in (1, 2)
+    }
+    assert len(outs) == 1
+    assert outs.pop().strip() == str([(s.id, s.seed) for s in expand_suite(parse_suite(HOUSE))])
+
+
+def test_stable_int_is_sha256_based():
+    # sha256(json.dumps([1, "a"])) = sha256(b'[1, "a"]'), first 4 bytes big-endian
+    import hashlib
+
+    expected = int.from_bytes(hashlib.sha256(b'[1, "a"]').digest()[:4], "big")
+    assert stable_int(1, "a") == expected
+
+
+def test_model_override_turns_default_into_vlm_and_keeps_dynus_ids():
+    suite = parse_suite(HOUSE)
+    offline = expand_suite(suite)
+    vlm = expand_suite(suite, overrides={"vlm": {"model": "openai:gpt-4.1"}})
+    assert {s.planner_name for s in vlm if s.planner == "default"} == {"vlm"}
+    assert vlm[0].settings["vlm"]["model"] == "openai:gpt-4.1"
+    dyn_ids = lambda specs: [s.id for s in specs if s.planner == "dynus"]  # noqa: E731
+    assert dyn_ids(offline) == dyn_ids(vlm)
+    assert [s.id for s in offline if s.planner == "default"] != [s.id for s in vlm if s.planner == "default"]
+
+
+def test_vlm_without_model_is_an_error():
+    suite = parse_suite(HOUSE.replace("[dynus, default]", "[dynus, vlm]"))
+    with pytest.raises(ConfigError, match="needs a model"):
+        expand_suite(suite)
+
+
+def test_trial_override_keeps_the_first_trials():
+    suite = parse_suite(HOUSE)
+    three = expand_suite(suite)
+    five = expand_suite(suite, trials=5)
+    assert {s.id for s in three} < {s.id for s in five}
+    assert len(five) == 2 * 2 * 5
+
+
+def test_planner_filter():
+    suite = parse_suite(HOUSE)
+    assert {s.planner for s in expand_suite(suite, planners=["dynus"])} == {"dynus"}
+    with pytest.raises(ConfigError, match="no planner 'oracle'.*dynus, default"):
+        expand_suite(suite, planners=["oracle"])
+
+
+def test_settings_layers_apply_in_order():
+    suite = parse_suite("""
+name: layers
+settings: {sim: {max_steps: 100, start_jitter_m: 0.2}}
+budgets: {max_steps: 200}
+worlds:
+  - map: aws_small_house
+    settings: {sim: {start_jitter_m: 0.3}}
+    pairs: [{start: [2, 2], goal: [15, 8]}]
+planners:
+  - dynus
+  - {name: offline, label: offline-near, settings: {offline: {near_weight: 0.5}}}
+""")
+    dyn, off = expand_suite(suite)
+    assert dyn.settings["sim"]["max_steps"] == 200          # budgets over suite settings
+    assert dyn.settings["sim"]["start_jitter_m"] == 0.3     # world over suite
+    assert dyn.settings["offline"]["near_weight"] == 0.1    # default
+    assert off.settings["offline"]["near_weight"] == 0.5 and off.planner == "offline-near"
+    assert dyn.seed == off.seed and dyn.id != off.id
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("name: x\nworlds: [aws_small_house]\nplanners: [dynus]", "no 'pairs' or 'sample'"),
+        ("name: x\nworlds: [atlantis]\nsample: {count: 1}\nplanners: [dynus]", "bundled maps: willow"),
+        ("name: x\nworlds: [{map: nowhere/map.yaml, pairs: [{start: [0, 0], goal: [1, 1]}]}]\nplanners: [dynus]",
+         "map file of world 'nowhere' not found"),
+        ("name: x\nworlds: [{map: willow, procedural: {seed: 1}, pairs: []}]\nplanners: [dynus]",
+         "exactly one of 'map' and 'procedural'"),
+        ("name: x\nworlds: [willow]\nsample: {count: 1}\nplanners: [dynus, dynus]", "repeated: \\['dynus'\\]"),
+        ("name: x\nworlds: [willow]\nsample: {count: 1}\nplanners: [{name: dynus, settings: {sim: {max_steps: 0}}}]",
+         "settings of planner 'dynus'.*max_steps"),
+        ("name: x\nworlds: [willow]\nsample: {count: 1}\nplanners: [dynus]\nsettings: {simulation: {a: 1}}",
+         "unknown settings section 'simulation'"),
+        ("name: x\nworlds: [willow]\nsample: {count: 1}\nplanners: [dynus]\ntrails: 3", "trails: Extra inputs"),
+        ("name: x\nworlds: [{map: willow, pairs: [{start: [1, 2, 3], goal: [1, 1]}]}]\nplanners: [dynus]",
+         "start"),
+        ("name: a b\nworlds: [willow]\nsample: {count: 1}\nplanners: [dynus]", "name: String should match"),
+        ("- not a mapping", "must be a mapping"),
+        ("name: [unclosed", "cannot parse"),
+    ],
+)
+def test_bad_suites_name_the_problem(text, message):
+    with pytest.raises(ConfigError, match=message):
+        parse_suite(text)
+
+
+def test_map_paths_are_relative_to_the_suite_file(tmp_path: Path):
+    house = files("vlmnav") / "data" / "maps" / "dev" / "aws_small_house"
+    target = tmp_path / "maps" / "house"
+    target.mkdir(parents=True)
+    for name in ("map.yaml", "map.png"):
+        shutil.copy(str(house / name), target / name)
+    suite_file = tmp_path / "suites" / "mine.yaml"
+    suite_file.parent.mkdir()
+    suite_file.write_text(
+        "name: mine\nworlds:\n  - map: ../maps/house/map.yaml\n    pairs: [{start: [2, 2], goal: [15, 8]}]\n"
+        "planners: [dynus]\n"
+    )
+    (spec,) = expand_suite(load_suite(suite_file))
+    assert spec.world == "house"  # the folder of a map.yaml names the building
+    assert spec.world_spec == {"map": str((target / "map.yaml").resolve())}
+
+
+def test_load_suite_unknown_name():
+    with pytest.raises(ConfigError, match="built-in suites: dev-maps, paper, procedural, willow-routes"):
+        load_suite("papers")
+
+
+def test_procedural_world_keys_and_spec():
+    suite = parse_suite("""
+name: p
+worlds:
+  - {procedural: {seed: 4}, pairs: [{start: [1, 1], goal: [5, 5]}]}
+  - {procedural: {seed: 4, width_m: 30.0}, pairs: [{start: [1, 1], goal: [5, 5]}]}
+planners: [dynus]
+""")
+    a, b = expand_suite(suite)
+    assert (a.world, b.world) == ("procedural:4", 'procedural:4{"width_m": 30.0}')
+    assert b.world_spec == {"procedural": {"seed": 4, "width_m": 30.0}}
+    assert a.seed != b.seed
