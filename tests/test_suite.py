@@ -207,7 +207,7 @@ def test_map_paths_are_relative_to_the_suite_file(tmp_path: Path):
     )
     (spec,) = expand_suite(load_suite(suite_file))
     assert spec.world == "house"  # the folder of a map.yaml names the building
-    assert spec.world_spec == {"map": str((target / "map.yaml").resolve())}
+    assert spec.world_spec == str((target / "map.yaml").resolve())
 
 
 def test_load_suite_unknown_name():
@@ -220,10 +220,44 @@ def test_procedural_world_keys_and_spec():
 name: p
 worlds:
   - {procedural: {seed: 4}, pairs: [{start: [1, 1], goal: [5, 5]}]}
-  - {procedural: {seed: 4, width_m: 30.0}, pairs: [{start: [1, 1], goal: [5, 5]}]}
+  - {procedural: {seed: 4, width_m: 30}, pairs: [{start: [1, 1], goal: [5, 5]}]}
 planners: [dynus]
 """)
     a, b = expand_suite(suite)
-    assert (a.world, b.world) == ("procedural:4", 'procedural:4{"width_m": 30.0}')
-    assert b.world_spec == {"procedural": {"seed": 4, "width_m": 30.0}}
+    # the names vlmnav.sim.worlds.load_world takes
+    assert (a.world_spec, b.world_spec) == ("procedural:4", "procedural:4:30x30")
     assert a.seed != b.seed
+    with pytest.raises(ConfigError, match="width_m: Input should be greater than or equal to 12"):
+        parse_suite("name: p\nworlds: [{procedural: {seed: 1, width_m: 5}}]\nsample: {count: 1}\nplanners: [dynus]")
+
+
+def test_sampled_pairs_are_seeded_and_meet_the_rule():
+    from vlmnav.settings import Settings
+    from vlmnav.sim.worlds import load_world, optimal_path
+
+    text = """
+name: sampled
+seed: 5
+sample: {count: 2, seed: 1, min_geodesic_m: 12, min_detour_ratio: 1.3}
+worlds:
+  - {procedural: {seed: 2, width_m: 24, height_m: 16}}
+  - {procedural: {seed: 3, width_m: 24, height_m: 16}, pairs: [{start: [1, 1], goal: [2, 2]}]}
+planners: [dynus]
+"""
+    specs = expand_suite(parse_suite(text))
+    assert specs == expand_suite(parse_suite(text))  # the same pairs every time
+    sampled = [s for s in specs if s.world == "procedural:2:24x16"]
+    explicit = [s for s in specs if s.world == "procedural:3:24x16"]
+    # a world with explicit pairs does not get the suite's rule
+    assert len(sampled) == 2 and len(explicit) == 1
+    world = load_world("procedural:2:24x16", Settings())
+    for s in sampled:
+        _, geodesic = optimal_path(world, s.start, s.goal)
+        straight = ((s.start[0] - s.goal[0]) ** 2 + (s.start[1] - s.goal[1]) ** 2) ** 0.5
+        # the optimal path runs between cell centres; the sampler's geodesic too
+        assert geodesic >= 12 - 1e-6 and geodesic >= 1.3 * straight - 1e-6
+    # another suite seed draws other pairs
+    other = expand_suite(parse_suite(text.replace("seed: 5", "seed: 6")))
+    assert {(s.start, s.goal) for s in other if s.world == "procedural:2:24x16"} != {
+        (s.start, s.goal) for s in sampled
+    }

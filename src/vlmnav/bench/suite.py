@@ -81,10 +81,11 @@ class SampleRule(_Model):
 
 
 class ProceduralWorld(_Model):
-    """A procedural office: its seed and any keyword of the generator."""
+    """A procedural office (:func:`vlmnav.sim.procedural.procedural_office`): seed and size."""
 
-    model_config = ConfigDict(extra="allow", frozen=True)
     seed: int = Field(ge=0)
+    width_m: float = Field(40.0, ge=12)
+    height_m: float = Field(30.0, ge=12)
 
 
 class WorldEntry(_Model):
@@ -119,9 +120,9 @@ class WorldEntry(_Model):
         """The world as written in the suite: seeds and episode ids derive from it."""
         if self.map is not None:
             return self.map
-        extra = self.procedural.model_dump(exclude={"seed"})
-        suffix = json.dumps(extra, sort_keys=True) if extra else ""
-        return f"procedural:{self.procedural.seed}{suffix}"
+        p = self.procedural
+        size = "" if (p.width_m, p.height_m) == (40.0, 30.0) else f":{p.width_m:g}x{p.height_m:g}"
+        return f"procedural:{p.seed}{size}"
 
     @property
     def label(self) -> str:
@@ -201,7 +202,8 @@ class Suite(_Model):
 class EpisodeSpec(_Model):
     """Everything needed to run one episode, JSON-serializable, with a stable ``id``.
 
-    ``world_spec`` is ``{"map": NAME_OR_ABSOLUTE_PATH}`` or ``{"procedural": {...}}``;
+    ``world_spec`` is what :func:`vlmnav.sim.worlds.load_world` loads: a bundled map
+    name, an absolute map path, or ``procedural:SEED[:WxH]``;
     ``planner`` is the suite's label, ``planner_name`` the simulator's planner
     (``default`` already resolved); ``settings`` the full settings of the episode.
     """
@@ -209,7 +211,7 @@ class EpisodeSpec(_Model):
     id: str
     suite: str
     world: str
-    world_spec: dict[str, Any]
+    world_spec: str
     pair: int
     pair_name: str
     start: tuple[float, float]
@@ -330,13 +332,12 @@ def _map_path(text: str, base_dir: Path | None) -> Path:
     return path.resolve()
 
 
-def world_spec(world: WorldEntry, base_dir: Path | None) -> dict[str, Any]:
-    """What a worker needs to load the world: a bundled name, an absolute path, or the generator's arguments."""
-    if world.procedural is not None:
-        return {"procedural": world.procedural.model_dump()}
-    if Path(world.map).suffix.lower() in MAP_SUFFIXES:
-        return {"map": str(_map_path(world.map, base_dir))}
-    return {"map": world.map}
+def world_spec(world: WorldEntry, base_dir: Path | None) -> str:
+    """The argument of :func:`vlmnav.sim.worlds.load_world` for a world: its bundled
+    name, its map file as an absolute path, or ``procedural:SEED[:WxH]``."""
+    if world.map is not None and Path(world.map).suffix.lower() in MAP_SUFFIXES:
+        return str(_map_path(world.map, base_dir))
+    return world.key
 
 
 def _merged_settings(
@@ -504,7 +505,7 @@ def sampled_pairs(suite: Suite, world: WorldEntry, rule: SampleRule) -> list[Pai
     from vlmnav.sim.worlds import load_world
 
     settings = _merged_settings(suite, world, PlannerEntry(name="dynus"), {}, f"suite {suite.name!r}")
-    loaded = load_world(_loadable(world_spec(world, suite.base_dir)), settings)
+    loaded = load_world(world_spec(world, suite.base_dir), settings)
     rng = np.random.default_rng(stable_int(suite.seed, world.key, rule.seed, bits=63))
     pairs = []
     for _ in range(rule.count):
@@ -519,9 +520,3 @@ def _rounded(xy) -> tuple[float, float]:
     # millimetres: the pair is written into results and ids as it is printed
     return (round(float(xy[0]), 3), round(float(xy[1]), 3))
 
-
-def _loadable(spec: dict[str, Any]):
-    """The argument of the simulator's ``load_world`` for a world spec."""
-    if "map" in spec:
-        return spec["map"]
-    return spec

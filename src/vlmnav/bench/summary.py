@@ -1,0 +1,224 @@
+"""The numbers of a benchmark: one summary row per suite and planner, and the excess removed.
+
+Path length, travel time and ratio to the optimum are averaged over the
+*successful* episodes, as the paper's Table I reports lengths of trials that
+reached the goal; success and SPL over all episodes (an error counts as a
+failure). Standard deviations are sample standard deviations (``ddof=1``).
+
+The excess removal ratio of a planner ``p`` against the DYNUS-like baseline is
+
+    (sum L_dynus - sum L_p) / (sum L_dynus - sum L_opt)
+
+over the episodes both solve, matched by world, pair and trial (the same seed,
+so the same jittered start and sensor noise): 1 when ``p`` is optimal, 0 when it
+does no better than the baseline, negative when it does worse.
+
+>>> rows = [
+...     {"suite": "s", "world": "w", "pair": 0, "trial": 0, "planner": p, "planner_name": p,
+...      "success": True, "path_length_m": L, "optimal_length_m": 10.0, "spl": 10.0 / L}
+...     for p, L in [("dynus", 14.0), ("offline", 11.0)]
+... ]
+>>> [(r.planner, r.excess_removed) for r in summarize(rows)]     # (14 - 11) / (14 - 10)
+[('dynus', None), ('offline', 0.75)]
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+#: The paper's Table I (Willow Garage office, 15 trials each): path length mean and std, metres.
+PAPER_TABLE_I = {"DYNUS": (42.0, 3.2), "DYNUS + GPT-4.1": (37.9, 3.8)}
+#: The shortest path of the paper's route with 0.3 m inflation (maps/willow_garage_office3d/README.md).
+PAPER_OPTIMAL_M = 35.5
+
+BASELINE = "dynus"
+
+
+@dataclass
+class SummaryRow:
+    """One planner of one suite (see the module docstring for what averages over what)."""
+
+    suite: str
+    planner: str
+    planner_name: str
+    episodes: int
+    successes: int
+    errors: int
+    success_rate: float
+    path_mean_m: float | None
+    path_std_m: float | None
+    optimal_mean_m: float | None
+    ratio_mean: float | None
+    spl_mean: float
+    travel_time_mean_s: float | None
+    decisions_mean: float
+    vlm_calls_mean: float
+    latency_mean_s: float | None
+    wait_time_mean_s: float
+    tokens_total: int
+    cost_total_usd: float
+    excess_removed: float | None
+    excess_pairs: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _values(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
+    out = []
+    for r in rows:
+        v = r.get(key)
+        if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v):
+            out.append(float(v))
+    return out
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def _std(values: list[float]) -> float | None:
+    if not values:
+        return None
+    return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+
+
+def _episode_key(row: dict[str, Any]) -> tuple:
+    return (row.get("world"), row.get("pair"), row.get("trial"))
+
+
+def excess_removed(
+    baseline: list[dict[str, Any]], other: list[dict[str, Any]]
+) -> tuple[float | None, int]:
+    """Excess removal ratio of ``other`` against ``baseline`` rows, and the number of
+    episodes it is computed over (see the module docstring). ``None`` when no episode
+    is solved by both or the baseline has no excess.
+
+    >>> b = [{"world": "w", "pair": 0, "trial": 0, "success": True, "path_length_m": 12.0, "optimal_length_m": 10.0}]
+    >>> o = [{"world": "w", "pair": 0, "trial": 0, "success": True, "path_length_m": 11.5, "optimal_length_m": 10.0}]
+    >>> excess_removed(b, o)
+    (0.25, 1)
+    """
+    solved = {_episode_key(r): r for r in baseline if r.get("success") and r.get("optimal_length_m")}
+    both = [(solved[_episode_key(r)], r) for r in other if r.get("success") and _episode_key(r) in solved]
+    if not both:
+        return None, 0
+    l_base = sum(b["path_length_m"] for b, _ in both)
+    l_other = sum(o["path_length_m"] for _, o in both)
+    l_opt = sum(b["optimal_length_m"] for b, _ in both)
+    excess = l_base - l_opt
+    if excess <= 1e-9:
+        return None, len(both)
+    return (l_base - l_other) / excess, len(both)
+
+
+def summarize(rows: list[dict[str, Any]]) -> list[SummaryRow]:
+    """One :class:`SummaryRow` per suite and planner label, in the order they first appear."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        groups[(r.get("suite", ""), r.get("planner", ""))].append(r)
+    out = []
+    for (suite, planner), group in groups.items():
+        ok = [r for r in group if r.get("success")]
+        baseline = _baseline_rows(groups, suite)
+        removed, n_pairs = (None, 0)
+        if baseline is not None and baseline is not group:
+            removed, n_pairs = excess_removed(baseline, group)
+        latencies = _values(group, "decision_latency_mean_s")
+        out.append(
+            SummaryRow(
+                suite=suite,
+                planner=planner,
+                planner_name=group[0].get("planner_name", planner),
+                episodes=len(group),
+                successes=len(ok),
+                errors=sum(1 for r in group if r.get("error")),
+                success_rate=len(ok) / len(group),
+                path_mean_m=_mean(_values(ok, "path_length_m")),
+                path_std_m=_std(_values(ok, "path_length_m")),
+                optimal_mean_m=_mean(_values(group, "optimal_length_m")),
+                ratio_mean=_mean(_values(ok, "ratio")),
+                spl_mean=float(np.mean([r.get("spl") or 0.0 for r in group])),
+                travel_time_mean_s=_mean(_values(ok, "travel_time_s")),
+                decisions_mean=float(np.mean([r.get("decisions") or 0 for r in group])),
+                vlm_calls_mean=float(np.mean([r.get("vlm_calls") or 0 for r in group])),
+                latency_mean_s=_mean(latencies),
+                wait_time_mean_s=float(np.mean([r.get("wait_time_s") or 0.0 for r in group])),
+                tokens_total=int(sum(_values(group, "input_tokens")) + sum(_values(group, "output_tokens"))),
+                cost_total_usd=float(sum(_values(group, "cost_usd"))),
+                excess_removed=removed,
+                excess_pairs=n_pairs,
+            )
+        )
+    return out
+
+
+def _baseline_rows(groups, suite: str) -> list[dict[str, Any]] | None:
+    """The suite's DYNUS-like baseline: the planner labelled ``dynus``, else the first
+    whose simulator planner is ``dynus``."""
+    if (suite, BASELINE) in groups:
+        return groups[(suite, BASELINE)]
+    for (s, _), group in groups.items():
+        if s == suite and group[0].get("planner_name") == BASELINE:
+            return group
+    return None
+
+
+def _fmt(value: float | None, digits: int = 1) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+#: Columns of the printed tables: header and how to format a SummaryRow.
+TABLE_COLUMNS = (
+    ("suite", lambda r: r.suite),
+    ("planner", lambda r: r.planner if r.planner == r.planner_name else f"{r.planner} ({r.planner_name})"),
+    ("success", lambda r: f"{r.successes}/{r.episodes}" + (f" ({r.errors} err)" if r.errors else "")),
+    ("path length (m)", lambda r: "–" if r.path_mean_m is None else f"{r.path_mean_m:.1f} ± {r.path_std_m:.1f}"),
+    ("optimal (m)", lambda r: _fmt(r.optimal_mean_m)),
+    ("ratio", lambda r: _fmt(r.ratio_mean, 3)),
+    ("SPL", lambda r: _fmt(r.spl_mean, 3)),
+    ("travel time (s)", lambda r: _fmt(r.travel_time_mean_s)),
+    ("decisions", lambda r: _fmt(r.decisions_mean)),
+    ("VLM calls", lambda r: _fmt(r.vlm_calls_mean)),
+    ("latency (s)", lambda r: _fmt(r.latency_mean_s, 3)),
+    ("cost (USD)", lambda r: f"{r.cost_total_usd:.2f}"),
+    ("excess removed", lambda r: "–" if r.excess_removed is None else f"{100 * r.excess_removed:.0f} % ({r.excess_pairs})"),
+)
+
+
+def table_cells(summary: list[SummaryRow]) -> tuple[list[str], list[list[str]]]:
+    """Header and formatted cells of the summary table."""
+    return [h for h, _ in TABLE_COLUMNS], [[f(r) for _, f in TABLE_COLUMNS] for r in summary]
+
+
+def markdown_table(summary: list[SummaryRow]) -> str:
+    """The summary as a GitHub Markdown table.
+
+    >>> row = SummaryRow("paper", "dynus", "dynus", 15, 15, 0, 1.0, 41.2, 2.0, 35.5, 1.16, 0.86,
+    ...                  50.0, 1.0, 0.0, None, 0.0, 0, 0.0, None, 0)
+    >>> print(markdown_table([row]).splitlines()[2])
+    | paper | dynus | 15/15 | 41.2 ± 2.0 | 35.5 | 1.160 | 0.860 | 50.0 | 1.0 | 0.0 | – | 0.00 | – |
+    """
+    header, cells = table_cells(summary)
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in cells]
+    return "\n".join(lines) + "\n"
+
+
+def csv_text(summary: list[SummaryRow]) -> str:
+    """The summary as CSV with unformatted numbers (empty where undefined)."""
+    buffer = io.StringIO()
+    names = list(SummaryRow.__dataclass_fields__)
+    writer = csv.DictWriter(buffer, fieldnames=names, lineterminator="\n")
+    writer.writeheader()
+    for r in summary:
+        writer.writerow({k: ("" if v is None else v) for k, v in r.to_dict().items()})
+    return buffer.getvalue()
