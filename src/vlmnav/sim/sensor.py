@@ -1,0 +1,204 @@
+"""The simulated range sensor and the map the robot builds from it.
+
+:class:`RangeSensor` scans the ground truth from the robot's pose: a 360-degree
+2D sensor on a 2D world, a spinning LiDAR on a 3D world (line of sight from
+:mod:`vlmnav.maps.visibility`). Optional seeded noise makes repeated trials
+differ the way repeated runs of a real robot do:
+
+* *dropout*: a ray gives no return and tells nothing;
+* *range noise*: a return's range gets Gaussian noise; a return measured short
+  marks a free cell as the obstacle (walls look thicker), one measured long is
+  kept on the wall -- the beam stopped there, so nothing behind a wall is ever
+  reported; a return in the sensor's own cell is dropped (minimum range).
+
+:class:`BeliefMap` accumulates scans into the robot's own map, with the
+truth's geometry. Each cell counts the scans in which a ray passed through it
+and those in which a ray returned from it; it is occupied when returns are at
+least as many as passes, free when passes are more, unknown when never seen.
+Without noise that is exactly the truth on every cell seen so far.
+
+>>> import numpy as np
+>>> from vlmnav.maps.grid import Grid2D, FREE, OCCUPIED
+>>> s = np.full((40, 5), FREE, np.uint8); s[20, :] = OCCUPIED
+>>> truth = Grid2D(s, 0.1)
+>>> belief = BeliefMap(truth)
+>>> belief.update(RangeSensor(seed=0).scan(truth, (0.5, 0.25)))
+>>> belief.grid.states[:, 2].tolist()[15:25]
+[1, 1, 1, 1, 1, 2, 0, 0, 0, 0]
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from vlmnav.errors import MapError, PoseError
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
+from vlmnav.maps.visibility import RayCast, lidar_scan_3d, range_scan_2d
+from vlmnav.settings import SensorSettings
+
+_COUNT_MAX = np.iinfo(np.uint16).max
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """One scan's evidence, on the box of the grid the sensor could reach.
+
+    ``free`` marks the cells a ray passed through, ``occupied`` the cells a ray
+    returned from; both are shaped like the window ``grid[offset:offset + shape]``.
+    """
+
+    sensor: tuple[float, ...]
+    offset: tuple[int, ...]
+    free: np.ndarray
+    occupied: np.ndarray
+    grid_shape: tuple[int, ...]
+
+    @property
+    def window(self) -> tuple[slice, ...]:
+        """Slices of the window in the full grid."""
+        return tuple(slice(o, o + n) for o, n in zip(self.offset, self.free.shape, strict=True))
+
+    def seen_mask(self) -> np.ndarray:
+        """Grid-shaped mask of the cells this scan saw (free or occupied)."""
+        out = np.zeros(self.grid_shape, bool)
+        out[self.window] = self.free | self.occupied
+        return out
+
+    @classmethod
+    def from_cast(cls, cast: RayCast, sensor: Sequence[float]) -> Observation:
+        """Cells before each ray's last seen step are free; the last step of a hit ray is occupied."""
+        passed = np.arange(cast.cells.shape[-1]) < (cast.n_seen - cast.hit)[..., None]
+        rays = np.nonzero(cast.hit)
+        returns = np.zeros(math.prod(cast.window_shape), bool)
+        returns[cast.cells[(*rays, cast.n_seen[rays] - 1)]] = True
+        return cls(
+            tuple(float(v) for v in sensor),
+            cast.offset,
+            cast.window_mask(passed),
+            returns.reshape(cast.window_shape),
+            cast.grid_shape,
+        )
+
+
+class RangeSensor:
+    """A 360-degree range sensor with optional seeded noise.
+
+    Parameters
+    ----------
+    settings : SensorSettings, optional
+        Range, rays, rings, field of view, LiDAR height, noise. Defaults: DYNUS's 10 m
+        LiDAR, noise off.
+    seed : int, optional
+        Seed of the noise. The same seed and the same poses give the same scans.
+    """
+
+    def __init__(self, settings: SensorSettings | None = None, seed: int | None = None) -> None:
+        self.settings = settings or SensorSettings()
+        self._rng = np.random.default_rng(seed)
+
+    def position(self, truth: Grid2D | VoxelGrid, pose: Sequence[float]) -> tuple[float, ...]:
+        """The sensor's world position for a robot pose ``(x, y)`` or ``(x, y, z)``.
+
+        In a 3D world a 2D pose puts the LiDAR at ``settings.height_m``; in a 2D world
+        only ``x, y`` count.
+        """
+        try:
+            values = tuple(float(v) for v in pose)
+        except (TypeError, ValueError):
+            raise PoseError(f"a pose must be (x, y) or (x, y, z), got {pose!r}") from None
+        if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+            raise PoseError(f"a pose must be 2 or 3 finite numbers, got {pose!r}")
+        if isinstance(truth, VoxelGrid):
+            return values if len(values) == 3 else (*values, self.settings.height_m)
+        return values[:2]
+
+    def cast(self, truth: Grid2D | VoxelGrid, pose: Sequence[float]) -> RayCast:
+        """Noise-free rays from ``pose`` through the ground truth."""
+        s = self.settings
+        where = self.position(truth, pose)
+        if isinstance(truth, VoxelGrid):
+            return lidar_scan_3d(truth, where, s.range_m, s.rays, s.rings, s.vertical_fov_deg)
+        if isinstance(truth, Grid2D):
+            return range_scan_2d(truth, where, s.range_m, s.rays)
+        raise MapError(f"the ground truth must be a Grid2D or a VoxelGrid, got {type(truth).__name__}")
+
+    def scan(self, truth: Grid2D | VoxelGrid, pose: Sequence[float]) -> Observation:
+        """Scan the ground truth from ``pose``, with the configured noise."""
+        cast = self._corrupt(self.cast(truth, pose), truth.resolution)
+        return Observation.from_cast(cast, self.position(truth, pose))
+
+    def _corrupt(self, cast: RayCast, resolution: float) -> RayCast:
+        s = self.settings
+        if s.dropout == 0 and s.range_noise_m == 0:
+            return cast
+        n_seen, hit = cast.n_seen.copy(), cast.hit.copy()
+        if s.range_noise_m > 0:
+            # Move each return to the cell at its measured range, never past the true return.
+            distance = np.broadcast_to(cast.distance, cast.cells.shape)
+            rays = np.nonzero(hit)
+            true_range = distance[(*rays, n_seen[rays] - 1)]
+            noise = self._rng.normal(0.0, s.range_noise_m / resolution, true_range.shape)
+            measured = np.minimum(true_range + noise, true_range)
+            reached = np.count_nonzero(distance[rays] <= measured[:, None], axis=1)
+            # A return inside the sensor's own cell is below a LiDAR's minimum range: none.
+            reached[reached < 2] = 0
+            n_seen[rays] = reached
+            hit[rays] = reached > 0
+        if s.dropout > 0:
+            dropped = self._rng.random(n_seen.shape) < s.dropout
+            n_seen[dropped] = 0
+            hit[dropped] = False
+        return replace(cast, n_seen=n_seen, hit=hit)
+
+
+class BeliefMap:
+    """The robot's own map, accumulated from :class:`Observation` s.
+
+    Parameters
+    ----------
+    like : Grid2D or VoxelGrid
+        The geometry (shape, resolution, origin) of the map; usually the ground truth.
+        Its states are not read.
+    """
+
+    def __init__(self, like: Grid2D | VoxelGrid) -> None:
+        if not isinstance(like, Grid2D | VoxelGrid):
+            raise MapError(f"a belief map needs a Grid2D or VoxelGrid, got {type(like).__name__}")
+        self._like = like
+        self._passes = np.zeros(like.shape, np.uint16)
+        self._returns = np.zeros(like.shape, np.uint16)
+        self._states = np.zeros(like.shape, np.uint8)
+        self.scans = 0
+
+    def update(self, obs: Observation) -> None:
+        """Add one scan's evidence."""
+        if obs.grid_shape != self._states.shape:
+            raise MapError(
+                f"observation of a grid of shape {obs.grid_shape} does not fit this belief map "
+                f"of shape {self._states.shape}"
+            )
+        w = obs.window
+        passes, returns = self._passes[w], self._returns[w]
+        passes += obs.free & (passes < _COUNT_MAX)
+        returns += obs.occupied & (returns < _COUNT_MAX)
+        seen = (passes > 0) | (returns > 0)
+        self._states[w] = np.where(
+            seen, np.where(returns >= passes, OCCUPIED, FREE), UNKNOWN
+        ).astype(np.uint8)
+        self.scans += 1
+
+    @property
+    def grid(self) -> Grid2D | VoxelGrid:
+        """A copy of the current belief, with the truth's geometry."""
+        if isinstance(self._like, VoxelGrid):
+            return VoxelGrid(self._states.copy(), self._like.resolution, self._like.origin)
+        return self._like.with_states(self._states.copy())
+
+    @property
+    def known(self) -> np.ndarray:
+        """Cells seen at least once (a copy)."""
+        return self._states != UNKNOWN
