@@ -212,6 +212,12 @@ class VLMServer:
         self.httpd.shutdown()
         self.httpd.server_close()
 
+    def play(self, script: list[Behaviour]) -> None:
+        """Answer the next requests with ``script`` from its start."""
+        with self._lock:
+            self.script = list(script)
+            self._served = 0
+
     def _next(self) -> tuple[int, Behaviour]:
         with self._lock:
             n = self._served

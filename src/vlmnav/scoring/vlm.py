@@ -169,9 +169,10 @@ class VLMScorer:
                     s.failure = s.failure or f"client error: {type(exc).__name__}: {exc}"
         for s in samples:
             if not s.finished:
+                earlier = f"; attempt {s.attempts - 1}: {s.failure}" if s.failure else ""
                 s.failure = (
                     f"deadline: no answer within {vlm.decision_deadline_s:g} s "
-                    f"(attempt {s.attempts})"
+                    f"(cut during attempt {s.attempts}{earlier})"
                 )
                 s.finished = True
                 self._record(context, requests[s.index], s, final=True)

@@ -1,0 +1,169 @@
+"""Everything a VLM server can do wrong: each time the decision comes back within its
+deadline with a valid subgoal, the failures counted and the reason recorded."""
+
+import time
+
+import pytest
+from vlm_servers import (
+    GOAL,
+    ROBOT,
+    Behaviour,
+    answer,
+    hang,
+    junction_map,
+    junction_view,
+    raw,
+    reset,
+    status,
+    trickle,
+)
+
+from vlmnav.planner.planner import Planner
+from vlmnav.scoring.vlm import VLMScorer
+from vlmnav.settings import Settings
+
+pytest_plugins = ["conftest_vlm"]
+
+LABELS = ["C1", "C2", "C3"]
+DEADLINE_S = 2.0
+TIMEOUT_S = 1.0
+# slack for building the view, the fallback scorer and closing connections
+SLACK_S = 0.5
+
+
+def fault_settings(server, **vlm):
+    return Settings().updated(
+        vlm={
+            "model": "openai:gpt-4.1",
+            "base_url": server.base_url,
+            "samples": 3,
+            "request_timeout_s": TIMEOUT_S,
+            "decision_deadline_s": DEADLINE_S,
+            "max_retries": 2,
+            "backoff_initial_s": 0.05,
+            "backoff_max_s": 0.2,
+            **vlm,
+        }
+    )
+
+
+def decide(server, **vlm):
+    s = fault_settings(server, **vlm)
+    planner = Planner(s, scorer=VLMScorer(s))
+    t0 = time.perf_counter()
+    decision = planner.decide(junction_map(), ROBOT, GOAL)
+    return decision, time.perf_counter() - t0
+
+
+NAN_TEXT = (
+    '{"analysis": "", "C1": {"justification": "", "belief": NaN},'
+    ' "C2": {"justification": "", "belief": 0.5}, "C3": {"justification": "", "belief": 0.5}}'
+)
+
+FAULTS = {
+    # name: (script, substring of every failure)
+    "malformed_json": ([raw('{"analysis": "cut off', )], "malformed_json"),
+    "missing_labels": ([answer({"C1": 0.5, "C2": 0.5})], "missing_labels"),
+    "extra_labels": ([answer({"C1": 0.4, "C2": 0.3, "C3": 0.2, "C9": 0.1})], "extra_labels"),
+    "negative": ([answer({"C1": -0.2, "C2": 0.6, "C3": 0.6})], "negative_belief"),
+    "nan": ([raw(NAN_TEXT)], "nan_belief"),
+    "all_zero": ([answer({"C1": 0, "C2": 0, "C3": 0})], "zero_sum"),
+    "empty": ([raw("")], "empty"),
+    "http_500": ([status(500)], "HTTP 500"),
+    "http_429_past_deadline": ([status(429, retry_after="30")], "would pass the deadline"),
+    "timeout": ([hang()], "timeout"),
+    "reset": ([reset()], "connection error"),
+    "trickle": ([trickle({"C1": 0.1, "C2": 0.8, "C3": 0.1}, trickle_s=0.05)], "timeout"),
+}
+
+
+@pytest.mark.parametrize("fault", list(FAULTS))
+def test_fault_falls_back_within_the_deadline(fault, chat_server, fake_keys):
+    script, reason = FAULTS[fault]
+    chat_server.script = script
+    decision, elapsed = decide(chat_server)
+    assert elapsed < DEADLINE_S + SLACK_S, elapsed
+    assert decision.source == "fallback"
+    assert decision.label in LABELS and decision.subgoal is not None  # a valid subgoal
+    assert decision.samples_requested == 3
+    assert (decision.samples_ok, decision.samples_failed) == (0, 3)
+    assert len(decision.failures) == 3 and all(reason in f for f in decision.failures), decision.failures
+    assert decision.fallback_reason.startswith("no usable VLM answer: 3 of 3 samples failed")
+    assert reason in decision.fallback_reason
+
+
+def test_http_500_is_retried_then_given_up(chat_server, fake_keys):
+    chat_server.script = [status(500)]
+    decision, _ = decide(chat_server)
+    # 3 samples x (1 attempt + max_retries 2)
+    assert len(chat_server.requests) == 9
+    assert all("(after 3 attempts)" in f for f in decision.failures)
+
+
+def test_429_retry_after_is_honoured(chat_server, fake_keys):
+    chat_server.script = [status(429, retry_after="0.4"), answer({"C1": 0.1, "C2": 0.2, "C3": 0.7})]
+    decision, elapsed = decide(chat_server)
+    assert decision.source == "vlm" and decision.label == "C3"
+    assert (decision.samples_ok, decision.samples_failed) == (3, 0)
+    assert len(chat_server.requests) == 4  # one sample asked twice
+    limited = min(chat_server.requests, key=lambda r: r.t_arrived)  # the first got the 429
+    retry = max(chat_server.requests, key=lambda r: r.t_arrived)
+    assert retry.t_arrived - limited.t_done >= 0.4
+    assert retry.headers["x-stainless-retry-count"] == "0"  # the SDK did not retry on its own
+
+
+def test_429_retry_after_ms_is_honoured(chat_server, fake_keys):
+    chat_server.script = [status(429, retry_after_ms="300", retry_after="5"), answer({"C1": 1, "C2": 0, "C3": 0})]
+    decision, elapsed = decide(chat_server)
+    assert decision.source == "vlm" and decision.samples_ok == 3
+    first = min(chat_server.requests, key=lambda r: r.t_arrived)
+    retry = max(chat_server.requests, key=lambda r: r.t_arrived)
+    # retry-after-ms (0.3 s) wins over the coarser retry-after (5 s, which would pass the deadline)
+    assert 0.3 <= retry.t_arrived - first.t_done < 1.5
+
+
+def test_connection_reset_then_recovery(chat_server, fake_keys):
+    chat_server.script = [reset(), answer({"C1": 0.1, "C2": 0.8, "C3": 0.1})]
+    decision, _ = decide(chat_server)
+    assert decision.source == "vlm" and decision.label == "C2" and decision.samples_ok == 3
+
+
+def test_beliefs_not_summing_to_one_are_renormalised(chat_server, fake_keys):
+    # every sample says 2 : 1 : 1 -> 0.5, 0.25, 0.25; no failure
+    chat_server.script = [answer({"C1": 2.0, "C2": 1.0, "C3": 1.0})]
+    decision, _ = decide(chat_server)
+    assert decision.source == "vlm" and decision.samples_failed == 0
+    assert [s.belief for s in decision.scores] == pytest.approx([0.5, 0.25, 0.25])
+
+
+def test_one_bad_sample_is_excluded_and_counted(chat_server, fake_keys):
+    chat_server.script = [
+        raw("I think C1 is best."),
+        answer({"C1": 0.2, "C2": 0.7, "C3": 0.1}),
+        answer({"C1": 0.4, "C2": 0.5, "C3": 0.1}),
+    ]
+    decision, _ = decide(chat_server)
+    assert decision.source == "vlm" and (decision.samples_ok, decision.samples_failed) == (2, 1)
+    assert decision.failures[0].endswith("malformed_json: the answer is not valid JSON (Expecting value at char 0)")
+    # medians over the two good samples only: C1 .3, C2 .6, C3 .1 (sum 1)
+    assert [s.belief for s in decision.scores] == pytest.approx([0.3, 0.6, 0.1])
+
+
+def test_what_arrived_by_the_deadline_is_used(chat_server, fake_keys):
+    # two samples answer, the third hangs: at the deadline the two decide
+    chat_server.script = [answer({"C1": 0.0, "C2": 0.1, "C3": 0.9}), answer({"C1": 0.0, "C2": 0.1, "C3": 0.9}), hang()]
+    decision, elapsed = decide(chat_server, request_timeout_s=10.0)
+    assert DEADLINE_S - 0.1 < elapsed < DEADLINE_S + SLACK_S
+    assert decision.source == "vlm" and decision.label == "C3"
+    assert (decision.samples_ok, decision.samples_failed) == (2, 1)
+    assert "deadline: no answer within 2 s" in decision.failures[0]
+
+
+def test_ascore_never_raises_and_reports_timing(chat_server, fake_keys):
+    import asyncio
+
+    chat_server.script = [Behaviour("hang")]
+    s = fault_settings(chat_server, decision_deadline_s=0.5)
+    result = asyncio.run(VLMScorer(s).ascore(junction_view(s)))
+    assert result.scores == [] and result.samples_failed == 3
+    assert 0.5 <= result.latency_s < 0.5 + SLACK_S
