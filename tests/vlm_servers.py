@@ -30,7 +30,8 @@ CREDENTIAL_HEADERS = {"authorization", "x-api-key", "api-key"}
 class Behaviour:
     """What the server does with one request.
 
-    ``kind``: ``answer`` (a 200 with ``text`` as the model's output), ``status``
+    ``kind``: ``answer`` (a 200 with ``text`` as the model's output), ``favour``
+    (all belief to the label ``text``, for the labels of the request's schema), ``status``
     (an error ``status`` with ``headers``; with ``echo_credentials`` its message
     repeats the credential header it received, as careless servers do), ``hang`` (say nothing until the server
     stops), ``reset`` (drop the connection with a TCP RST), ``trickle`` (a 200 whose
@@ -71,6 +72,12 @@ def status(code: int, retry_after: str | None = None, retry_after_ms: str | None
     if retry_after_ms is not None:
         headers["retry-after-ms"] = retry_after_ms
     return Behaviour("status", status=code, headers=headers)
+
+
+def favour(label: str) -> Behaviour:
+    """All belief to ``label``, the others 0, for whatever candidates the request's
+    schema lists (for views whose labels the test does not fix)."""
+    return Behaviour("favour", label)
 
 
 def hang() -> Behaviour:
@@ -154,6 +161,17 @@ def _wire_body(protocol: str, b: Behaviour, n: int) -> dict:
         "stop_sequence": None,
         "usage": {"input_tokens": b.input_tokens, "output_tokens": b.output_tokens},
     }
+
+
+def _schema_labels(protocol: str, body: dict) -> list[str]:
+    """The candidate labels the answer schema of a request requires."""
+    if protocol == "chat":
+        schema = body["response_format"]["json_schema"]["schema"]
+    elif protocol == "responses":
+        schema = body["text"]["format"]["schema"]
+    else:
+        schema = body["output_config"]["format"]["schema"]
+    return [k for k in schema["required"] if k != "analysis"]
 
 
 def _error_body(protocol: str, code: int, echo: str = "") -> dict:
@@ -246,6 +264,10 @@ class VLMServer:
                 self._send(h, 404, {"error": {"message": f"no route {h.path}"}})
             elif b.kind == "answer":
                 self._send(h, 200, _wire_body(self.protocol, b, n))
+            elif b.kind == "favour":
+                labels = _schema_labels(self.protocol, body)
+                beliefs = {label: float(label == b.text) for label in labels}
+                self._send(h, 200, _wire_body(self.protocol, Behaviour(text=answer_text(beliefs)), n))
             elif b.kind == "status":
                 echo = ""
                 if b.echo_credentials:
