@@ -239,10 +239,10 @@ class OfflineScorerSettings(_Section):
         0.2, gt=0, description="Cell size, metres, of the map on which passage widths are measured."
     )
     opening_widths_m: tuple[float, ...] = Field(
-        (0.6, 0.9, 1.2, 1.8, 2.4), min_length=1, description="Passage widths tried, metres."
+        (0.6, 0.9, 1.2, 1.5, 1.8, 2.4), min_length=1, description="Passage widths tried, metres."
     )
     door_width_m: float = Field(
-        1.2, gt=0, description="A candidate reached only through a narrower passage is behind a door."
+        1.5, gt=0, description="A candidate reached only through a narrower passage is behind a door."
     )
     unknown_radius_m: float = Field(
         5.0, gt=0, description="Unknown space beyond a frontier is measured within this radius."
@@ -263,7 +263,7 @@ class OfflineScorerSettings(_Section):
         6.0, gt=0, description="Dead-end penalties fade out as a candidate comes this close to the goal."
     )
     near_weight: float = Field(
-        0.1, ge=0, description="Extra cost per metre from the robot: the nearer of similar options wins."
+        0.05, ge=0, description="Extra cost per metre from the robot: the nearer of similar options wins."
     )
     temperature_m: float = Field(
         2.0, gt=0, description="Softmax temperature: cost difference, metres, for a factor e in belief."

@@ -274,23 +274,24 @@ def _labels_near(labels: np.ndarray, cell, radius_cells: float) -> set[int]:
     return set(np.unique(found[found > 0]).tolist())
 
 
-def unknown_beyond(passable_unknown: np.ndarray, cell, radius_cells: float) -> int:
-    """Unknown cells within ``radius_cells`` of ``cell`` that are connected to its
-    neighbourhood through unknown space (4-connected), i.e. what lies beyond a
-    frontier without crossing a seen wall.
+def unknown_beyond(traversable: np.ndarray, unknown: np.ndarray, cell, radius_cells: float) -> int:
+    """Unknown cells within ``radius_cells`` of ``cell`` that it reaches without crossing
+    a seen wall: the unknown part of its ``traversable`` (4-connected) component in the
+    disk. A frontier onto open unknown space scores high, a pocket of unknown floor in a
+    seen room low, and a point in known space with no unknown space nearby 0.
 
-    >>> u = np.zeros((11, 11), bool); u[6:, :] = True         # unknown beyond x = 6
-    >>> u[6:, 5] = False                                      # a seen wall splits it
-    >>> unknown_beyond(u, (5, 2), 4)                          # only the side y < 5
+    >>> walls = np.zeros((11, 11), bool); walls[6:, 5] = True   # a seen wall from x = 6 on
+    >>> walls[5, 5:] = True                                     # ... and one along x = 5
+    >>> unknown = np.zeros((11, 11), bool); unknown[6:, :] = True
+    >>> unknown_beyond(~walls, unknown & ~walls, (5, 2), 4)     # only the side y < 5
     16
     """
-    xs, ys, near = _disk_crop(passable_unknown.shape, cell, radius_cells)
-    sub = passable_unknown[xs, ys] & near
-    labels, _ = ndimage.label(sub, structure=_FOUR)
-    cx, cy = int(cell[0]) - xs.start, int(cell[1]) - ys.start
-    touching = labels[max(cx - 1, 0) : cx + 2, max(cy - 1, 0) : cy + 2]
-    ids = np.unique(touching[touching > 0])
-    return int(np.isin(labels, ids).sum()) if ids.size else 0
+    xs, ys, near = _disk_crop(traversable.shape, cell, radius_cells)
+    labels, _ = ndimage.label(traversable[xs, ys] & near, structure=_FOUR)
+    own = labels[int(cell[0]) - xs.start, int(cell[1]) - ys.start]
+    if own == 0:
+        return 0
+    return int(np.count_nonzero((labels == own) & unknown[xs, ys]))
 
 
 @lru_cache(maxsize=64)
@@ -417,7 +418,7 @@ def candidate_evidence(view: PlanningView, p: OfflineScorerSettings) -> list[Can
     inferred = complete_walls(states, int(round(p.wall_completion_m / block_m)))
     blocked = (states == OCCUPIED) | inferred
     traversable = ~blocked
-    open_unknown = (states == UNKNOWN) & traversable
+    unknown = (states == UNKNOWN) & traversable
 
     blocks = [_block(region, traversable, c.cell) for c in view.candidates]
     placed = [i for i, b in enumerate(blocks) if b is not None]
@@ -434,17 +435,18 @@ def candidate_evidence(view: PlanningView, p: OfflineScorerSettings) -> list[Can
         to_goal = math.hypot(view.goal_xy[0] - c.world[0], view.goal_xy[1] - c.world[1])
         if block is None:
             rays = np.full(p.enclosure_rays, np.inf)
-            unknown = 0.0
+            unknown_m2 = 0.0
         else:
             rays = cast_rays(blocked, block, offsets)
-            unknown = unknown_beyond(open_unknown, block, p.unknown_radius_m / block_m) * block_m**2
+            cells = unknown_beyond(traversable, unknown, block, p.unknown_radius_m / block_m)
+            unknown_m2 = cells * block_m**2
         out.append(
             CandidateEvidence(
                 walled_sides=walled_sides(rays, reach),
                 open_sides=tuple(open_sides(rays, reach)),
                 width_m=cross_section(rays) * block_m,
                 opening_m=float(opening),
-                unknown_m2=float(unknown),
+                unknown_m2=float(unknown_m2),
                 remaining_m=float(rest),
                 to_goal_m=to_goal,
             )
@@ -479,17 +481,14 @@ def dead_end_penalty(c: Candidate, ev: CandidateEvidence, p: OfflineScorerSettin
     Walled sides beyond two (a corridor has two), a narrow opening on the way (a
     door) and a small pocket of unknown space beyond each add their part; all fade
     as the candidate comes within ``goal_near_m`` of the goal, where the goal may be
-    in that very room. The goal itself carries none, and only a frontier (not a
-    goal projection inside known space) can open onto a pocket.
+    in that very room. The goal itself carries none.
     """
     if c.kind == "goal":
         return 0.0
     fade = min(1.0, ev.to_goal_m / p.goal_near_m)
     rooms = max(0, ev.walled_sides - 2) * p.side_penalty_m
     door = p.door_penalty_m if ev.opening_m < p.door_width_m else 0.0
-    pocket = 0.0
-    if c.kind == "frontier":
-        pocket = p.pocket_penalty_m * (1.0 - min(1.0, ev.unknown_m2 / p.unknown_reference_m2))
+    pocket = p.pocket_penalty_m * (1.0 - min(1.0, ev.unknown_m2 / p.unknown_reference_m2))
     return fade * (rooms + door + pocket)
 
 

@@ -1,0 +1,233 @@
+"""The offline structural scorer: rooms, corridors, dead ends and progress, from the view alone."""
+
+import inspect
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from vlmnav.candidates.view import build_planning_view
+from vlmnav.errors import ConfigError
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
+from vlmnav.maps.load import load_map
+from vlmnav.scoring.base import Scorer
+from vlmnav.scoring.greedy import GreedyFrontierScorer
+from vlmnav.scoring.offline import (
+    OfflineScorer,
+    candidate_evidence,
+    complete_walls,
+    opening_widths,
+    unknown_beyond,
+    walled_sides,
+)
+from vlmnav.scoring.oracle import OracleScorer
+from vlmnav.settings import Settings, validate_settings
+from vlmnav.sim.sensor import BeliefMap, RangeSensor
+
+
+def seen_room_and_corridor():
+    """What a robot at (8, 3) has observed (0.1 m cells, 30 x 20 m):
+
+    * a corridor, y 2..4 m, known from its closed west end (x = 1) to x = 20 m and
+      unknown beyond (it goes on east);
+    * on its north side a room, x 9..14 m, y 4.1..8.9 m, behind a 1 m door at x 11..12:
+      its walls are seen all round except a 1.4 m shadow in the north wall
+      (x 11.5..12.9) and the corner behind it is unknown floor.
+
+    The goal is at (20, 14), north-east: the room faces it.
+    """
+    s = np.full((300, 200), UNKNOWN, np.uint8)
+    s[10:200, 20:40] = FREE  # corridor
+    s[9:201, 19] = OCCUPIED  # south wall
+    s[9:201, 40] = OCCUPIED  # north wall (the room's south wall)
+    s[9, 19:41] = OCCUPIED  # west end
+    s[110:120, 40] = FREE  # the door
+    s[90:140, 41:89] = FREE  # the room
+    s[89, 40:90] = s[140, 40:90] = OCCUPIED  # its west and east walls
+    s[89:141, 89] = OCCUPIED  # its north wall
+    s[115:129, 89] = UNKNOWN  # a shadow in the north wall
+    s[115:140, 75:89] = UNKNOWN  # unseen floor behind it
+    return Grid2D(s, 0.1)
+
+
+ROBOT, GOAL = (8.0, 3.0), (20.0, 14.0)
+
+
+def by_position(view):
+    room = [c for c in view.candidates if c.world[1] > 4.2]
+    east = [c for c in view.candidates if c.world[0] > 18.0 and c.world[1] < 4.2]
+    return room, east
+
+
+def test_the_corridor_beats_a_dead_end_room_that_faces_the_goal():
+    view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
+    room, east = by_position(view)
+    assert room and len(east) == 1
+    # By hand: the room's frontier is ~8 m from the robot and ~9 m in a straight line from
+    # the goal (17 m), the corridor's end 12 m + 11 m (23 m): the greedy frontier cost
+    # prefers the room, and its choice (the room or the wall beside the door, K) leads there
+    assert room[0].goal_cost_m == pytest.approx(17.8, abs=0.5)
+    assert east[0].goal_cost_m == pytest.approx(23.0, abs=0.5)
+    greedy = GreedyFrontierScorer().score(view)
+    assert greedy.best_label(view) != east[0].label
+    # ... but the room is closed once its shadow is taken as wall: out through the door
+    # and east again, more than 30 m. The corridor wins.
+    result = OfflineScorer().score(view)
+    assert result.source == "offline"
+    assert result.best_label(view) == east[0].label
+    assert result.beliefs[east[0].label] > 0.9
+    assert sum(result.beliefs.values()) == pytest.approx(1.0)
+    assert [s.label for s in result.scores] == view.labels
+    why_room = next(s for s in result.scores if s.label == room[0].label).justifications[0]
+    assert why_room.startswith("room-like: walls on 3 sides")
+    assert "m opening on the way" in why_room and "dead-end risk" in why_room
+    why_east = next(s for s in result.scores if s.label == east[0].label).justifications[0]
+    assert why_east.startswith("corridor-like: 2.")
+    assert "from the goal" in why_east and "estimated route" in why_east
+
+
+def test_evidence_of_the_room_and_the_corridor():
+    view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
+    room, east = by_position(view)
+    evidence = dict(zip(view.labels, candidate_evidence(view, Settings().offline), strict=True))
+    r, e = evidence[room[0].label], evidence[east[0].label]
+    # the room: reached through the 1 m door (1.1 m between wall-cell centres, measured on
+    # 0.2 m cells: 1.2 m), three walls, almost no unknown left beyond (the 1.4 m corner)
+    assert r.opening_m == 1.2 and r.walled_sides == 3
+    assert r.unknown_m2 < 3.0
+    # the corridor's end: 2 m wide, nothing narrower on the way, unknown ahead (its walls
+    # end where it does, so rays slip past them into the unknown: no more than 2 walled)
+    assert e.opening_m >= 1.8 and e.walled_sides <= 2
+    assert 1.6 <= e.width_m <= 2.8
+    assert e.unknown_m2 > 20.0
+    # routes: from the corridor's end on to the goal at least the straight 11 m; the room
+    # must go back out through its door (~4 m) then ~15 m on
+    assert e.remaining_m == pytest.approx(math.hypot(20.0 - 20.0, 14.0 - 3.0), abs=2.5)
+    assert r.remaining_m > e.remaining_m + 4.0
+    assert e.to_goal_m == pytest.approx(math.dist(east[0].world, GOAL))
+
+
+def test_goal_in_the_room_lifts_the_room_penalty():
+    # the same map, the goal now in the room's unseen corner: the room is where to go
+    view = build_planning_view(seen_room_and_corridor(), ROBOT, (13.0, 8.0))
+    room, east = by_position(view)
+    result = OfflineScorer().score(view)
+    assert result.best_label(view) in {c.label for c in room}
+
+
+def observe(truth, xy):
+    belief = BeliefMap(truth)
+    belief.update(RangeSensor().scan(truth, xy))
+    return belief
+
+
+def test_willow_paper_start_agrees_with_the_oracle():
+    truth = load_map("willow-2d")
+    seen = observe(truth, (30.0, 10.0)).grid
+    view = build_planning_view(seen, (30.0, 10.0), (36.0, 42.0))
+    assert view.window.size_cells == 60 and len(view.candidates) >= 4
+    result = OfflineScorer().score(view)
+    routes = OracleScorer(truth).true_route_m(view)
+    best = result.best_label(view)
+    # the oracle's answer comes from the true map; the offline scorer's choice must be the
+    # true best or within 2 m of it
+    assert routes[best] <= min(routes.values()) + 2.0
+    assert sum(result.beliefs.values()) == pytest.approx(1.0)
+    for s in result.scores:
+        assert s.belief >= 0.0
+        assert "m from the robot" in s.justifications[0]
+
+
+def test_the_ground_truth_cannot_reach_the_scorer():
+    # The scorer is built from settings only and scores a planning view only.
+    assert list(inspect.signature(OfflineScorer).parameters) == ["settings"]
+    assert list(inspect.signature(OfflineScorer.score).parameters) == ["self", "view"]
+    scorer = OfflineScorer()
+    assert isinstance(scorer, Scorer) and scorer.name == "offline"
+    # Two different worlds that look the same from where the robot stands: the second is
+    # the Willow office with every cell the sensor did not see turned into open floor.
+    truth = load_map("willow-2d")
+    belief = observe(truth, (30.0, 10.0))
+    other = truth.states.copy()
+    other[~belief.known] = FREE
+    other_belief = observe(Grid2D(other, truth.resolution, truth.origin), (30.0, 10.0))
+    assert not np.array_equal(other, truth.states)
+    assert np.array_equal(belief.grid.states, other_belief.grid.states)
+    a = scorer.score(build_planning_view(belief.grid, (30.0, 10.0), (36.0, 42.0)))
+    b = scorer.score(build_planning_view(other_belief.grid, (30.0, 10.0), (36.0, 42.0)))
+    assert [(s.label, s.belief, s.justifications) for s in a.scores] == [
+        (s.label, s.belief, s.justifications) for s in b.scores
+    ]
+    # ... while the oracle, which holds the truth, tells the two worlds apart
+    view = build_planning_view(belief.grid, (30.0, 10.0), (36.0, 42.0))
+    true_a = OracleScorer(truth).true_route_m(view)
+    true_b = OracleScorer(Grid2D(other, truth.resolution, truth.origin)).true_route_m(view)
+    assert true_a != true_b
+
+
+def test_no_candidates_is_a_fallback_not_an_error():
+    view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
+    result = OfflineScorer().score(replace(view, candidates=()))
+    assert result.scores == [] and result.fallback_reason == "no candidates"
+
+
+def test_settings_are_validated():
+    with pytest.raises(ConfigError, match="multiple of 4"):
+        validate_settings({"offline": {"enclosure_rays": 30}})
+    s = Settings().updated(offline={"side_penalty_m": 0.0, "door_penalty_m": 0.0,
+                                    "pocket_penalty_m": 0.0})
+    # without dead-end penalties the scorer is a route estimate: still better than greedy
+    # on the closed room, which seen walls already rule out
+    view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
+    room, east = by_position(view)
+    assert OfflineScorer(s).score(view).best_label(view) not in {c.label for c in room}
+
+
+# -- the features on small arrays, expected values by hand ----------------------------
+
+
+def test_wall_completion_closes_shadows_in_walls_not_corridors():
+    s = np.full((30, 12), FREE, np.uint8)
+    s[:, 0] = s[:, 11] = OCCUPIED  # a corridor along x, 10 cells wide
+    s[10:14, 11] = UNKNOWN  # a 4-cell shadow in its north wall
+    s[20:, 1:11] = UNKNOWN  # floor not seen yet between seen walls
+    inferred = complete_walls(s, 5)
+    assert inferred[10:14, 11].all()
+    assert not inferred[20:, 1:11].any()
+    wide = s.copy()
+    wide[5:16, 11] = UNKNOWN  # an 11-cell gap is more than 5: a passage, kept open
+    assert not complete_walls(wide, 5)[5:16, 11].any()
+
+
+def test_walled_sides_and_unknown_beyond():
+    # 8 rays, 2 per side (east, north, west, south)
+    assert walled_sides(np.array([2, 2, 2, 2, 2, 2, 2, 2.0]), 3) == 4
+    assert walled_sides(np.array([9, 2, 2, 2, 2, 9, 2, 2.0]), 3) == 2  # open east and west
+    walls = np.zeros((20, 20), bool)
+    walls[10:, 8] = True  # a seen wall through the unknown, from x = 10 on
+    unknown = np.zeros((20, 20), bool)
+    unknown[10:, :] = True
+    unknown &= ~walls
+    # from (9, 4) every unknown cell within 5 is reachable (around the wall's end at x = 9)
+    expected = sum(
+        1 for x in range(10, 15) for y in range(20) if y != 8 and (x - 9) ** 2 + (y - 4) ** 2 <= 25
+    )
+    assert unknown_beyond(~walls, unknown, (9, 4), 5) == expected
+    walls[9, 5:] = True  # close the way round: only the side y < 8 is left
+    expected = sum(
+        1 for x in range(10, 15) for y in range(8) if (x - 9) ** 2 + (y - 4) ** 2 <= 25
+    )
+    assert unknown_beyond(~walls, unknown, (9, 4), 5) == expected
+    assert unknown_beyond(~walls, unknown, (2, 2), 5) == 0  # known space, no unknown near
+
+
+def test_opening_widths_find_the_door():
+    # 0.05 m cells: a 2 m corridor (wall centres 2.05 m apart) and a 0.9 m door off it
+    free = np.ones((200, 120), bool)
+    free[:, 0] = free[:, 41] = False
+    free[:, 41:] = False
+    free[100:118, 41] = True  # 18 cells = 0.9 m
+    free[90:130, 42:100] = True  # the room behind it
+    widths = opening_widths(free, ~free, (20, 20), [(180, 20), (110, 70)], (0.6, 0.9, 1.2, 1.8), 0.05)
+    assert widths.tolist() == [1.8, 0.9]
