@@ -167,3 +167,33 @@ def test_ascore_never_raises_and_reports_timing(chat_server, fake_keys):
     result = asyncio.run(VLMScorer(s).ascore(junction_view(s)))
     assert result.scores == [] and result.samples_failed == 3
     assert 0.5 <= result.latency_s < 0.5 + SLACK_S
+
+
+def test_client_that_cannot_be_built_falls_back(chat_server, fake_keys, monkeypatch):
+    s = fault_settings(chat_server)
+    scorer = VLMScorer(s)
+    monkeypatch.delenv("OPENAI_API_KEY")  # gone after construction: the SDK refuses to build
+    decision = Planner(s, scorer=scorer).decide(junction_map(), ROBOT, GOAL)
+    assert decision.source == "fallback" and decision.samples_failed == 3
+    assert all("client error: OpenAIError" in f for f in decision.failures)
+    assert chat_server.requests == []
+
+
+def test_anthropic_overloaded_is_retried(anthropic_server, fake_keys):
+    # 529 is Anthropic's "overloaded": a 5xx, worth a retry after what it asks
+    anthropic_server.script = [status(529, retry_after="0.2"), answer({"C1": 0.1, "C2": 0.1, "C3": 0.8})]
+    s = fault_settings(anthropic_server, model="anthropic:claude-sonnet-4-5")
+    decision = Planner(s, scorer=VLMScorer(s)).decide(junction_map(), ROBOT, GOAL)
+    assert decision.source == "vlm" and decision.label == "C3" and decision.samples_ok == 3
+    assert len(anthropic_server.requests) == 4
+
+
+def test_responses_api_faults_fall_back(responses_server, fake_keys):
+    responses_server.script = [reset()]
+    s = fault_settings(responses_server, model="openai-responses:gpt-4.1", max_retries=1)
+    t0 = time.perf_counter()
+    decision = Planner(s, scorer=VLMScorer(s)).decide(junction_map(), ROBOT, GOAL)
+    assert time.perf_counter() - t0 < DEADLINE_S + SLACK_S
+    assert decision.source == "fallback" and decision.samples_failed == 3
+    assert all("connection error" in f and "(after 2 attempts)" in f for f in decision.failures)
+    assert len(responses_server.requests) == 6

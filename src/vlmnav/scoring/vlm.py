@@ -90,6 +90,23 @@ class VLMScorer:
     Raises :class:`~vlmnav.errors.BackendError` at construction when the model spec is
     invalid, an optional SDK is missing or no credentials are set: those are the
     user's to fix. After that, ``score`` never raises for what a server does.
+
+    Examples
+    --------
+    A replay of an empty transcript has no answer for any prompt: the result has no
+    scores and says why, so that the planner's fallback takes over.
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from vlmnav.candidates.view import build_planning_view
+    >>> from vlmnav.maps.grid import FREE, UNKNOWN, Grid2D
+    >>> from vlmnav.scoring.backends.replay import ReplayBackend
+    >>> s = np.full((200, 40), UNKNOWN, np.uint8); s[:100, 5:35] = FREE
+    >>> view = build_planning_view(Grid2D(s, 0.1), (2.0, 2.0), (12.0, 2.0))
+    >>> empty = pathlib.Path(tempfile.mkdtemp()) / "empty.jsonl"; _ = empty.write_text("")
+    >>> result = VLMScorer(Settings(), backend=ReplayBackend(empty)).score(view)
+    >>> result.scores, result.samples_failed, result.fallback_reason[:43]
+    ([], 3, 'no usable VLM answer: 3 of 3 samples failed')
     """
 
     name = "vlm"
@@ -166,7 +183,9 @@ class VLMScorer:
         except Exception as exc:  # opening or closing the SDK client: a backend problem
             for s in samples:
                 if not s.finished:
-                    s.failure = s.failure or f"client error: {type(exc).__name__}: {exc}"
+                    s.failure = f"client error: {type(exc).__name__}: {exc}"
+                    s.finished = True
+                    self._record(context, requests[s.index], s, final=True)
         for s in samples:
             if not s.finished:
                 earlier = f"; attempt {s.attempts - 1}: {s.failure}" if s.failure else ""

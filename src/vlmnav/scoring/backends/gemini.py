@@ -112,6 +112,6 @@ def _failure(exc: Exception, timeout_s: float) -> RequestFailed:
     name = type(exc).__name__.lower()
     if "timeout" in name:
         return RequestFailed(f"timeout after {timeout_s:g} s", retryable=True)
-    if "connect" in name or isinstance(exc, ConnectionError | OSError):
+    if "connect" in name or isinstance(exc, OSError):
         return RequestFailed(f"connection error ({type(exc).__name__}: {exc})", retryable=True)
     return RequestFailed(f"{type(exc).__name__}: {exc}", retryable=False)
