@@ -283,9 +283,11 @@ def _dead_ends(rng, axis, lo, hi, w0, w1, margin, n, force, res) -> list[Rect]:
     out = []
     for end in (0, 1):
         room = (lo - margin) if end == 0 else (n - margin - hi)
-        if room < round(2.0 / res) or not (force or rng.random() < 0.4):
+        # At least 3 m long, so that a dead end is longer than a corridor is wide.
+        shortest = round(3.0 / res)
+        if room < shortest or not (force or rng.random() < 0.4):
             continue
-        length = int(rng.uniform(0.5, 1.0) * room)
+        length = int(rng.integers(shortest, room + 1))
         a, b = (lo - length, lo) if end == 0 else (hi, hi + length)
         out.append(Rect(a, b, w0, w1) if axis == "x" else Rect(w0, w1, a, b))
     return out

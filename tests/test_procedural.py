@@ -1,0 +1,122 @@
+"""The procedural office generator: real dimensions, connected, walled in, seeded."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from vlmnav.errors import ConfigError
+from vlmnav.maps.grid import FREE, OCCUPIED
+from vlmnav.perception.geodesic import distance_field
+from vlmnav.perception.projection import passable_cells
+from vlmnav.settings import Settings
+from vlmnav.sim.procedural import (
+    CORRIDOR_WIDTH_M,
+    DOOR_WIDTH_M,
+    ROOM_DEPTH_M,
+    procedural_layout,
+    procedural_office,
+    sample_start_goal,
+)
+from vlmnav.sim.worlds import load_world
+
+SEEDS = range(6)
+FOUR = ndimage.generate_binary_structure(2, 1)
+
+
+@pytest.fixture(scope="module", params=SEEDS)
+def layout(request):
+    return procedural_layout(request.param)
+
+
+def test_same_seed_same_office_other_seed_other_office():
+    a, b, c = procedural_office(4), procedural_office(4), procedural_office(5)
+    assert (a.states == b.states).all()
+    assert not (a.states == c.states).all()
+
+
+def test_dimensions_are_realistic(layout):
+    res = layout.resolution
+    eps = res / 2 + 1e-9  # rounding of metres to cells
+    for r in layout.corridors:
+        width = min(r.x1 - r.x0, r.y1 - r.y0) * res
+        assert CORRIDOR_WIDTH_M[0] - eps <= width <= CORRIDOR_WIDTH_M[1] + eps
+    for r in layout.rooms:
+        sides = sorted([(r.x1 - r.x0) * res, (r.y1 - r.y0) * res])
+        assert 3.0 - eps <= sides[0] and sides[1] <= max(7.0, ROOM_DEPTH_M[1]) + eps
+    for d in layout.doors:
+        assert DOOR_WIDTH_M[0] - eps <= d.width_cells * res <= DOOR_WIDTH_M[1] + eps
+    assert 0.1 - eps <= layout.wall_cells * res <= 0.2 + eps
+
+
+def test_doors_are_real_gaps_in_walls(layout):
+    # In the rendered map a door is a free gap whose two jambs are wall cells.
+    states = layout.grid().states
+    for d in layout.doors:
+        r = d.rect
+        assert (states[r.slices] == FREE).all()
+        if r.x1 - r.x0 > r.y1 - r.y0:  # a door in a wall running along x
+            assert (states[r.x0 - 1, r.y0 : r.y1] == OCCUPIED).all()
+            assert (states[r.x1, r.y0 : r.y1] == OCCUPIED).all()
+        else:
+            assert (states[r.x0 : r.x1, r.y0 - 1] == OCCUPIED).all()
+            assert (states[r.x0 : r.x1, r.y1] == OCCUPIED).all()
+
+
+def test_free_space_is_connected_walled_in_and_every_room_is_reachable(layout):
+    grid = layout.grid()
+    free = grid.states == FREE
+    _, n = ndimage.label(free, structure=FOUR)
+    assert n == 1
+    border = np.concatenate([grid.states[0], grid.states[-1], grid.states[:, 0], grid.states[:, -1]])
+    assert (border == OCCUPIED).all()
+    # A robot of 0.3 m radius can stand in every room, all in one region.
+    passable = passable_cells(grid, 0.3)
+    labels, _ = ndimage.label(passable, structure=FOUR)
+    main = labels[tuple(np.argwhere(passable)[0])]
+    for r in layout.rooms:
+        assert (labels[r.slices] == main).any()
+
+
+def test_dead_end_rooms_two_door_rooms_and_corridor_loops(layout):
+    doors = np.bincount([d.room for d in layout.doors], minlength=len(layout.rooms))
+    assert (doors >= 1).all()
+    assert (doors == 1).mean() >= 0.5  # most rooms are dead ends
+    # A loop of free space encloses solid that does not touch the outer wall.
+    grid = layout.grid()
+    solid, n = ndimage.label(grid.states == OCCUPIED, structure=np.ones((3, 3)))
+    outer = set(np.unique(np.concatenate([solid[0], solid[-1], solid[:, 0], solid[:, -1]])))
+    assert n - len(outer) >= 1
+
+
+def test_two_door_rooms_exist_across_seeds():
+    two = 0
+    for seed in SEEDS:
+        lay = procedural_layout(seed)
+        two += int((np.bincount([d.room for d in lay.doors]) >= 2).sum())
+    assert two >= len(SEEDS)
+
+
+def test_sizes_and_bad_arguments():
+    assert procedural_office(1, 20.0, 14.0, 0.05).shape == (400, 280)
+    with pytest.raises(ConfigError, match="12 x 12"):
+        procedural_office(1, 10.0, 30.0)
+    with pytest.raises(ConfigError, match="resolution"):
+        procedural_office(1, 30.0, 30.0, 0.5)
+    with pytest.raises(ConfigError, match="integer"):
+        procedural_office("1")
+
+
+def test_sample_start_goal_gives_pairs_that_need_a_detour():
+    world = load_world("procedural:2", Settings())
+    rng = np.random.default_rng(0)
+    start, goal = sample_start_goal(world, rng, min_geodesic_m=15.0, min_detour_ratio=1.4)
+    grid = world.truth_2d
+    s, g = grid.world_to_cell(start), grid.world_to_cell(goal)
+    assert world.passable[s] and world.passable[g]
+    geodesic = distance_field(world.passable, [s])[g] * grid.resolution
+    straight = math.dist(start, goal)
+    assert geodesic >= 15.0 and geodesic >= 1.4 * straight
+    again = sample_start_goal(world, np.random.default_rng(0), 15.0, 1.4)
+    assert again == (start, goal)

@@ -1,0 +1,149 @@
+"""The range sensor and the robot's belief map."""
+
+import numpy as np
+import pytest
+
+from vlmnav.errors import MapError, PoseError
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
+from vlmnav.maps.load import load_map
+from vlmnav.maps.visibility import observe_3d, visible_cells_2d
+from vlmnav.settings import SensorSettings, Settings
+from vlmnav.sim.sensor import BeliefMap, Observation, RangeSensor
+from vlmnav.sim.worlds import optimal_path, world_from_map
+
+
+@pytest.fixture(scope="module")
+def willow_2d():
+    return load_map("willow-2d")
+
+
+def _poses_along(path_xy: np.ndarray, step_m: float) -> np.ndarray:
+    seg = np.hypot(*np.diff(path_xy, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    q = np.arange(0.0, s[-1], step_m)
+    return np.stack([np.interp(q, s, path_xy[:, 0]), np.interp(q, s, path_xy[:, 1])], axis=1)
+
+
+@pytest.fixture(scope="module")
+def willow_route(willow_2d):
+    world = world_from_map("willow-2d", willow_2d, Settings())
+    path, _ = optimal_path(world, (30.0, 10.0), (36.0, 42.0))
+    return _poses_along(path, 1.0)
+
+
+def _los_union(grid: Grid2D, poses, n_rays: int, range_m: float) -> np.ndarray:
+    blocking = grid.states != FREE
+    union = np.zeros(grid.shape, bool)
+    for x, y in poses:
+        origin = ((x - grid.origin[0]) / grid.resolution, (y - grid.origin[1]) / grid.resolution)
+        union |= visible_cells_2d(blocking, origin, range_m / grid.resolution, n_rays)
+    return union
+
+
+def test_noise_free_belief_is_the_truth_on_exactly_the_cells_seen(willow_2d, willow_route):
+    sensor = RangeSensor(SensorSettings(), seed=0)
+    belief = BeliefMap(willow_2d)
+    for pose in willow_route:
+        belief.update(sensor.scan(willow_2d, pose))
+    union = _los_union(willow_2d, willow_route, 720, 10.0)
+    known = belief.known
+    assert (known == union).all()
+    assert (belief.grid.states[known] == willow_2d.states[known]).all()
+    assert belief.scans == len(willow_route)
+
+
+def test_noisy_belief_never_holds_a_cell_the_sensor_could_not_have_seen(willow_2d, willow_route):
+    settings = SensorSettings(range_noise_m=0.1, dropout=0.3)
+    sensor = RangeSensor(settings, seed=3)
+    belief = BeliefMap(willow_2d)
+    for pose in willow_route:
+        belief.update(sensor.scan(willow_2d, pose))
+    union = _los_union(willow_2d, willow_route, 720, 10.0)
+    known = belief.known
+    assert not (known & ~union).any()
+    assert known.sum() > 0.8 * union.sum()  # 30 % dropout over many scans still covers most
+    # Short returns put obstacles in front of walls (thicker walls), never free cells in walls:
+    # a wall cell can only be seen as a return, and returns never land behind it.
+    wrong_free = (belief.grid.states == FREE) & (willow_2d.states == OCCUPIED)
+    assert not wrong_free.any()
+    assert ((belief.grid.states == OCCUPIED) & (willow_2d.states == FREE)).any()
+
+
+def test_belief_in_3d_never_holds_a_voxel_the_lidar_could_not_have_seen():
+    truth = load_map("willow")
+    settings = SensorSettings(rays=360, range_noise_m=0.05, dropout=0.1)
+    sensor = RangeSensor(settings, seed=1)
+    belief = BeliefMap(truth)
+    union = np.zeros(truth.shape, bool)
+    for pose in [(30.0, 10.0), (30.0, 13.0), (31.5, 16.0)]:
+        belief.update(sensor.scan(truth, pose))  # 2D pose: LiDAR at settings.height_m = 1.5 m
+        seen = observe_3d(truth, (*pose, 1.5), 10.0, 360, 16, (-15.0, 15.0)).states != UNKNOWN
+        union |= seen
+    assert not (belief.known & ~union).any()
+    assert isinstance(belief.grid, VoxelGrid) and belief.grid.shape == truth.shape
+
+
+def test_same_seed_same_scans_other_seed_other_scans(willow_2d):
+    settings = SensorSettings(range_noise_m=0.05, dropout=0.2)
+    a = RangeSensor(settings, seed=11).scan(willow_2d, (30.0, 10.0))
+    b = RangeSensor(settings, seed=11).scan(willow_2d, (30.0, 10.0))
+    c = RangeSensor(settings, seed=12).scan(willow_2d, (30.0, 10.0))
+    assert (a.free == b.free).all() and (a.occupied == b.occupied).all()
+    assert not ((a.free == c.free).all() and (a.occupied == c.occupied).all())
+
+
+def test_heavy_range_noise_never_reveals_what_is_behind_a_wall():
+    s = np.full((60, 20), FREE, np.uint8)
+    s[30, :] = OCCUPIED
+    truth = Grid2D(s, 0.1)
+    sensor = RangeSensor(SensorSettings(range_noise_m=0.5), seed=0)
+    belief = BeliefMap(truth)
+    for _ in range(20):
+        belief.update(sensor.scan(truth, (1.0, 1.0)))
+    assert not belief.known[31:].any()
+    assert belief.known[:30].any()
+
+
+def test_dropout_one_sees_nothing_and_noise_free_sensor_sees_the_box():
+    s = np.full((9, 9), OCCUPIED, np.uint8)
+    s[2:7, 2:7] = FREE  # a 5 x 5 room with walls one cell thick inside solid
+    truth = Grid2D(s, 0.1)
+    blind = RangeSensor(SensorSettings(dropout=1.0), seed=0).scan(truth, (0.45, 0.45))
+    assert not blind.seen_mask().any()
+    obs = RangeSensor(seed=0).scan(truth, (0.45, 0.45))
+    seen = obs.seen_mask()
+    expected = np.zeros((9, 9), bool)
+    expected[1:8, 1:8] = True
+    for corner in [(1, 1), (1, 7), (7, 1), (7, 7)]:
+        expected[corner] = False  # hidden behind the walls they join
+    assert (seen == expected).all()
+    assert (obs.occupied.sum(), obs.free.sum()) == (20, 25)
+
+
+def test_belief_counts_passes_against_returns():
+    truth = Grid2D(np.full((3, 1), FREE, np.uint8), 1.0)
+    belief = BeliefMap(truth)
+
+    def obs(free, occupied):
+        return Observation((0.5, 0.5), (0, 0), np.array(free)[:, None], np.array(occupied)[:, None], (3, 1))
+
+    belief.update(obs([True, False, False], [False, True, False]))
+    assert belief.grid.states[:, 0].tolist() == [FREE, OCCUPIED, UNKNOWN]
+    belief.update(obs([True, True, False], [False, False, False]))  # 1 return, 1 pass: a tie
+    assert belief.grid.states[1, 0] == OCCUPIED
+    belief.update(obs([True, True, False], [False, False, False]))  # passes win
+    assert belief.grid.states[1, 0] == FREE
+    with pytest.raises(MapError, match="does not fit"):
+        BeliefMap(Grid2D(np.zeros((4, 1), np.uint8), 1.0)).update(obs([True] * 3, [False] * 3))
+
+
+def test_pose_handling():
+    truth = VoxelGrid(np.full((20, 20, 30), FREE, np.uint8), 0.1)
+    sensor = RangeSensor(SensorSettings(height_m=2.2))
+    assert sensor.position(truth, (1.0, 1.0)) == (1.0, 1.0, 2.2)
+    assert sensor.position(truth, (1.0, 1.0, 0.5)) == (1.0, 1.0, 0.5)
+    assert sensor.position(truth.footprint(), (1.0, 1.0, 0.5)) == (1.0, 1.0)
+    with pytest.raises(PoseError):
+        sensor.position(truth, (1.0,))
+    with pytest.raises(PoseError, match="outside the map"):
+        sensor.scan(truth, (5.0, 1.0))
