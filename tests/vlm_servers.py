@@ -181,6 +181,13 @@ def _error_body(protocol: str, code: int, echo: str = "") -> dict:
     return {"error": {"message": message, "type": "server_error", "code": None}}
 
 
+class _Listener(ThreadingHTTPServer):
+    # socketserver's default backlog of 5 makes the 6th simultaneous connection wait
+    # for a SYN retransmission (1 s): far more than any test's concurrency here
+    request_queue_size = 64
+    daemon_threads = True
+
+
 class VLMServer:
     """A scripted provider on 127.0.0.1 (see the module docstring)."""
 
@@ -207,8 +214,7 @@ class VLMServer:
             def do_POST(self):
                 server._handle(self)
 
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.httpd.daemon_threads = True
+        self.httpd = _Listener(("127.0.0.1", 0), Handler)
         self.thread = threading.Thread(target=self.httpd.serve_forever, args=(0.05,), daemon=True)
 
     @property
