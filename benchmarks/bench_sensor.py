@@ -3,7 +3,7 @@
     python benchmarks/bench_sensor.py [--repeat N]
 
 2D: the 2D band map (607 x 507 cells of 0.1 m), 720 rays, 10 m. 3D: the voxel grid
-(607 x 507 x 30), the default LiDAR (720 rays x 16 rings, -15..15 degrees, at 1.5 m), 10 m.
+(607 x 507 x 30), the default LiDAR (720 rays x 32 rings, -15..15 degrees, at 1.5 m), 10 m.
 Poses: the paper route's start (30, 10), a corridor, and an open hall.
 """
 

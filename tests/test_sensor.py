@@ -71,7 +71,7 @@ def test_noisy_belief_never_holds_a_cell_the_sensor_could_not_have_seen(willow_2
 
 def test_belief_in_3d_never_holds_a_voxel_the_lidar_could_not_have_seen():
     truth = load_map("willow")
-    settings = SensorSettings(rays=360, range_noise_m=0.05, dropout=0.1)
+    settings = SensorSettings(rays=360, rings=16, range_noise_m=0.05, dropout=0.1)
     sensor = RangeSensor(settings, seed=1)
     belief = BeliefMap(truth)
     union = np.zeros(truth.shape, bool)

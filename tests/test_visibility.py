@@ -21,6 +21,7 @@ from vlmnav.maps.visibility import (
 )
 from vlmnav.perception.geodesic import shortest_path
 from vlmnav.perception.projection import flatten_band
+from vlmnav.settings import SensorSettings
 
 
 def test_open_field_sees_exactly_the_disk_of_cell_centres_within_range():
@@ -143,26 +144,39 @@ def test_lidar_window_opening_shows_the_room_behind_only_at_its_height():
     assert band.states[30, 20] == OCCUPIED
 
 
-def test_lidar_band_coverage_with_default_rings():
-    # Default LiDAR: 16 rings over -15..15 degrees (2 degrees apart) at 1.5 m, robot
-    # band 1.0-2.0 m (voxel layers 10..19). The band is inside the field of view from
-    # d = 0.5 / tan(15 deg) = 1.87 m, and rings are less than a voxel (0.1 m) apart
+def _band_coverage(rings):
+    # An open floor; the LiDAR at 1.5 m; the robot band 1.0-2.0 m is voxel layers 10..19.
+    truth = VoxelGrid(np.full((201, 201, 30), FREE, np.uint8), 0.1)
+    obs = observe_3d(truth, (10.05, 10.05, 1.5), 10.0, 720, rings, (-15.0, 15.0))
+    x = (np.arange(201) - 100) * 0.1
+    d = np.hypot(x[:, None], x[None, :])
+    return obs.states[:, :, 10:20], flatten_band(obs, 1.0, 2.0, 0.5).states, d
+
+
+def test_lidar_band_coverage_with_16_rings():
+    # 16 rings over -15..15 degrees: 2 degrees apart. The band is inside the field of view
+    # from d = 0.5 / tan(15 deg) = 1.87 m, and rings are less than a voxel (0.1 m) apart
     # vertically until d * tan(2 deg) = 0.1, i.e. d = 2.86 m: from 1.9 to 2.8 m every
     # band voxel is observed. flatten_band needs half the band (5 layers): the rings
     # cover that from d = 0.25 / tan(15 deg) = 0.93 m until only the +-1 and +-3 degree
     # rings stay in the band (d > 0.5 / tan(5 deg) = 5.7 m): four layers, too few.
-    s = np.full((161, 161, 30), FREE, np.uint8)
-    truth = VoxelGrid(s, 0.1)
-    obs = observe_3d(truth, (8.05, 8.05, 1.5), 10.0, 720, 16, (-15.0, 15.0))
-    band = obs.states[:, :, 10:20]
-    x = (np.arange(161) - 80) * 0.1
-    d = np.hypot(x[:, None], x[None, :])
-    ring = (d >= 1.9) & (d <= 2.8)
-    assert (band[ring] == FREE).all()
-    flat = flatten_band(obs, 1.0, 2.0, 0.5).states
+    band, flat, d = _band_coverage(16)
+    assert (band[(d >= 1.9) & (d <= 2.8)] == FREE).all()
     assert (flat[(d >= 0.95) & (d <= 5.4)] == FREE).all()
     # (a ray crossing a layer boundary inside a column adds a fifth layer now and then)
     assert np.mean(flat[(d >= 6.0) & (d <= 9.9)] == FREE) < 0.1
+
+
+def test_lidar_band_coverage_with_the_default_32_rings():
+    # 32 rings: 30/31 = 0.968 degrees apart, less than a voxel vertically until
+    # d = 0.1 / tan(0.968 deg) = 5.9 m. At 9.9 m the band spans +-atan(0.5 / 9.9) =
+    # +-2.9 degrees, which holds the rings at +-0.48, +-1.45 and +-2.42 degrees: six
+    # layers, enough: the robot's 2D map is observed free out to the 10 m range.
+    assert SensorSettings().rings == 32
+    band, flat, d = _band_coverage(32)
+    assert (band[(d >= 1.9) & (d <= 5.8)] == FREE).all()
+    assert (flat[(d >= 0.95) & (d <= 9.9)] == FREE).all()
+    assert not (flat[d < 0.9] == FREE).all()  # right under the sensor the band is out of view
 
 
 def test_lidar_on_willow_never_sees_through_the_truth():

@@ -190,7 +190,15 @@ class SensorSettings(_Section):
     range_m: float = Field(10.0, gt=0, description="DYNUS's LiDAR range.")
     rays: int = Field(720, ge=8, description="Rays per revolution (2D) or per ring (3D).")
     vertical_fov_deg: tuple[float, float] = Field((-15.0, 15.0), description="3D LiDAR field of view.")
-    rings: int = Field(16, ge=1, description="3D LiDAR rings, evenly spread over the field of view.")
+    rings: int = Field(
+        32,
+        ge=1,
+        description=(
+            "3D LiDAR rings, evenly spread over the field of view. 32 over +-15 deg at 1.5 m observe "
+            "every voxel of a 1.0-2.0 m band from 1.9 to 5.9 m and half of it (enough for a free 2D "
+            "cell) from 0.93 m to the 10 m range; 16 rings only to about 5.7 m."
+        ),
+    )
     height_m: float = Field(1.5, description="Height of the 3D LiDAR (DYNUS flies at 1.5 m).")
     range_noise_m: float = Field(
         0.0, ge=0, description="Std. dev. of a return's range noise (returns never land behind a wall)."

@@ -37,7 +37,6 @@ from vlmnav.maps.grid import FREE, UNKNOWN, Grid2D, VoxelGrid
 #: Horizontal marching step of 3D rays, in voxels. Half a voxel keeps every voxel a ray
 #: crosses for more than half a voxel's length; only corner-grazing chords can be skipped.
 MARCH_STEP_CELLS = 0.5
-_CHUNK_STEPS = 24
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,20 +44,26 @@ class RayCast:
     """The cells each ray of one scan passes, in order from the sensor.
 
     The scan is computed on a *window* of the grid (the box the range can reach),
-    ``grid[offset[0]:offset[0] + window_shape[0], ...]``; ``cells`` are flat indices
+    ``grid[offset[0]:offset[0] + window_shape[0], ...]``; cells are flat indices
     into that window (C order). Rays are arranged in ``ray_shape``: ``(n_rays,)``
-    in 2D, ``(rays, rings)`` in 3D.
+    in 2D, ``(rays, rings)`` (azimuth, elevation) in 3D.
+
+    In 3D all rings of an azimuth visit the same columns, so the cells are stored
+    factored: ``cells = columns[:, None, :] + layers[None, :, :]``.
 
     Attributes
     ----------
-    cells : ndarray of int, shape ray_shape + (n_steps,)
-        Window cell of each step of each ray; only steps ``< n_seen`` are meaningful.
-    distance : ndarray of float, broadcastable to ``cells``
-        Distance in cells from the sensor at which the ray reaches each step
-        (``(n_rays, n_steps)`` in 2D, ``(rings, n_steps)`` in 3D).
+    columns : ndarray of int
+        2D: ``(n_rays, n_steps)`` window cell of each step. 3D: ``(rays, n_steps)`` flat
+        window index of layer 0 of the column of each step.
+    layers : ndarray of int or None
+        3D: ``(rings, n_steps)`` layer of each step. ``None`` in 2D.
+    distance : ndarray of float
+        Distance in cells from the sensor at which a ray reaches each step:
+        ``(n_rays, n_steps)`` in 2D, ``(rings, n_steps)`` in 3D.
     n_seen : ndarray of int, shape ray_shape
         Number of leading steps the ray sees: up to and including the first blocking cell,
-        within range and inside the grid.
+        within range and inside the grid. Steps beyond are meaningless.
     hit : ndarray of bool, shape ray_shape
         The ray's last seen step is a blocking cell (a return). ``False``: it ran out of
         range or left the grid.
@@ -67,7 +72,8 @@ class RayCast:
     window_shape, grid_shape : tuple of int
     """
 
-    cells: np.ndarray
+    columns: np.ndarray
+    layers: np.ndarray | None
     distance: np.ndarray
     n_seen: np.ndarray
     hit: np.ndarray
@@ -80,17 +86,33 @@ class RayCast:
         return self.n_seen.shape
 
     @property
+    def n_steps(self) -> int:
+        return int(self.columns.shape[-1])
+
+    @property
+    def cells(self) -> np.ndarray:
+        """Window cell of each step, shape ``ray_shape + (n_steps,)``."""
+        if self.layers is None:
+            return self.columns
+        return self.columns[:, None, :] + self.layers[None, :, :]
+
+    def step_distance(self) -> np.ndarray:
+        """:attr:`distance` broadcast to the shape of :attr:`cells` (a read-only view)."""
+        d = self.distance if self.layers is None else self.distance[None, :, :]
+        return np.broadcast_to(d, (*self.ray_shape, self.n_steps))
+
+    @property
     def window(self) -> tuple[slice, ...]:
         """Slices of the window in the full grid."""
         return tuple(slice(o, o + n) for o, n in zip(self.offset, self.window_shape, strict=True))
 
     def seen_steps(self) -> np.ndarray:
         """Boolean, shaped like ``cells``: the step is seen."""
-        return np.arange(self.cells.shape[-1]) < self.n_seen[..., None]
+        return np.arange(self.n_steps) < self.n_seen[..., None]
 
     def return_steps(self) -> np.ndarray:
         """Boolean, shaped like ``cells``: the step is a ray's return (its blocking cell)."""
-        out = np.zeros(self.cells.shape, bool)
+        out = np.zeros((*self.ray_shape, self.n_steps), bool)
         rays = np.nonzero(self.hit)
         out[(*rays, self.n_seen[rays] - 1)] = True
         return out
@@ -101,11 +123,54 @@ class RayCast:
         mask[self.cells[steps]] = True
         return mask.reshape(self.window_shape)
 
+    def passed_mask(self) -> np.ndarray:
+        """Window-shaped mask of the cells some ray passed through (seen, not its return)."""
+        n_pass = self.n_seen - self.hit
+        if self.layers is None or self.window_shape[2] > 64:
+            return self.window_mask(np.arange(self.n_steps) < n_pass[..., None])
+        # 3D: OR the layers each ring passes into one bit mask per (azimuth, step), then
+        # OR those into the columns they belong to, then unpack the bits.
+        nx, ny, nz = self.window_shape
+        layer_bits = np.left_shift(np.uint64(1), self.layers.astype(np.uint64))
+        steps = np.arange(self.n_steps)
+        bits = np.zeros(self.columns.shape, np.uint64)
+        for r in range(self.layers.shape[0]):
+            np.bitwise_or(bits, layer_bits[r], out=bits, where=steps < n_pass[:, r, None])
+        column_bits = np.zeros(nx * ny, np.uint64)
+        np.bitwise_or.at(column_bits, (self.columns // nz).ravel(), bits.ravel())
+        return _unpack_columns(column_bits, nz).reshape(self.window_shape)
+
+    def returns_mask(self) -> np.ndarray:
+        """Window-shaped mask of the cells rays returned from."""
+        rays = np.nonzero(self.hit)
+        last = self.n_seen[rays] - 1
+        if self.layers is None:
+            cells = self.columns[rays[0], last]
+        else:
+            cells = self.columns[rays[0], last] + self.layers[rays[1], last]
+        mask = np.zeros(math.prod(self.window_shape), bool)
+        mask[cells] = True
+        return mask.reshape(self.window_shape)
+
     def seen_mask(self) -> np.ndarray:
         """Grid-shaped mask of every cell some ray sees."""
         out = np.zeros(self.grid_shape, bool)
-        out[self.window] = self.window_mask(self.seen_steps())
+        out[self.window] = self.passed_mask() | self.returns_mask()
         return out
+
+
+def _pack_columns(mask: np.ndarray) -> np.ndarray:
+    """Bool ``(nx, ny, nz <= 64)`` to one uint64 per column, bit ``iz`` = layer ``iz``."""
+    nx, ny, nz = mask.shape
+    full = np.zeros((nx * ny, 64), bool)  # packing whole contiguous rows is the fast path
+    full[:, :nz] = mask.reshape(nx * ny, nz)
+    return np.packbits(full, axis=1, bitorder="little").view("<u8").ravel().astype(np.uint64)
+
+
+def _unpack_columns(bits: np.ndarray, nz: int) -> np.ndarray:
+    """Inverse of :func:`_pack_columns`: ``(n,)`` uint64 to bool ``(n, nz)``."""
+    as_bytes = bits.astype("<u8").view(np.uint8).reshape(-1, 8)
+    return np.unpackbits(as_bytes, axis=1, bitorder="little")[:, :nz].astype(bool)
 
 
 def dense_ray_count(max_range_cells: float) -> int:
@@ -257,8 +322,8 @@ def cast_rays_3d(
     :data:`MARCH_STEP_CELLS` horizontally per step, so all rings of one azimuth
     visit the same columns, and end at ``max_range_cells`` of 3D distance.
 
-    Rays are marched in chunks of steps, dropping the rays that have ended after
-    each chunk: indoors most rays end on a wall long before the range.
+    The blocking voxels of each column are packed into one 64-bit word, so a ray's
+    step is a bit test, and a scan is one pass per ring over all azimuths.
 
     Parameters
     ----------
@@ -274,6 +339,8 @@ def cast_rays_3d(
     rays, rings = _positive_int(rays, "rays"), _positive_int(rings, "rings")
     lo_deg, hi_deg = _check_fov(vertical_fov_deg)
     lo, shape = _window(o, R, blocking.shape)
+    if shape[2] > 64:
+        raise MapError(f"3D ray casting supports up to 64 voxel layers, the grid has {shape[2]}")
     local = o - lo
     theta = 2 * np.pi * (np.arange(rays) + 0.5) / rays
     elevation = np.radians(
@@ -281,47 +348,39 @@ def cast_rays_3d(
     )
     h = np.arange(math.floor(R / MARCH_STEP_CELLS) + 1) * MARCH_STEP_CELLS  # horizontal distance
     n_steps = len(h)
-    # Per (azimuth, step): the column; per (ring, step): the layer. -1 marks "outside".
+    # Per (azimuth, step): the column. Per (ring, step): the layer and the 3D distance.
+    # Leaving the window box, the layers or the range is for good, so each ray's valid
+    # steps are a prefix: as many as the shorter of its column and layer prefixes.
     ix = np.floor(local[0] + np.cos(theta)[:, None] * h).astype(np.int64)
     iy = np.floor(local[1] + np.sin(theta)[:, None] * h).astype(np.int64)
     xy_ok = (ix >= 0) & (ix < shape[0]) & (iy >= 0) & (iy < shape[1])
-    column = np.where(xy_ok, (ix * shape[1] + iy) * shape[2], -1).astype(np.int32)
+    column = np.where(xy_ok, ix * shape[1] + iy, 0)
     iz = np.floor(local[2] + np.tan(elevation)[:, None] * h).astype(np.int64)
-    distance = h / np.cos(elevation)[:, None]  # (rings, steps)
-    layer = np.where((iz >= 0) & (iz < shape[2]) & (distance <= R), iz, -1).astype(np.int32)
-    window_flat = np.ascontiguousarray(
-        blocking[lo[0] : lo[0] + shape[0], lo[1] : lo[1] + shape[1], :]
-    ).ravel()
+    distance = h / np.cos(elevation)[:, None]
+    z_ok = (iz >= 0) & (iz < shape[2]) & (distance <= R)
+    layer = np.where(z_ok, iz, 0)
+    n_valid = np.minimum(
+        np.logical_and.accumulate(xy_ok, axis=1).sum(axis=1)[:, None],
+        np.logical_and.accumulate(z_ok, axis=1).sum(axis=1)[None, :],
+    )  # (rays, rings)
 
-    cells = np.zeros((rays * rings, n_steps), np.int32)
-    n_seen = np.zeros(rays * rings, np.int64)
-    hit = np.zeros(rays * rings, bool)
-    active = np.arange(rays * rings)
-    azimuth, ring = np.divmod(active, rings)
-    for k0 in range(0, n_steps, _CHUNK_STEPS):
-        k1 = min(k0 + _CHUNK_STEPS, n_steps)
-        col = column[azimuth, k0:k1]
-        lay = layer[ring, k0:k1]
-        # A ray leaves the window box, the layers and the range for good, so `valid` is
-        # already a prefix of each ray's steps.
-        valid = (col >= 0) & (lay >= 0)
-        chunk = np.where(valid, col + lay, 0)
-        blocked = window_flat[chunk] & valid
-        cells[active, k0:k1] = chunk
-        ends_blocked = blocked.any(axis=1)
-        n_seen[active] = k0 + np.where(
-            ends_blocked, np.argmax(blocked, axis=1) + 1, np.count_nonzero(valid, axis=1)
-        )
-        hit[active] = ends_blocked
-        going = ~ends_blocked & valid[:, -1]
-        active, azimuth, ring = active[going], azimuth[going], ring[going]
-        if not len(active):
-            break
+    window = blocking[lo[0] : lo[0] + shape[0], lo[1] : lo[1] + shape[1], :]
+    column_bits = _pack_columns(window)[column]  # (rays, steps): blocking layers of each column
+    layer_bits = np.left_shift(np.uint64(1), layer.astype(np.uint64))  # (rings, steps)
+    first_block = np.empty((rays, rings), np.int64)
+    azimuths = np.arange(rays)
+    for r in range(rings):  # one pass per ring, each over all azimuths and steps at once
+        blocked = (column_bits & layer_bits[r]).astype(bool)
+        first = np.argmax(blocked, axis=1)
+        first_block[:, r] = np.where(blocked[azimuths, first], first, n_steps)
+    hit = first_block < n_valid
+    n_seen = np.where(hit, first_block + 1, n_valid)
     return RayCast(
-        cells.reshape(rays, rings, n_steps),
+        column * shape[2],
+        layer,
         distance,
-        n_seen.reshape(rays, rings),
-        hit.reshape(rays, rings),
+        n_seen,
+        hit,
         tuple(int(v) for v in lo),
         shape,
         blocking.shape,
@@ -336,7 +395,7 @@ def _finish(window_flat, cells, distance, valid, lo, shape, grid_shape) -> RayCa
     hit = blocked.any(axis=1)
     n_seen = np.where(hit, np.argmax(blocked, axis=1) + 1, valid.sum(axis=1))
     return RayCast(
-        cells, distance, n_seen, hit, tuple(int(v) for v in lo), shape, tuple(grid_shape)
+        cells, None, distance, n_seen, hit, tuple(int(v) for v in lo), shape, tuple(grid_shape)
     )
 
 

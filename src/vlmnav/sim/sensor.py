@@ -71,15 +71,11 @@ class Observation:
     @classmethod
     def from_cast(cls, cast: RayCast, sensor: Sequence[float]) -> Observation:
         """Cells before each ray's last seen step are free; the last step of a hit ray is occupied."""
-        passed = np.arange(cast.cells.shape[-1]) < (cast.n_seen - cast.hit)[..., None]
-        rays = np.nonzero(cast.hit)
-        returns = np.zeros(math.prod(cast.window_shape), bool)
-        returns[cast.cells[(*rays, cast.n_seen[rays] - 1)]] = True
         return cls(
             tuple(float(v) for v in sensor),
             cast.offset,
-            cast.window_mask(passed),
-            returns.reshape(cast.window_shape),
+            cast.passed_mask(),
+            cast.returns_mask(),
             cast.grid_shape,
         )
 
@@ -138,7 +134,7 @@ class RangeSensor:
         n_seen, hit = cast.n_seen.copy(), cast.hit.copy()
         if s.range_noise_m > 0:
             # Move each return to the cell at its measured range, never past the true return.
-            distance = np.broadcast_to(cast.distance, cast.cells.shape)
+            distance = cast.step_distance()
             rays = np.nonzero(hit)
             true_range = distance[(*rays, n_seen[rays] - 1)]
             noise = self._rng.normal(0.0, s.range_noise_m / resolution, true_range.shape)
