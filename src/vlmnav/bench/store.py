@@ -145,15 +145,3 @@ class ResultsWriter:
             os.close(self._fd)  # closing releases the lock
             self._fd = None
 
-
-def write_json_atomic(path: str | Path, data: Any) -> None:
-    """Write JSON to ``path`` through a temporary file and a rename: readers see the old
-    file or the new one, never half of one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(json.dumps(finite_json(data), allow_nan=False).encode())
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)

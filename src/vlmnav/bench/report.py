@@ -1,0 +1,397 @@
+"""The report of a benchmark folder: tables, the paper's Fig. 3, decision figures, an HTML page.
+
+:func:`write_report` reads ``DIR/results.jsonl`` and the episode logs and writes
+``DIR/report/``:
+
+* ``summary.md`` and ``summary.csv``: one row per suite and planner
+  (:mod:`vlmnav.bench.summary`);
+* ``figures/paths-*.png``: for every start/goal pair, the paths of all trials of
+  each planner on the true map, coloured by speed (the paper's Fig. 3);
+* ``figures/decision-<id>-<k>.png`` for a chosen episode: each decision's map,
+  beliefs and MAD (the grid-world view); the episode is replayed from its seed to
+  recover the maps it saw, and the replay is checked against the logged decisions;
+* ``index.html``: all of it on one page that opens from the disk, offline (the
+  figures are files next to it, no script, no external resource).
+"""
+
+from __future__ import annotations
+
+import datetime
+import html
+import math
+import platform
+import re
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vlmnav.bench.runner import finished_rows
+from vlmnav.bench.summary import (
+    PAPER_OPTIMAL_M,
+    PAPER_TABLE_I,
+    SummaryRow,
+    csv_text,
+    markdown_table,
+    summarize,
+    table_cells,
+)
+from vlmnav.errors import VlmnavError
+from vlmnav.settings import Settings
+
+REPORT_DIR = "report"
+FIGURES_DIR = "figures"
+
+
+@dataclass
+class ReportFiles:
+    """What :func:`write_report` wrote (paths relative to the report folder where noted)."""
+
+    folder: Path
+    summary: list[SummaryRow]
+    markdown: Path
+    csv: Path
+    html: Path
+    path_figures: list[tuple[str, str]] = field(default_factory=list)
+    decision_figures: list[tuple[str, str]] = field(default_factory=list)
+
+
+def _slug(text: str) -> str:
+    """A file-name-safe form of a label.
+
+    >>> _slug("procedural:3:24x16 / pair#1")
+    'procedural-3-24x16-pair-1'
+    """
+    return re.sub(r"[^A-Za-z0-9_.]+", "-", text).strip("-")
+
+
+def pair_groups(rows: list[dict[str, Any]]) -> dict[tuple[str, str, int], list[dict[str, Any]]]:
+    """Rows grouped by suite, world and pair, in the order they first appear."""
+    groups: dict[tuple[str, str, int], list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        groups[(r.get("suite", ""), r.get("world", ""), r.get("pair", 0))].append(r)
+    return dict(groups)
+
+
+def paper_reference_markdown() -> str:
+    """The paper's Table I, to read beside the ``paper`` suite's rows."""
+    lines = [
+        "The paper's Table I (Gazebo, Willow Garage office, 15 trials each; "
+        f"shortest path {PAPER_OPTIMAL_M} m):",
+        "",
+        "| planner | path length (m) |",
+        "|---|---|",
+    ]
+    lines += [f"| {name} | {m:.1f} ± {s:.1f} |" for name, (m, s) in PAPER_TABLE_I.items()]
+    return "\n".join(lines) + "\n"
+
+
+def print_summary(summary: list[SummaryRow], console=None) -> None:
+    """The summary as a rich table on the terminal."""
+    from rich.console import Console
+    from rich.table import Table
+
+    if console is None:
+        console = Console()
+        if not console.is_terminal:  # a pipe or a file: do not squeeze the table into 80 columns
+            console = Console(width=200)
+    header, cells = table_cells(summary)
+    table = Table(title="vlmnav benchmark", show_lines=False)
+    for i, h in enumerate(header):
+        table.add_column(h, justify="left" if i < 2 else "right")
+    for row in cells:
+        table.add_row(*row)
+    console.print(table)
+
+
+def write_report(
+    out_dir: str | Path,
+    episode: str | None = None,
+    figures: bool = True,
+) -> ReportFiles:
+    """Write the report of a benchmark folder into ``out_dir/report``.
+
+    Parameters
+    ----------
+    out_dir : path
+        A folder written by :func:`vlmnav.bench.runner.run_specs`.
+    episode : str, optional
+        Id (or unique id prefix) of an episode whose decisions get a figure each.
+    figures : bool
+        Draw the path figures (off: tables only, much faster for big folders).
+
+    Raises
+    ------
+    VlmnavError
+        The folder has no results, or ``episode`` matches no episode or several.
+    """
+    out = Path(out_dir)
+    rows = finished_rows(out)
+    if not rows:
+        raise VlmnavError(f"no results in {out / 'results.jsonl'}; run `vlmnav bench SUITE --out {out}` first")
+    folder = out / REPORT_DIR
+    (folder / FIGURES_DIR).mkdir(parents=True, exist_ok=True)
+    summary = summarize(rows)
+    files = ReportFiles(folder, summary, folder / "summary.md", folder / "summary.csv", folder / "index.html")
+
+    markdown = markdown_table(summary)
+    if any(r.suite == "paper" for r in summary):
+        markdown += "\n" + paper_reference_markdown()
+    files.markdown.write_text(markdown, encoding="utf-8")
+    files.csv.write_text(csv_text(summary), encoding="utf-8")
+
+    if figures:
+        worlds = _WorldCache()
+        for (suite, world, pair), group in pair_groups(rows).items():
+            by_planner: dict[str, list[dict[str, Any]]] = defaultdict(list)
+            for r in group:
+                by_planner[r.get("planner", "")].append(r)
+            for planner, trials in by_planner.items():
+                name = f"{FIGURES_DIR}/paths-{_slug(f'{suite}-{world}-{pair}-{planner}')}.png"
+                caption = draw_trials(out, trials, worlds, folder / name)
+                if caption is not None:
+                    files.path_figures.append((name, caption))
+    if episode is not None:
+        row = find_episode(rows, episode)
+        files.decision_figures = draw_decisions(row, folder, f"{FIGURES_DIR}/decision-{row['id']}")
+    files.html.write_text(render_html(rows, files), encoding="utf-8")
+    return files
+
+
+class _WorldCache:
+    """Worlds loaded once per report (a suite's pairs share their world)."""
+
+    def __init__(self) -> None:
+        self._worlds: dict[str, Any] = {}
+
+    def get(self, row: dict[str, Any]):
+        from vlmnav.settings import Settings
+        from vlmnav.sim.worlds import load_world
+
+        spec = row["world_spec"]
+        if spec not in self._worlds:
+            self._worlds[spec] = load_world(spec, Settings.model_validate(row["settings"]))
+        return self._worlds[spec]
+
+
+def draw_trials(out: Path, rows: list[dict[str, Any]], worlds: _WorldCache, file: Path) -> str | None:
+    """The paths of ``rows`` (trials of one planner on one pair) on the true map, coloured by
+    speed, with the shortest path dashed; the caption, or ``None`` when no trial has a log."""
+    from vlmnav.sim.figures import save_path_figure
+    from vlmnav.sim.results import load_episode_log
+    from vlmnav.sim.worlds import optimal_path
+
+    logged = [r for r in rows if r.get("log") and (out / r["log"]).is_file()]
+    if not logged:
+        return None
+    episodes = [load_episode_log(out / r["log"]) for r in logged]
+    first = logged[0]
+    world = worlds.get(first)
+    best = optimal_path(world, first["start"], first["goal"])
+    lengths = [e.path_length_m for e in episodes if e.success]
+    spread = f"{np.mean(lengths):.1f} ± {np.std(lengths, ddof=1) if len(lengths) > 1 else 0.0:.1f} m" if lengths else "–"
+    title = f"{first['planner']}: {len(lengths)}/{len(episodes)} reached, {spread}"
+    if best is not None:
+        title += f" (shortest {best[1]:.1f} m)"
+    save_path_figure(
+        world.truth_2d,
+        episodes,
+        file,
+        title=title,
+        max_speed=Settings.model_validate(first["settings"]).motion.max_velocity,
+        optimal_xy=None if best is None else best[0],
+    )
+    return f"{first['suite']} / {first['world']} / {first['pair_name']} — {title}"
+
+
+class _DecisionRecorder:
+    """A simulated high-level planner that keeps every :class:`Decision` it returns
+    (with its planning view, which episode logs leave out)."""
+
+    high_level = True
+
+    def __init__(self, planner) -> None:
+        self.planner = planner
+        self.name = planner.name
+        self.scorer_name = planner.scorer_name
+        self.decisions: list = []
+
+    def decide(self, belief, robot_xy, goal_xy):
+        decision = self.planner.decide(belief, robot_xy, goal_xy)
+        self.decisions.append(decision)
+        return decision
+
+
+def replay_decisions(row: dict[str, Any]) -> tuple[list, Any]:
+    """Run an episode again from its spec and seed; its decisions (with their views) and result.
+
+    A VLM episode is replayed only when its settings name an answer cache
+    (``vlm.cache_dir``): otherwise the model would be asked, and paid, again, and
+    could answer differently.
+    """
+    from vlmnav.sim.episode import run_episode
+    from vlmnav.sim.planners import make_sim_planner
+    from vlmnav.sim.worlds import load_world
+
+    settings = Settings.model_validate(row["settings"])
+    if row.get("planner_name") == "vlm" and settings.vlm.cache_dir is None:
+        raise VlmnavError(
+            f"episode {row['id']} asked a VLM and its settings have no vlm.cache_dir: replaying it to "
+            "draw its decisions would query the model again; benchmark with vlm.cache_dir set"
+        )
+    world = load_world(row["world_spec"], settings)
+    planner = make_sim_planner(row["planner_name"], settings, world=world)
+    if not planner.high_level:
+        raise VlmnavError(f"episode {row['id']} is {row['planner']} alone: it makes no high-level decisions")
+    recorder = _DecisionRecorder(planner)
+    result = run_episode(world, row["start"], row["goal"], recorder, settings, row["seed"])
+    return recorder.decisions, result
+
+
+def draw_decisions(row: dict[str, Any], folder: Path, stem: str) -> list[tuple[str, str]]:
+    """One grid-world figure (map, beliefs, MAD) per scored decision of the episode of ``row``,
+    replayed (:func:`replay_decisions`); file names and captions. The first caption says
+    whether the replay matched the logged run."""
+    from vlmnav.render.figure import decision_figure
+
+    decisions, replay = replay_decisions(row)
+    scored = [d for d in decisions if d.view is not None]
+    same = math.isclose(replay.path_length_m, row.get("path_length_m") or 0.0, abs_tol=1e-6)
+    out = []
+    for k, d in enumerate(scored, start=1):
+        name = f"{stem}-{k:03d}.png"
+        decision_figure(d.view, d.scores, folder / name)
+        caption = f"decision {k}/{len(scored)}: {d.label or 'goal'} ({d.source})"
+        if d.fallback_reason:
+            caption += f", fallback: {d.fallback_reason}"
+        if k == 1:
+            caption += (
+                f" — episode {row['id']} replayed from seed {row['seed']}: "
+                + ("same path as the logged run" if same else
+                   f"path {replay.path_length_m:.1f} m vs {row.get('path_length_m') or 0:.1f} m logged "
+                   "(decision latencies are measured, so a replay may drift)")
+            )
+        out.append((name, caption))
+    return out
+
+
+def find_episode(rows: list[dict[str, Any]], prefix: str) -> dict[str, Any]:
+    """The row whose id starts with ``prefix`` (exactly one)."""
+    found = [r for r in rows if str(r.get("id", "")).startswith(prefix)]
+    if len(found) != 1:
+        what = "no episode" if not found else f"{len(found)} episodes"
+        raise VlmnavError(f"{what} with an id starting with {prefix!r} (ids are in results.jsonl)")
+    return found[0]
+
+
+_CSS = """
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1200px; color: #222; }
+table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
+th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: right; }
+th { background: #eee; } td.text, th.text { text-align: left; }
+figure { display: inline-block; margin: 0.5em; vertical-align: top; }
+figure img { max-width: 100%; border: 1px solid #ccc; }
+figcaption { font-size: 0.85em; color: #555; }
+.failed { color: #a00; }
+"""
+
+#: Columns of the per-episode table: header, row key, digits (None: text).
+_EPISODE_COLUMNS = (
+    ("id", "id", None), ("suite", "suite", None), ("world", "world", None), ("pair", "pair_name", None),
+    ("trial", "trial", None), ("planner", "planner", None), ("success", "success", None),
+    ("reason", "reason", None), ("path (m)", "path_length_m", 1), ("optimal (m)", "optimal_length_m", 1),
+    ("ratio", "ratio", 3), ("travel (s)", "travel_time_s", 1), ("decisions", "decisions", 0),
+    ("VLM calls", "vlm_calls", 0), ("wall (s)", "wall_time_s", 1),
+)
+
+
+def _html_table(header: list[str], cells: list[list[str]], table_id: str, text_columns: int,
+                row_classes: list[str] | None = None) -> str:
+    e = html.escape
+    head = "".join(f'<th class="text">{e(h)}</th>' if i < text_columns else f"<th>{e(h)}</th>"
+                   for i, h in enumerate(header))
+    classes = row_classes or [""] * len(cells)
+    body = "\n".join(
+        (f'<tr class="{c}">' if c else "<tr>")
+        + "".join(f'<td class="text">{e(x)}</td>' if i < text_columns else f"<td>{e(x)}</td>"
+                  for i, x in enumerate(row)) + "</tr>"
+        for row, c in zip(cells, classes, strict=True)
+    )
+    return f'<table id="{table_id}">\n<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table>'
+
+
+def _episode_cells(rows: list[dict[str, Any]]) -> list[list[str]]:
+    out = []
+    for r in rows:
+        line = []
+        for _, key, digits in _EPISODE_COLUMNS:
+            v = r.get(key)
+            if v is None:
+                line.append("–")
+            elif digits is None:
+                line.append(str(v))
+            else:
+                line.append(f"{float(v):.{digits}f}")
+        out.append(line)
+    return out
+
+
+def _maps_used(rows: list[dict[str, Any]]) -> list[str]:
+    """Attribution lines of the bundled maps the results use (their licenses ask for it)."""
+    from vlmnav.maps.load import list_bundled_maps
+
+    used = {r.get("world_spec") for r in rows}
+    return [f"{m.name}: {m.attribution} — {m.license}" for m in list_bundled_maps() if m.name in used]
+
+
+def render_html(rows: list[dict[str, Any]], files: ReportFiles) -> str:
+    """The report page: summary, the paper's reference, path figures, decisions, episodes, maps."""
+    e = html.escape
+    header, cells = table_cells(files.summary)
+    now = datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
+    from vlmnav.bench.runner import default_jobs
+
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8"><title>vlmnav benchmark report</title>',
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>vlmnav benchmark report</h1>",
+        f"<p>{len(rows)} episodes; report written {e(now)} on {e(platform.node())} "
+        f"({e(platform.platform())}, {default_jobs()} cores, Python {e(platform.python_version())}).</p>",
+        "<h2>Summary</h2>",
+        "<p>Path length, travel time and ratio over the successful episodes (mean ± sample std); "
+        "success and SPL over all. Excess removed: (Σ L<sub>dynus</sub> − Σ L) / "
+        "(Σ L<sub>dynus</sub> − Σ L<sub>opt</sub>) over the episodes both solve (their count in brackets).</p>",
+        _html_table(header, cells, "summary", 2),
+    ]
+    if any(r.suite == "paper" for r in files.summary):
+        ref = [[name, f"{m:.1f} ± {s:.1f}"] for name, (m, s) in PAPER_TABLE_I.items()]
+        parts += [
+            f"<p>The paper's Table I (Gazebo, 15 trials each; shortest path {PAPER_OPTIMAL_M} m):</p>",
+            _html_table(["planner", "path length (m)"], ref, "paper-reference", 1),
+        ]
+    if files.path_figures:
+        parts.append("<h2>Paths of every trial, coloured by speed (the paper's Fig. 3)</h2>")
+        parts += [
+            f'<figure><img src="{e(name)}" alt="{e(caption)}"><figcaption>{e(caption)}</figcaption></figure>'
+            for name, caption in files.path_figures
+        ]
+    if files.decision_figures:
+        parts.append("<h2>Decisions of one episode</h2>")
+        parts += [
+            f'<figure><img src="{e(name)}" alt="{e(caption)}"><figcaption>{e(caption)}</figcaption></figure>'
+            for name, caption in files.decision_figures
+        ]
+    episode_header = [h for h, _, _ in _EPISODE_COLUMNS]
+    parts += [
+        "<h2>Episodes</h2>",
+        _html_table(episode_header, _episode_cells(rows), "episodes", 8,
+                    ["" if r.get("success") else "failed" for r in rows]),
+    ]
+    maps = _maps_used(rows)
+    if maps:
+        parts += ["<h2>Maps</h2>", "<ul>", *(f"<li>{e(m)}</li>" for m in maps), "</ul>"]
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"

@@ -1,0 +1,315 @@
+"""Run the episodes of a suite in parallel, on this machine or on a Ray cluster.
+
+Results go to ``DIR/results.jsonl`` (:mod:`vlmnav.bench.store`), one row per
+episode, and the episode logs to ``DIR/episodes/<id>.json``. Only the driver
+process writes: workers return the row and the log, the driver writes the log
+(atomically) and then appends the row, so a row on disk always has its log. A
+re-run skips every episode whose id already has a row. An episode that raises is
+recorded with its error (``success`` false, ``reason`` ``"error: ..."``) and the
+run goes on; errors are not re-run unless asked (``retry_errors``), since most
+are deterministic.
+
+The process pool uses the ``spawn`` start method, as Ray workers do: each worker
+imports vlmnav afresh, so the two executors run the very same code path.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import multiprocessing
+import os
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Literal
+
+from vlmnav.bench.store import ResultsWriter, latest_rows, read_rows
+from vlmnav.bench.suite import EpisodeSpec
+from vlmnav.errors import ConfigError, missing_extra
+
+RESULTS_FILE = "results.jsonl"
+EPISODES_DIR = "episodes"
+
+#: Row fields that describe the episode (the rest are the simulator's metrics).
+SPEC_FIELDS = (
+    "id", "suite", "world", "pair", "pair_name", "trial", "planner", "planner_name",
+    "seed", "start", "goal", "world_spec", "settings",
+)
+
+
+def default_jobs() -> int:
+    """Cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+@lru_cache(maxsize=2)
+def _cached_world(spec: str, settings_json: str):
+    # Loading the Willow Garage grid and building its ground-truth graph takes a
+    # while; a worker keeps the last worlds it loaded for its next episodes.
+    from vlmnav.settings import Settings
+    from vlmnav.sim.worlds import load_world
+
+    return load_world(spec, Settings.model_validate(json.loads(settings_json)))
+
+
+def run_episode_spec(spec_data: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """Run one episode; the results row and the episode log (``None`` after an error).
+
+    Never raises for a failing episode: the error becomes the row's ``reason`` and
+    ``error`` (the traceback), so a benchmark outlives a bad episode.
+    """
+    spec = EpisodeSpec.model_validate(spec_data)
+    started = time.perf_counter()
+    try:
+        from vlmnav.sim.episode import run_episode
+        from vlmnav.sim.planners import make_sim_planner
+
+        settings = spec.settings_model()
+        settings_json = json.dumps(spec.settings, sort_keys=True)
+        world = _cached_world(spec.world_spec, settings_json)
+        planner = make_sim_planner(spec.planner_name, settings, world=world)
+        result = run_episode(world, spec.start, spec.goal, planner, settings, spec.seed)
+    except Exception as exc:  # an episode must never take the benchmark down
+        return error_row(spec, exc, time.perf_counter() - started), None
+    return result_row(spec, result.summary(), log_path=f"{EPISODES_DIR}/{spec.id}.json"), result.to_dict()
+
+
+def result_row(spec: EpisodeSpec, metrics: dict[str, Any], log_path: str | None) -> dict[str, Any]:
+    """A results row: the episode's description, then every metric of the simulator.
+
+    The simulator's ``planner``, ``world``, ``start``, ``goal`` and ``seed`` are the
+    spec's (``start_actual`` is where the jittered robot really began); the row keeps
+    the spec's names: ``planner`` is the suite's label, ``world`` the world's name.
+    """
+    row = spec.model_dump(mode="json")
+    row.update({k: v for k, v in metrics.items() if k not in SPEC_FIELDS})
+    row["error"] = None
+    row["log"] = log_path
+    return row
+
+
+def error_row(spec: EpisodeSpec, exc: BaseException, wall_time_s: float) -> dict[str, Any]:
+    """The row of an episode that raised: not a success, with the error named."""
+    row = spec.model_dump(mode="json")
+    row.update(
+        success=False,
+        reason=f"error: {type(exc).__name__}: {exc}",
+        wall_time_s=wall_time_s,
+        error="".join(traceback.format_exception(exc)),
+        log=None,
+    )
+    return row
+
+
+def is_error(row: dict[str, Any]) -> bool:
+    return bool(row.get("error"))
+
+
+@dataclass
+class RunSummary:
+    """What a call of :func:`run_specs` did."""
+
+    out_dir: Path
+    total: int
+    skipped: int
+    ran: int = 0
+    succeeded: int = 0
+    errors: int = 0
+    wall_time_s: float = 0.0
+    error_reasons: list[str] = field(default_factory=list)
+
+
+def pending_specs(specs: list[EpisodeSpec], rows: list[dict[str, Any]], retry_errors: bool = False) -> list[EpisodeSpec]:
+    """The specs without a finished row (and those that errored, with ``retry_errors``).
+
+    >>> from vlmnav.bench.suite import expand_suite, parse_suite
+    >>> specs = expand_suite(parse_suite(
+    ...     "name: t\\ntrials: 3\\nworlds: [{map: aws_small_house, pairs: [{start: [2, 2], goal: [15, 8]}]}]\\n"
+    ...     "planners: [dynus]"))
+    >>> rows = [{"id": specs[0].id, "error": None}, {"id": specs[1].id, "error": "boom"}]
+    >>> [s.trial for s in pending_specs(specs, rows)], [s.trial for s in pending_specs(specs, rows, True)]
+    ([2], [1, 2])
+    """
+    done = latest_rows(rows)
+    seen: set[str] = set()
+    todo = []
+    for spec in specs:
+        if spec.id in seen:
+            continue
+        seen.add(spec.id)
+        row = done.get(spec.id)
+        if row is None or (retry_errors and is_error(row)):
+            todo.append(spec)
+    return todo
+
+
+Executor = Literal["process", "ray"]
+
+
+def run_specs(
+    specs: list[EpisodeSpec],
+    out_dir: str | Path,
+    jobs: int | None = None,
+    executor: Executor = "process",
+    address: str | None = None,
+    retry_errors: bool = False,
+    progress: bool = True,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+) -> RunSummary:
+    """Run the episodes of ``specs`` that ``out_dir`` does not hold yet.
+
+    Parameters
+    ----------
+    specs : list of EpisodeSpec
+        From :func:`~vlmnav.bench.suite.expand_suite`.
+    out_dir : path
+        Gets ``results.jsonl`` and ``episodes/``; created if missing.
+    jobs : int, optional
+        Worker processes (process pool, default: the cores) or CPUs of a local
+        Ray instance. Ignored with ``address``: the cluster decides.
+    executor : {"process", "ray"}
+    address : str, optional
+        A Ray cluster to connect to (``ray.init(address=...)``), e.g. ``"auto"``
+        or ``"ray://head:10001"``; every node needs vlmnav installed and the map
+        files at the same paths.
+    retry_errors : bool
+        Run again the episodes whose last row is an error.
+    progress : bool
+        Show a progress bar with the time remaining.
+    on_row : callable, optional
+        Called with each row once it is on the disk.
+    """
+    from vlmnav.sim.results import EpisodeResult, save_episode_log
+
+    if executor not in ("process", "ray"):
+        raise ConfigError(f"unknown executor {executor!r}; choose 'process' or 'ray'")
+    if jobs is not None and jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+    if address and executor != "ray":
+        raise ConfigError("--address needs --executor ray")
+    out = Path(out_dir)
+    started = time.perf_counter()
+    with ResultsWriter(out / RESULTS_FILE) as writer:
+        todo = pending_specs(specs, read_rows(writer.path), retry_errors)
+        summary = RunSummary(out, total=len({s.id for s in specs}), skipped=len({s.id for s in specs}) - len(todo))
+        if todo:
+            jobs = min(jobs or default_jobs(), len(todo))
+            outcomes = _ray_outcomes(todo, jobs, address) if executor == "ray" else _pool_outcomes(todo, jobs)
+            with _progress_bar(len(todo), summary.skipped, progress) as advance:
+                for row, log in outcomes:
+                    if log is not None:
+                        save_episode_log(EpisodeResult.from_dict(log), out / row["log"])
+                    writer.append(row)
+                    summary.ran += 1
+                    if is_error(row):
+                        summary.errors += 1
+                        summary.error_reasons.append(f"{row['id']}: {row['reason']}")
+                    elif row.get("success"):
+                        summary.succeeded += 1
+                    if on_row is not None:
+                        on_row(row)
+                    advance(row)
+    summary.wall_time_s = time.perf_counter() - started
+    return summary
+
+
+Outcome = tuple[dict[str, Any], dict[str, Any] | None]
+
+
+def _pool_outcomes(todo: list[EpisodeSpec], jobs: int) -> Iterator[Outcome]:
+    context = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+        futures = [pool.submit(run_episode_spec, spec.model_dump(mode="json")) for spec in todo]
+        try:
+            for future in cf.as_completed(futures):
+                yield future.result()
+        finally:
+            # on Ctrl-C or a broken pool, do not start what is still queued
+            for future in futures:
+                future.cancel()
+
+
+def _ray_outcomes(todo: list[EpisodeSpec], jobs: int, address: str | None) -> Iterator[Outcome]:
+    try:
+        import ray
+    except ImportError:
+        raise missing_extra("ray", "ray") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(run_episode_spec)
+        pending = [task.remote(spec.model_dump(mode="json")) for spec in todo]
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                yield ray.get(done[0])
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+class _progress_bar:
+    """A rich progress bar with successes, errors and the time remaining; a no-op when off."""
+
+    def __init__(self, total: int, skipped: int, enabled: bool):
+        self.total, self.skipped, self.enabled = total, skipped, enabled
+        self.ok = self.failed = self.errors = 0
+
+    def __enter__(self) -> Callable[[dict[str, Any]], None]:
+        if not self.enabled:
+            return lambda row: None
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self._progress = Progress(
+            TextColumn("[bold]episodes"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[counts]}"),
+            TimeElapsedColumn(),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
+        )
+        self._progress.__enter__()
+        self._task = self._progress.add_task("episodes", total=self.total, counts=self._counts())
+        return self._advance
+
+    def _counts(self) -> str:
+        skipped = f", {self.skipped} done before" if self.skipped else ""
+        return f"ok {self.ok} failed {self.failed} errors {self.errors}{skipped}"
+
+    def _advance(self, row: dict[str, Any]) -> None:
+        if is_error(row):
+            self.errors += 1
+        elif row.get("success"):
+            self.ok += 1
+        else:
+            self.failed += 1
+        self._progress.update(self._task, advance=1, counts=self._counts())
+
+    def __exit__(self, *exc_info) -> None:
+        if self.enabled:
+            self._progress.__exit__(*exc_info)
+
+
+def finished_rows(out_dir: str | Path) -> list[dict[str, Any]]:
+    """The latest row of every episode in a benchmark folder, in file order."""
+    return list(latest_rows(read_rows(Path(out_dir) / RESULTS_FILE)).values())
+

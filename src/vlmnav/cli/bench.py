@@ -1,0 +1,82 @@
+"""``vlmnav bench SUITE --out DIR``: run a benchmark suite, resumably.
+
+SUITE is a built-in suite (``paper``, ``willow-routes``, ``dev-maps``,
+``procedural``) or a suite YAML file. Results go to ``DIR/results.jsonl``; run the
+same command again to finish an interrupted run, then ``vlmnav report DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from vlmnav.bench.runner import RunSummary, run_specs
+from vlmnav.bench.suite import builtin_suites, expand_suite, load_suite
+from vlmnav.settings import load_settings
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "bench",
+        help="run a benchmark suite (resumable) into a results folder",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("suite", metavar="SUITE", help=f"suite file or built-in suite: {', '.join(builtin_suites())}")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="results folder")
+    add_run_arguments(parser)
+    parser.add_argument("--planners", nargs="+", metavar="LABEL", help="run only these planners of the suite")
+    parser.add_argument("--trials", type=int, metavar="N", help="trials per pair instead of the suite's")
+    parser.add_argument("--retry-errors", action="store_true", help="run again the episodes that raised")
+    parser.set_defaults(func=main)
+
+
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """--jobs, --executor, --address, --model, --quiet (shared with ``vlmnav demo``)."""
+    parser.add_argument("--jobs", type=int, metavar="N", help="parallel episodes (default: the cores)")
+    parser.add_argument("--executor", choices=("process", "ray"), default="process",
+                        help="local process pool (default) or Ray tasks (pip install 'vlmnav[ray]')")
+    parser.add_argument("--address", metavar="ADDR", help="Ray cluster address (with --executor ray)")
+    parser.add_argument("--model", metavar="SPEC",
+                        help="VLM for the 'default' and 'vlm' planners, e.g. openai:gpt-4.1-2025-04-14")
+    parser.add_argument("--config", type=Path, metavar="FILE",
+                        help="settings file (YAML or TOML) applied over the suite's settings")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def settings_overrides(config: Path | None, model: str | None) -> dict:
+    """The fields a --config file sets (only those: the suite keeps the rest), then --model."""
+    overrides = load_settings(config).model_dump(mode="json", exclude_unset=True) if config else {}
+    if model:
+        overrides.setdefault("vlm", {})["model"] = model
+    return overrides
+
+
+def print_run_summary(summary: RunSummary, stream=sys.stderr) -> None:
+    print(
+        f"{summary.ran} episodes run ({summary.succeeded} reached the goal, {summary.errors} errors), "
+        f"{summary.skipped} already done, {summary.wall_time_s:.1f} s; results in "
+        f"{summary.out_dir / 'results.jsonl'}",
+        file=stream,
+    )
+    for reason in summary.error_reasons[:10]:
+        print(f"  error {reason}", file=stream)
+    if len(summary.error_reasons) > 10:
+        print(f"  ... and {len(summary.error_reasons) - 10} more errors", file=stream)
+
+
+def main(args: argparse.Namespace) -> int:
+    suite = load_suite(args.suite)
+    specs = expand_suite(suite, overrides=settings_overrides(args.config, args.model), planners=args.planners, trials=args.trials)
+    summary = run_specs(
+        specs,
+        args.out,
+        jobs=args.jobs,
+        executor=args.executor,
+        address=args.address,
+        retry_errors=args.retry_errors,
+        progress=not args.quiet,
+    )
+    print_run_summary(summary)
+    return 0
