@@ -137,6 +137,22 @@ def test_belief_counts_passes_against_returns():
         BeliefMap(Grid2D(np.zeros((4, 1), np.uint8), 1.0)).update(obs([True] * 3, [False] * 3))
 
 
+def test_belief_places_observation_windows_in_the_grid():
+    truth = VoxelGrid(np.full((4, 5, 6), FREE, np.uint8), 0.1)
+    for offset, shape in [((1, 2, 0), (2, 2, 6)), ((1, 2, 3), (2, 2, 2))]:
+        belief = BeliefMap(truth)
+        free = np.zeros(shape, bool)
+        occupied = np.zeros(shape, bool)
+        free[1, 0, 1] = True
+        occupied[0, 1, 0] = True
+        belief.update(Observation((0.0, 0.0, 0.0), offset, free, occupied, truth.shape))
+        states = belief.grid.states
+        ox, oy, oz = offset
+        assert states[1 + ox, 0 + oy, 1 + oz] == FREE
+        assert states[0 + ox, 1 + oy, 0 + oz] == OCCUPIED
+        assert (states != UNKNOWN).sum() == 2
+
+
 def test_pose_handling():
     truth = VoxelGrid(np.full((20, 20, 30), FREE, np.uint8), 0.1)
     sensor = RangeSensor(SensorSettings(height_m=2.2))

@@ -80,6 +80,20 @@ class Observation:
         )
 
 
+def _window_to_grid(flat: np.ndarray, window_shape, offset, grid_shape) -> np.ndarray:
+    """Flat indices in a window (C order) to flat indices in the grid it is cut from."""
+    if len(grid_shape) == 3 and window_shape[2] == grid_shape[2] and offset[2] == 0:
+        # A window spanning all layers: (y, z) together are one axis of the grid.
+        window_shape = (window_shape[0], window_shape[1] * window_shape[2])
+        offset = (offset[0], offset[1] * grid_shape[2])
+        grid_shape = (grid_shape[0], grid_shape[1] * grid_shape[2])
+    if len(grid_shape) != 2:
+        cells = np.unravel_index(flat, window_shape)
+        return np.ravel_multi_index(tuple(c + o for c, o in zip(cells, offset, strict=True)), grid_shape)
+    row = flat // window_shape[1]
+    return flat + row * (grid_shape[1] - window_shape[1]) + offset[0] * grid_shape[1] + offset[1]
+
+
 class RangeSensor:
     """A 360-degree range sensor with optional seeded noise.
 
@@ -177,14 +191,15 @@ class BeliefMap:
                 f"observation of a grid of shape {obs.grid_shape} does not fit this belief map "
                 f"of shape {self._states.shape}"
             )
-        w = obs.window
-        passes, returns = self._passes[w], self._returns[w]
-        passes += obs.free & (passes < _COUNT_MAX)
-        returns += obs.occupied & (returns < _COUNT_MAX)
-        seen = (passes > 0) | (returns > 0)
-        self._states[w] = np.where(
-            seen, np.where(returns >= passes, OCCUPIED, FREE), UNKNOWN
-        ).astype(np.uint8)
+        # Only the cells this scan saw change: work on their flat indices, not the window.
+        seen = np.flatnonzero(obs.free | obs.occupied)
+        flat = _window_to_grid(seen, obs.free.shape, obs.offset, self._states.shape)
+        passes, returns = self._passes.reshape(-1), self._returns.reshape(-1)
+        p, r = passes[flat], returns[flat]
+        p += obs.free.reshape(-1)[seen] & (p < _COUNT_MAX)
+        r += obs.occupied.reshape(-1)[seen] & (r < _COUNT_MAX)
+        passes[flat], returns[flat] = p, r
+        self._states.reshape(-1)[flat] = np.where(r >= p, OCCUPIED, FREE)
         self.scans += 1
 
     @property
