@@ -442,13 +442,14 @@ def sample_start_goal(
     """
     grid = world.truth_2d
     radius = world.radius_m if radius_m is None else float(radius_m)
-    passable = passable_cells(grid, radius)
+    same_body = math.isclose(radius, world.radius_m)
+    passable = world.passable if same_body else passable_cells(grid, radius)
     labels, n = ndimage.label(passable, structure=_FOUR)
     if n == 0:
         raise MapError(f"world {world.name!r} has no cell where a robot of radius {radius:g} m fits")
     largest = 1 + int(np.argmax(np.bincount(labels.ravel())[1:]))
     cells = np.argwhere(labels == largest)
-    graph = GridGraph(passable)
+    graph = world.graph if same_body else GridGraph(passable)  # the world caches its own
     occupied = grid.states == OCCUPIED
     res = grid.resolution
     for _ in range(attempts):
