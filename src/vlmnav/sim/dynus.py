@@ -14,7 +14,10 @@ What DYNUS does in goal mode, and what this module reproduces on a 2D map:
    finer belief map is down-sampled by the integer factor ``k = round(0.2 m / r)``:
    a coarse cell is occupied if any of its fine cells is, known free if all are.
 3. **Search** on the inflated coarse map with **unknown treated as free**, with
-   :mod:`vlmnav.perception.geodesic` (exact sqrt 2 diagonals, no corner cutting).
+   :mod:`vlmnav.perception.geodesic` (exact sqrt 2 diagonals, no corner cutting);
+   the grid path is then pulled taut through passable cells
+   (:func:`~vlmnav.maps.visibility.shortcut_path`), as DYNUS turns its search path
+   into a smooth trajectory, so that its length is not the 8-connected staircase's.
 4. **Execution.** Only the prefix of the path that runs through known-free cells of
    the fine belief map is executed: the path is cut where it first touches a cell
    that is not known free (:func:`known_free_prefix`, exact cell traversal).
@@ -52,6 +55,7 @@ import numpy as np
 
 from vlmnav.errors import MapError
 from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
+from vlmnav.maps.visibility import segments_clear, shortcut_path
 from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.projection import dilate_disk
 from vlmnav.settings import Settings
@@ -374,19 +378,39 @@ def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=F
     found = GridGraph(passable).path(start, goal)
     if found is None:
         return None
-    cells, _ = found
-    centres = coarse.centres(cells)
-    # The robot lies inside the first cell: drive from it to the second cell's centre
-    # directly (the segment stays in the first two cells, or in the 2 x 2 block a
-    # corner-safe diagonal step spans), not back to the first cell's centre.
-    inner = centres[1:]
-    if subgoal == target:
-        # likewise end at the target itself, from the second-to-last cell's centre
-        inner = np.vstack([inner[:-1], np.asarray([target])])
-    polyline = _drop_repeats(np.vstack([np.asarray([a]), inner]))
+    polyline = _pull_taut(passable, coarse, found[0], a, target if subgoal == target else None)
     executed, cut = known_free_prefix(belief, polyline)
     reached = (not cut) and subgoal == target
     return LocalPlan(target, subgoal, polyline, executed, reached, whole_map=whole_map)
+
+
+def _pull_taut(passable, coarse: CoarseMap, cells: np.ndarray, a, end) -> np.ndarray:
+    """The grid path as the robot drives it: from ``a`` itself, pulled taut through
+    passable cells (DYNUS smooths its search path into a trajectory), ending at ``end``
+    (the exact target) when given, else at the last cell's centre.
+
+    ``a`` lies inside the first cell and ``end`` inside the last, so the first and
+    last hops are checked from and to those exact points: the robot never drives back
+    to a cell centre it has already passed.
+    """
+    origin = np.asarray(coarse.map_origin) + np.asarray(coarse.block0) * coarse.resolution
+    a_cells = (np.asarray(a) - origin) / coarse.resolution
+    centres = cells + 0.5
+    if len(cells) > 1:
+        clear = segments_clear(passable, a_cells, centres[1:])
+        clear[0] = True  # a and the second cell are joined through the first cell
+        first = 1 + int(np.flatnonzero(clear)[-1])
+        kept = shortcut_path(passable, cells[first:]) + 0.5
+    else:
+        kept = centres
+    points = [a_cells[None, :], kept]
+    if end is not None:
+        end_cells = (np.asarray(end) - origin) / coarse.resolution
+        before = kept[-2] if len(kept) > 1 else a_cells
+        if segments_clear(passable, before, end_cells[None, :])[0]:
+            points[-1] = kept[:-1]  # the last cell's centre is not needed on the way to ``end``
+        points.append(end_cells[None, :])
+    return _drop_repeats(origin + np.vstack(points) * coarse.resolution)
 
 
 def _drop_repeats(xy: np.ndarray) -> np.ndarray:

@@ -1,0 +1,454 @@
+"""One simulated episode: sense, update the map, decide, plan locally, drive.
+
+Each cycle of :func:`run_episode`:
+
+1. **sense** -- the range sensor scans the ground truth from the robot's pose and
+   the robot's belief map accumulates it (a 3D world is sensed with the 3D LiDAR
+   and the 2D map is the real 3D -> 2D step, :func:`~vlmnav.perception.projection.flatten_band`);
+2. **decide** (high-level planners only) when DESIGN.md "When to decide again" says
+   so: no subgoal yet, the subgoal reached, no longer a frontier, no longer
+   reachable (the local search cannot reach it), or ``planner.redecide_period_s``
+   elapsed. When the goal is reachable through known free space the robot heads
+   straight for it, with no scorer call (a ``"direct"`` decision);
+3. **plan** -- the DYNUS-like local planner (:func:`~vlmnav.sim.dynus.plan_local`)
+   toward the current subgoal (``dynus``: always the terminal goal);
+4. **drive** ``sim.step_m`` along the executed (known-free) part of the local plan.
+
+Decisions and time. In non-blocking mode (the default) a decision is computed on
+the map of the moment it is asked, and *arrives* its latency later on the
+simulated clock (the latency measured on the real call: a live VLM's network
+time, the offline scorer's milliseconds); until then the robot keeps driving to
+its current subgoal, and only waits when it has none (at the start, or when the
+subgoal was reached or became unreachable). In blocking mode the robot waits for
+every decision. The clock advances by driving time at ``motion.max_velocity`` and
+by waiting; the episode's travel time and speeds come from timing the whole
+executed path under the velocity, acceleration and jerk limits
+(:func:`~vlmnav.sim.timing.time_parameterize`).
+
+A 3D world's episode begins with a take-off: the LiDAR scans while the robot
+climbs from the bottom of its height band to the LiDAR's height, as a drone does
+before it flies, so that the cells next to the robot, under and over the LiDAR's
+vertical field of view, are seen.
+
+Budgets end every episode: ``sim.max_steps`` cycles, ``sim.max_sim_time_s`` of
+simulated time, and a stuck detector (the robot stayed within ``sim.stuck_radius_m``
+for ``sim.stuck_steps`` cycles). The result says why an episode ended. Everything
+random (start jitter, sensor noise) is drawn from ``seed``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from vlmnav.candidates.frontier import frontier_mask
+from vlmnav.errors import PoseError, VlmnavError
+from vlmnav.maps.grid import FREE, Grid2D, VoxelGrid
+from vlmnav.perception.projection import _nearest_true, flatten_band, reachable_map
+from vlmnav.planner.decision import Decision
+from vlmnav.settings import Settings
+from vlmnav.sim.dynus import LocalPlan, known_free_prefix, plan_local, polyline_length
+from vlmnav.sim.planners import DynusPlanner, SubgoalPlanner, make_sim_planner
+from vlmnav.sim.results import EpisodeResult
+from vlmnav.sim.sensor import BeliefMap, RangeSensor
+from vlmnav.sim.timing import time_parameterize
+from vlmnav.sim.worlds import World, optimal_path, validate_pose
+
+#: Attempts at drawing a jittered start where the robot fits before keeping the given one.
+_JITTER_ATTEMPTS = 20
+#: Height step of the take-off scans (m).
+_TAKEOFF_STEP_M = 0.2
+
+
+def run_episode(
+    world: World,
+    start: Sequence[float],
+    goal: Sequence[float],
+    planner: DynusPlanner | SubgoalPlanner | str,
+    settings: Settings | None = None,
+    seed: int | None = None,
+) -> EpisodeResult:
+    """Drive from ``start`` to ``goal`` in ``world`` with ``planner``; the episode's metrics and log.
+
+    Parameters
+    ----------
+    world
+        The ground truth (see :func:`vlmnav.sim.worlds.load_world`).
+    start, goal
+        World coordinates ``(x, y)``.
+    planner
+        A simulated planner (:func:`vlmnav.sim.planners.make_sim_planner`) or its name.
+    settings
+        All parameters; defaults are the paper's.
+    seed
+        Seeds the start jitter and the sensor noise; the same seed gives the same episode.
+
+    Returns
+    -------
+    EpisodeResult
+        ``success`` and ``reason`` say how it ended: ``"goal reached"``, ``"goal
+        unreachable: ..."`` (no path in the ground truth; nothing is driven), or the
+        budget or failure that stopped it.
+
+    Raises
+    ------
+    PoseError
+        If the start or the goal is outside the map, in a wall, or too close to one
+        for the robot.
+    """
+    settings = settings or Settings()
+    if isinstance(planner, str):
+        planner = make_sim_planner(planner, settings, world=world)
+    wall0 = time.perf_counter()
+    start = _xy(start, "start")
+    goal = _xy(goal, "goal")
+    validate_pose(world, start, "start")
+    validate_pose(world, goal, "goal")
+    rng = np.random.default_rng(seed)
+    start_actual = _jittered_start(world, start, settings.sim.start_jitter_m, rng)
+    sensor = RangeSensor(settings.sensor, seed=int(rng.integers(2**63)))
+    result = EpisodeResult(
+        planner=planner.name, world=world.name, start=start, goal=goal, seed=seed,
+        success=False, reason="", start_actual=start_actual,
+    )
+    best = optimal_path(world, start_actual, goal)
+    if best is None:
+        result.reason = (
+            f"goal unreachable: no path from ({start_actual[0]:g}, {start_actual[1]:g}) to "
+            f"({goal[0]:g}, {goal[1]:g}) in the ground truth for a robot of radius {world.radius_m:g} m"
+        )
+        result.wall_time_s = time.perf_counter() - wall0
+        return result
+    result.optimal_length_m = best[1]
+    _Episode(world, goal, planner, settings, sensor, start_actual, result).run()
+    result.wall_time_s = time.perf_counter() - wall0
+    return result
+
+
+def _xy(value: Sequence[float], what: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise PoseError(f"{what} must be two numbers (x, y), got {value!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise PoseError(f"{what} must be finite, got {value!r}")
+    return (x, y)
+
+
+def _jittered_start(world: World, start, jitter_m: float, rng: np.random.Generator):
+    """A start drawn uniformly within ``jitter_m`` of ``start`` where the robot fits."""
+    if jitter_m <= 0:
+        return start
+    for _ in range(_JITTER_ATTEMPTS):
+        r = jitter_m * math.sqrt(rng.random())
+        a = 2 * math.pi * rng.random()
+        xy = (start[0] + r * math.cos(a), start[1] + r * math.sin(a))
+        try:
+            validate_pose(world, xy, "start")
+        except PoseError:
+            continue
+        return xy
+    return start
+
+
+def belief_2d(belief: Grid2D | VoxelGrid, settings: Settings) -> Grid2D:
+    """The robot's 2D map: a 3D belief flattened over the robot's height band."""
+    if isinstance(belief, VoxelGrid):
+        r = settings.robot
+        return flatten_band(belief, r.z_min_m, r.z_max_m, r.min_free_fraction)
+    return belief
+
+
+@dataclass
+class _Pending:
+    """A decision asked for and not yet applied."""
+
+    record: dict
+    decision: Decision
+    arrives_s: float
+
+
+class _Episode:
+    """The state of one running episode (private: :func:`run_episode` is the interface)."""
+
+    def __init__(self, world, goal, planner, settings: Settings, sensor, start, result) -> None:
+        self.world, self.goal, self.planner, self.settings = world, goal, planner, settings
+        self.sensor, self.result = sensor, result
+        self.belief = BeliefMap(world.truth)
+        self.pos = start
+        self.clock = 0.0
+        self.wait = 0.0
+        self.speed = 0.0
+        self.driven = [start]
+        self.last_path: np.ndarray | None = None
+        self.recent: list[tuple[float, float]] = []
+        # high-level state
+        self.subgoal: tuple[float, float] | None = None
+        self.subgoal_kind: str | None = None
+        self.subgoal_done = False  # reached or unreachable: nothing to drive to
+        self.pending: _Pending | None = None
+        self.last_asked_s = -math.inf
+        self.latencies: list[float] = []
+
+    # -- the loop --------------------------------------------------------------
+
+    def run(self) -> None:
+        s = self.settings.sim
+        self._takeoff()
+        steps = 0
+        while True:
+            grid = belief_2d(self.belief.grid, self.settings)
+            reason = self._ended(steps, grid)
+            if reason is not None:
+                break
+            steps += 1
+            self.result.poses.append([self.clock, self.pos[0], self.pos[1]])
+            target = self.goal
+            if self.planner.high_level:
+                target = self._high_level_target(grid)
+            plan = plan_local(grid, self.pos, target, self.settings, self.speed, self.last_path)
+            if not plan.ok:
+                if self.planner.high_level and target != self.goal:
+                    self.subgoal_done = True  # no longer reachable: decide again
+                    self._idle()
+                    continue
+                reason = f"stopped: {plan.failure}"
+                break
+            self._drive(plan, s.step_m)
+            self._sense(self.pos)
+        self._finish(reason, steps)
+
+    def _ended(self, steps: int, grid: Grid2D) -> str | None:
+        s = self.settings.sim
+        if math.dist(self.pos, self.goal) <= s.goal_tolerance_m:
+            # within tolerance: cover the last bit when it is known free, so that the path
+            # length compares with the optimum, which ends at the goal itself
+            _, cut = known_free_prefix(grid, np.asarray([self.pos, self.goal]))
+            if not cut and self.pos != self.goal:
+                self.clock += math.dist(self.pos, self.goal) / self.settings.motion.max_velocity
+                self.pos = self.goal
+                self.driven.append(self.goal)
+            return "goal reached"
+        if steps >= s.max_steps:
+            return f"step budget: {s.max_steps} cycles without reaching the goal"
+        if self.clock >= s.max_sim_time_s:
+            return f"time budget: {s.max_sim_time_s:g} s of simulated time without reaching the goal"
+        if len(self.recent) >= s.stuck_steps and all(
+            math.dist(p, self.pos) <= s.stuck_radius_m for p in self.recent[-s.stuck_steps :]
+        ):
+            return (
+                f"stuck: the robot stayed within {s.stuck_radius_m:g} m of "
+                f"({self.pos[0]:.2f}, {self.pos[1]:.2f}) for {s.stuck_steps} cycles"
+            )
+        return None
+
+    # -- sensing and driving ---------------------------------------------------
+
+    def _sense(self, xy) -> None:
+        self.belief.update(self.sensor.scan(self.world.truth, xy))
+
+    def _takeoff(self) -> None:
+        if isinstance(self.world.truth, VoxelGrid):
+            z_top = self.settings.sensor.height_m
+            z = self.settings.robot.z_min_m
+            while z < z_top - 1e-9:
+                self._sense((*self.pos, z))
+                z += _TAKEOFF_STEP_M
+        self._sense(self.pos)
+
+    def _drive(self, plan: LocalPlan, distance: float) -> None:
+        """Advance ``distance`` along the executed part of ``plan``."""
+        xy = plan.executed_xy
+        travelled = 0.0
+        for p0, p1 in zip(xy[:-1], xy[1:], strict=True):
+            seg = float(math.dist(p0, p1))
+            if travelled + seg >= distance:
+                f = (distance - travelled) / seg
+                end = (float(p0[0] + f * (p1[0] - p0[0])), float(p0[1] + f * (p1[1] - p0[1])))
+                self.driven.append(end)
+                travelled = distance
+                break
+            self.driven.append((float(p1[0]), float(p1[1])))
+            travelled += seg
+        self.pos = self.driven[-1]
+        self.last_path = plan.path_xy
+        v_max = self.settings.motion.max_velocity
+        self.speed = v_max if travelled > 0 else 0.0
+        self.recent.append(self.pos)
+        # a cycle that cannot move still takes one replanning period of simulated time
+        self.clock += max(travelled, self.settings.sim.step_m if travelled == 0 else 0.0) / v_max
+
+    def _idle(self) -> None:
+        self.speed = 0.0
+        self.recent.append(self.pos)
+        self.clock += self.settings.sim.step_m / self.settings.motion.max_velocity
+
+    # -- decisions -------------------------------------------------------------
+
+    def _high_level_target(self, grid: Grid2D) -> tuple[float, float]:
+        """The subgoal to drive to now; asks for, waits for and applies decisions."""
+        if self.pending is not None and self.clock >= self.pending.arrives_s:
+            self._apply(self.pending)
+        if self.subgoal != self.goal and self._goal_known_reachable(grid):
+            self._direct()
+            return self.goal
+        trigger = self._trigger(grid)
+        if trigger is not None and self.pending is None:
+            self._ask(trigger)
+        if (self.subgoal is None or self.subgoal_done) and self.pending is not None:
+            # nothing to drive to: wait for the decision
+            self.wait += self.pending.arrives_s - self.clock
+            self.clock = self.pending.arrives_s
+            self._apply(self.pending)
+        if self.subgoal is None or self.subgoal_kind == "projection":
+            # P / K lie on the straight line to the goal: heading for them is heading for
+            # the goal, as DYNUS alone does (it projects the goal 8 m ahead on that line)
+            return self.goal
+        return self.subgoal
+
+    def _trigger(self, grid: Grid2D) -> str | None:
+        p = self.settings.planner
+        if self.subgoal is None:
+            return "start"
+        if self.subgoal == self.goal:
+            return None
+        if self.subgoal_done:
+            return "subgoal reached or unreachable"
+        if self.subgoal_kind == "projection":
+            # the goal's projection moves with the robot: each decision holds for one cycle
+            return "heading for the goal's projection"
+        if math.dist(self.pos, self.subgoal) <= p.subgoal_reached_m:
+            self.subgoal_done = True
+            return "subgoal reached"
+        if self.subgoal_kind == "frontier" and not _near_frontier(grid, self.subgoal):
+            return "subgoal no longer a frontier"
+        if p.redecide_period_s is not None and self.clock - self.last_asked_s >= p.redecide_period_s:
+            return "period"
+        return None
+
+    def _ask(self, trigger: str) -> None:
+        t0 = time.perf_counter()
+        decision = self.planner.decide(self.belief.grid, self.pos, self.goal)
+        latency = float(decision.timings.get("total_s") or (time.perf_counter() - t0))
+        self.latencies.append(latency)
+        self.last_asked_s = self.clock
+        record = _decision_record(decision)
+        record.update(
+            trigger=trigger,
+            robot_xy=list(self.pos),
+            asked_at_s=self.clock,
+            latency_s=latency,
+            applied_at_s=None,
+            superseded=False,
+        )
+        self.result.decision_log.append(record)
+        self._count(decision)
+        pending = _Pending(record, decision, self.clock + latency)
+        if self.settings.planner.blocking:
+            self.wait += latency
+            self.clock += latency
+            self._apply(pending)
+        else:
+            self.pending = pending
+
+    def _apply(self, pending: _Pending) -> None:
+        d = pending.decision
+        self.subgoal = (float(d.subgoal_xy[0]), float(d.subgoal_xy[1]))
+        self.subgoal_kind = d.subgoal.kind if d.subgoal is not None else None
+        self.subgoal_done = False
+        pending.record["applied_at_s"] = self.clock
+        self.pending = None
+
+    def _direct(self) -> None:
+        """The goal is reachable through known free space: go straight to it, no scorer."""
+        if self.pending is not None:
+            self.pending.record["superseded"] = True
+            self.pending = None
+        decision = Decision(subgoal_xy=self.goal, label="G", source="direct")
+        record = _decision_record(decision)
+        record.update(
+            trigger="goal reachable through known free space",
+            robot_xy=list(self.pos),
+            asked_at_s=self.clock,
+            latency_s=0.0,
+            applied_at_s=self.clock,
+            superseded=False,
+        )
+        self.result.decision_log.append(record)
+        self.result.decisions += 1
+        self.subgoal, self.subgoal_kind, self.subgoal_done = self.goal, "goal", False
+
+    def _count(self, d: Decision) -> None:
+        r = self.result
+        r.decisions += 1
+        if d.samples_requested > 0:
+            r.vlm_calls += 1
+        r.input_tokens += d.input_tokens
+        r.output_tokens += d.output_tokens
+        r.cost_usd += d.cost_usd
+
+    def _goal_known_reachable(self, grid: Grid2D) -> bool:
+        """As the planning view judges it: a passable cell near the goal is connected to the
+        robot through known free space. Checked only once known free space nears the goal."""
+        r = self.settings.robot.radius_m
+        snap = r / grid.resolution + 2
+        goal_cell = grid.cell_of(self.goal, "goal")
+        if _nearest_true(grid.states == FREE, goal_cell, snap) is None:
+            return False
+        try:
+            reach = reachable_map(grid, self.pos, r)
+        except VlmnavError:
+            return False
+        return _nearest_true(reach.passable, goal_cell, snap) is not None
+
+    # -- the end ---------------------------------------------------------------
+
+    def _finish(self, reason: str, steps: int) -> None:
+        r = self.result
+        m = self.settings.motion
+        r.success = reason == "goal reached"
+        r.reason = reason
+        r.steps = steps
+        r.poses.append([self.clock, self.pos[0], self.pos[1]])
+        driven = np.asarray(self.driven, float)
+        r.path_length_m = polyline_length(driven)
+        timed = time_parameterize(driven, m.max_velocity, m.max_acceleration, m.max_jerk)
+        r.travel_time_s = timed.duration_s
+        r.trajectory = {"t": timed.t.tolist(), "xy": timed.xy.tolist(), "speed": timed.speed.tolist()}
+        r.sim_time_s = self.clock
+        r.wait_time_s = self.wait
+        if self.latencies:
+            r.decision_latency_mean_s = float(np.mean(self.latencies))
+            r.decision_latency_max_s = float(np.max(self.latencies))
+        if self.pending is not None:
+            self.pending.record["superseded"] = True
+
+
+def _near_frontier(grid: Grid2D, xy, radius_cells: int = 2) -> bool:
+    """Is there a frontier cell (free, with an unknown 8-neighbour) within ``radius_cells``
+    of ``xy``? The frontier moves a little as the map grows; a cell or two of slack keeps
+    a subgoal valid until the unknown space beyond it is really seen."""
+    ix, iy = grid.world_to_cell(xy)
+    lo = (max(ix - radius_cells - 1, 0), max(iy - radius_cells - 1, 0))
+    hi = (min(ix + radius_cells + 2, grid.shape[0]), min(iy + radius_cells + 2, grid.shape[1]))
+    window = grid.states[lo[0] : hi[0], lo[1] : hi[1]]
+    mask = frontier_mask(window)
+    # the window's rim stands in for the map beyond it: judge the inner cells only
+    ix0, iy0 = max(ix - radius_cells, 0) - lo[0], max(iy - radius_cells, 0) - lo[1]
+    ix1 = min(ix + radius_cells + 1, grid.shape[0]) - lo[0]
+    iy1 = min(iy + radius_cells + 1, grid.shape[1]) - lo[1]
+    return bool(mask[ix0:ix1, iy0:iy1].any())
+
+
+def _decision_record(decision: Decision) -> dict:
+    """``Decision.to_dict()`` without the heavy parts (the view keeps its target and window)."""
+    d = decision.to_dict()
+    view = d.pop("view", None)
+    if view is not None:
+        d["target"] = view.get("target")
+        d["window"] = view.get("window")
+    return d
