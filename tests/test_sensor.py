@@ -7,6 +7,7 @@ from vlmnav.errors import MapError, PoseError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.maps.load import load_map
 from vlmnav.maps.visibility import observe_3d, visible_cells_2d
+from vlmnav.perception.projection import flatten_band
 from vlmnav.settings import SensorSettings, Settings
 from vlmnav.sim.sensor import BeliefMap, Observation, RangeSensor
 from vlmnav.sim.worlds import optimal_path, world_from_map
@@ -81,6 +82,24 @@ def test_belief_in_3d_never_holds_a_voxel_the_lidar_could_not_have_seen():
         union |= seen
     assert not (belief.known & ~union).any()
     assert isinstance(belief.grid, VoxelGrid) and belief.grid.shape == truth.shape
+
+
+def test_incremental_band_map_equals_flattening_the_whole_belief():
+    truth = load_map("willow")
+    sensor = RangeSensor(SensorSettings(rays=360, rings=16), seed=0)
+    belief = BeliefMap(truth)
+    belief.update(sensor.scan(truth, (30.0, 10.0)))
+    first = belief.band_2d(1.0, 2.0, 0.5)
+    for pose in [(30.0, 14.0), (31.0, 18.0)]:
+        belief.update(sensor.scan(truth, pose))
+    for band in [(1.0, 2.0, 0.5), (1.2, 1.8, 1.0)]:  # a kept band and a new one
+        incremental = belief.band_2d(*band)
+        whole = flatten_band(belief.grid, *band)
+        assert (incremental.states == whole.states).all()
+        assert incremental.origin == whole.origin == (-0.6, -5.9)
+    assert (belief.band_2d(1.0, 2.0, 0.5).states != first.states).any()
+    flat = load_map("willow-2d")
+    assert (BeliefMap(flat).band_2d(1.0, 2.0).states == UNKNOWN).all()
 
 
 def test_same_seed_same_scans_other_seed_other_scans(willow_2d):

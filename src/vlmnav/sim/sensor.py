@@ -38,6 +38,7 @@ import numpy as np
 from vlmnav.errors import MapError, PoseError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.maps.visibility import RayCast, lidar_scan_3d, range_scan_2d
+from vlmnav.perception.projection import flatten_band
 from vlmnav.settings import SensorSettings
 
 _COUNT_MAX = np.iinfo(np.uint16).max
@@ -183,6 +184,10 @@ class BeliefMap:
         self._returns = np.zeros(like.shape, np.uint16)
         self._states = np.zeros(like.shape, np.uint8)
         self.scans = 0
+        # Band maps by (z_min, z_max, min_free_fraction), and per key the x-y box of the
+        # columns changed since it was last brought up to date.
+        self._bands: dict[tuple[float, float, float], np.ndarray] = {}
+        self._stale: dict[tuple[float, float, float], list[int] | None] = {}
 
     def update(self, obs: Observation) -> None:
         """Add one scan's evidence."""
@@ -201,6 +206,35 @@ class BeliefMap:
         passes[flat], returns[flat] = p, r
         self._states.reshape(-1)[flat] = np.where(r >= p, OCCUPIED, FREE)
         self.scans += 1
+        x0, y0 = obs.offset[0], obs.offset[1]
+        x1, y1 = x0 + obs.free.shape[0], y0 + obs.free.shape[1]
+        for key, box in self._stale.items():
+            self._stale[key] = (
+                [x0, x1, y0, y1]
+                if box is None
+                else [min(box[0], x0), max(box[1], x1), min(box[2], y0), max(box[3], y1)]
+            )
+
+    def band_2d(self, z_min: float, z_max: float, min_free_fraction: float = 0.5) -> Grid2D:
+        """The belief flattened over a height band (:func:`~vlmnav.perception.projection.flatten_band`).
+
+        Kept up to date incrementally: only the columns scanned since the last call with
+        the same band are flattened again, so asking after every scan costs a scan's
+        window, not the whole grid. A 2D belief is returned as it is (a copy).
+        """
+        if isinstance(self._like, Grid2D):
+            return self.grid
+        key = (float(z_min), float(z_max), float(min_free_fraction))
+        v = self._like
+        if key not in self._bands:
+            self._bands[key] = flatten_band(self.grid, *key).states
+        elif self._stale[key] is not None:
+            x0, x1, y0, y1 = self._stale[key]
+            origin = (v.origin[0] + x0 * v.resolution, v.origin[1] + y0 * v.resolution, v.origin[2])
+            block = VoxelGrid(self._states[x0:x1, y0:y1], v.resolution, origin)
+            self._bands[key][x0:x1, y0:y1] = flatten_band(block, *key).states
+        self._stale[key] = None
+        return Grid2D(self._bands[key].copy(), v.resolution, v.origin[:2])
 
     @property
     def grid(self) -> Grid2D | VoxelGrid:
