@@ -8,8 +8,10 @@ at the sensor's range, or at the edge of the grid. A cell counts as within
 range when its centre is within range.
 
 A 3D LiDAR casts ``rings`` rays per azimuth, evenly spread over a vertical
-field of view, and marches them in steps of half a voxel (horizontally).
-All rays of a scan are processed at once with numpy.
+field of view, and marches them in steps of half a voxel (horizontally). All
+rings of an azimuth visit the same columns, and each column's voxels are
+packed into one 64-bit word (grids of up to 64 layers), so a ray's step is a
+bit test. All rays of a scan are processed at once with numpy.
 
 Positions are in **cell units** in the ``*_cells`` functions: cell ``(i, j)``
 covers ``[i, i + 1) x [j, j + 1)``, so its centre is ``(i + 0.5, j + 0.5)``.
