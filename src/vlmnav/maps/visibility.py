@@ -10,7 +10,7 @@ range when its centre is within range.
 A 3D LiDAR casts ``rings`` rays per azimuth, evenly spread over a vertical
 field of view, and marches them in steps of half a voxel (horizontally). All
 rings of an azimuth visit the same columns, and each column's voxels are
-packed into one 64-bit word (grids of up to 64 layers), so a ray's step is a
+packed into one 32- or 64-bit word (grids of up to 64 layers), so a ray's step is a
 bit test. All rays of a scan are processed at once with numpy.
 
 Positions are in **cell units** in the ``*_cells`` functions: cell ``(i, j)``
@@ -133,12 +133,15 @@ class RayCast:
         # 3D: OR the layers each ring passes into one bit mask per (azimuth, step), then
         # OR those into the columns they belong to, then unpack the bits.
         nx, ny, nz = self.window_shape
-        layer_bits = np.left_shift(np.uint64(1), self.layers.astype(np.uint64))
+        word = _word(nz)
+        layer_bits = np.left_shift(word(1), self.layers.astype(word))
         steps = np.arange(self.n_steps)
-        bits = np.zeros(self.columns.shape, np.uint64)
+        bits = np.zeros(self.columns.shape, word)
         for r in range(self.layers.shape[0]):
-            np.bitwise_or(bits, layer_bits[r], out=bits, where=steps < n_pass[:, r, None])
-        column_bits = np.zeros(nx * ny, np.uint64)
+            end = int(n_pass[:, r].max())  # no ray of this ring passes a step beyond
+            if end:
+                bits[:, :end] |= layer_bits[r, :end] * (steps[:end] < n_pass[:, r, None])
+        column_bits = np.zeros(nx * ny, word)
         np.bitwise_or.at(column_bits, (self.columns // nz).ravel(), bits.ravel())
         return _unpack_columns(column_bits, nz).reshape(self.window_shape)
 
@@ -161,17 +164,26 @@ class RayCast:
         return out
 
 
+def _word(nz: int) -> type:
+    """The unsigned integer type that holds one bit per layer of a column."""
+    return np.uint32 if nz <= 32 else np.uint64
+
+
 def _pack_columns(mask: np.ndarray) -> np.ndarray:
-    """Bool ``(nx, ny, nz <= 64)`` to one uint64 per column, bit ``iz`` = layer ``iz``."""
+    """Bool ``(nx, ny, nz <= 64)`` to one word per column (:func:`_word`), bit ``iz`` = layer ``iz``."""
     nx, ny, nz = mask.shape
-    full = np.zeros((nx * ny, 64), bool)  # packing whole contiguous rows is the fast path
+    word = _word(nz)
+    size = 8 * np.dtype(word).itemsize
+    full = np.zeros((nx * ny, size), bool)  # packing whole contiguous rows is the fast path
     full[:, :nz] = mask.reshape(nx * ny, nz)
-    return np.packbits(full, axis=1, bitorder="little").view("<u8").ravel().astype(np.uint64)
+    little = "<u4" if size == 32 else "<u8"
+    return np.packbits(full, axis=1, bitorder="little").view(little).ravel().astype(word)
 
 
 def _unpack_columns(bits: np.ndarray, nz: int) -> np.ndarray:
-    """Inverse of :func:`_pack_columns`: ``(n,)`` uint64 to bool ``(n, nz)``."""
-    as_bytes = bits.astype("<u8").view(np.uint8).reshape(-1, 8)
+    """Inverse of :func:`_pack_columns`: ``(n,)`` words to bool ``(n, nz)``."""
+    size = bits.dtype.itemsize
+    as_bytes = bits.astype(f"<u{size}").view(np.uint8).reshape(-1, size)
     return np.unpackbits(as_bytes, axis=1, bitorder="little")[:, :nz].astype(bool)
 
 
@@ -324,7 +336,7 @@ def cast_rays_3d(
     :data:`MARCH_STEP_CELLS` horizontally per step, so all rings of one azimuth
     visit the same columns, and end at ``max_range_cells`` of 3D distance.
 
-    The blocking voxels of each column are packed into one 64-bit word, so a ray's
+    The blocking voxels of each column are packed into one 32- or 64-bit word, so a ray's
     step is a bit test, and a scan is one pass per ring over all azimuths.
 
     Parameters
@@ -367,14 +379,17 @@ def cast_rays_3d(
     )  # (rays, rings)
 
     window = blocking[lo[0] : lo[0] + shape[0], lo[1] : lo[1] + shape[1], :]
+    word = _word(shape[2])
     column_bits = _pack_columns(window)[column]  # (rays, steps): blocking layers of each column
-    layer_bits = np.left_shift(np.uint64(1), layer.astype(np.uint64))  # (rings, steps)
-    first_block = np.empty((rays, rings), np.int64)
+    layer_bits = np.left_shift(word(1), layer.astype(word))  # (rings, steps)
+    first_block = np.full((rays, rings), n_steps, np.int64)
     azimuths = np.arange(rays)
     for r in range(rings):  # one pass per ring, each over all azimuths and steps at once
-        blocked = (column_bits & layer_bits[r]).astype(bool)
-        first = np.argmax(blocked, axis=1)
-        first_block[:, r] = np.where(blocked[azimuths, first], first, n_steps)
+        end = int(n_valid[:, r].max())  # no ray of this ring is valid beyond
+        if end:
+            blocked = (column_bits[:, :end] & layer_bits[r, :end]).astype(bool)
+            first = np.argmax(blocked, axis=1)
+            first_block[:, r] = np.where(blocked[azimuths, first], first, n_steps)
     hit = first_block < n_valid
     n_seen = np.where(hit, first_block + 1, n_valid)
     return RayCast(
