@@ -70,3 +70,172 @@ def test_one_writer_at_a_time(tmp_path: Path):
 def test_latest_row_of_each_id_wins():
     rows = [{"id": "a", "v": 1}, {"id": "b", "v": 2}, {"id": "a", "v": 3}]
     assert latest_rows(rows) == {"a": {"id": "a", "v": 3}, "b": {"id": "b", "v": 2}}
+
+
+# ---------------------------------------------------------------- running episodes
+
+# A small procedural office and short routes: each episode takes a second or two.
+# Blocking decisions: the path then never depends on the measured (wall-clock)
+# latency of a decision, so two runs of an episode are equal, not just close.
+TINY = """
+name: tiny
+trials: 2
+settings:
+  sim: {start_jitter_m: 0.3}
+  sensor: {range_noise_m: 0.03, dropout: 0.05}
+  planner: {blocking: true}
+budgets: {max_sim_time_s: 300}
+worlds:
+  - procedural: {seed: 3, width_m: 24, height_m: 16}
+    sample: {count: 1, seed: 0, min_geodesic_m: 10, min_detour_ratio: 1.3}
+    pairs:
+      - {name: in-a-wall, start: [0.05, 0.05], goal: [9.25, 6.05]}
+planners: [dynus, offline]
+"""
+
+#: Row fields measured on the wall clock: they differ between two runs of one episode.
+CLOCK_FIELDS = {"wall_time_s", "sim_time_s", "wait_time_s", "decision_latency_mean_s", "decision_latency_max_s"}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    specs = expand_suite(parse_suite(TINY))
+    out = tmp_path_factory.mktemp("tiny")
+    summary = run_specs(specs, out, jobs=2, progress=False)
+    return specs, out, summary
+
+
+def test_every_episode_has_one_row_and_a_log(tiny_run):
+    specs, out, summary = tiny_run
+    rows = read_rows(out / RESULTS_FILE)
+    assert sorted(r["id"] for r in rows) == sorted(s.id for s in specs)
+    assert (summary.total, summary.ran, summary.skipped) == (8, 8, 0)
+    from vlmnav.sim.results import SUMMARY_KEYS, load_episode_log
+
+    good = [r for r in rows if r["pair_name"] != "in-a-wall"]
+    assert len(good) == 4 and summary.succeeded == 4
+    for r in good:
+        # every metric of the simulator, and the episode's description
+        assert set(SUMMARY_KEYS) - {"start"} <= set(r)
+        assert r["start_actual"] != r["start"]  # jittered
+        assert r["success"] and r["error"] is None
+        # the episode ends within sim.goal_tolerance_m (0.5 m) of the goal
+        assert r["path_length_m"] >= r["optimal_length_m"] - 0.5 - 1e-6
+        log = load_episode_log(out / r["log"])
+        assert log.path_length_m == pytest.approx(r["path_length_m"])
+        assert len(log.trajectory["xy"]) > 10
+    offline = [r for r in good if r["planner"] == "offline"]
+    assert all(r["decisions"] >= 1 and r["vlm_calls"] == 0 for r in offline)
+
+
+def test_an_episode_that_raises_is_recorded_and_the_run_goes_on(tiny_run):
+    _, out, summary = tiny_run
+    bad = [r for r in read_rows(out / RESULTS_FILE) if r["pair_name"] == "in-a-wall"]
+    assert len(bad) == 4 and summary.errors == 4
+    for r in bad:
+        assert r["success"] is False
+        assert r["reason"].startswith("error: PoseError: start (0.05, 0.05)")
+        assert "Traceback" in r["error"] and r["log"] is None
+
+
+def test_rerun_skips_finished_episodes_and_retries_errors_on_request(tiny_run):
+    specs, out, _ = tiny_run
+    before = (out / RESULTS_FILE).read_bytes()
+    again = run_specs(specs, out, jobs=2, progress=False)
+    assert (again.ran, again.skipped) == (0, 8)
+    assert (out / RESULTS_FILE).read_bytes() == before
+    retried = run_specs(specs, out, jobs=1, progress=False, retry_errors=True)
+    assert (retried.ran, retried.errors) == (4, 4)
+    rows = read_rows(out / RESULTS_FILE)
+    assert len(rows) == 12 and len(finished_rows(out)) == 8
+    assert pending_specs(specs, rows) == []
+
+
+def test_same_episodes_same_results_in_one_process(tiny_run):
+    specs, out, _ = tiny_run
+    from vlmnav.bench.runner import run_episode_spec
+
+    rows = {r["id"]: r for r in finished_rows(out)}
+    spec = next(s for s in specs if s.planner == "offline" and s.pair_name != "in-a-wall")
+    row, _ = run_episode_spec(spec.model_dump(mode="json"))
+    strip = lambda r: {k: v for k, v in r.items() if k not in CLOCK_FIELDS}  # noqa: E731
+    assert strip(json.loads(json.dumps(row))) == strip(rows[spec.id])
+
+
+def test_ray_gives_the_process_pool_results(tiny_run, tmp_path: Path):
+    pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'vlmnav[ray]'")
+    specs, out, _ = tiny_run
+    good = [s for s in specs if s.pair_name != "in-a-wall"]
+    summary = run_specs(good, tmp_path, jobs=2, executor="ray", progress=False)
+    assert (summary.ran, summary.succeeded) == (4, 4)
+    strip = lambda r: {k: v for k, v in r.items() if k not in CLOCK_FIELDS}  # noqa: E731
+    pool = {r["id"]: strip(r) for r in finished_rows(out)}
+    ray_rows = finished_rows(tmp_path)
+    assert len(ray_rows) == 4
+    for r in ray_rows:
+        assert strip(r) == pool[r["id"]]
+
+
+def test_bad_run_arguments(tmp_path: Path):
+    from vlmnav.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown executor 'dask'"):
+        run_specs([], tmp_path, executor="dask")
+    with pytest.raises(ConfigError, match="--address needs --executor ray"):
+        run_specs([], tmp_path, address="auto")
+    with pytest.raises(ConfigError, match="--jobs must be at least 1"):
+        run_specs([], tmp_path, jobs=0)
+
+
+# ---------------------------------------------------------------- killed and resumed
+
+RESUME = """
+name: resume
+trials: 6
+settings: {sim: {start_jitter_m: 0.3}}
+worlds:
+  - procedural: {seed: 5, width_m: 20, height_m: 14}
+    sample: {count: 1, seed: 0, min_geodesic_m: 8, min_detour_ratio: 1.2}
+planners: [dynus]
+"""
+
+
+def test_a_killed_bench_resumes_without_recomputing(tmp_path: Path):
+    suite_file = tmp_path / "resume.yaml"
+    suite_file.write_text(RESUME)
+    out = tmp_path / "out"
+    results = out / RESULTS_FILE
+    process = subprocess.Popen(
+        [sys.executable, "-m", "vlmnav", "bench", str(suite_file), "--out", str(out), "--jobs", "1", "--quiet"],
+        start_new_session=True,  # its own process group: the kill takes its pool workers too
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(read_rows(results)) < 2:
+            assert process.poll() is None, process.stderr.read().decode()
+            time.sleep(0.1)
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=10)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=10)
+    rows_before = read_rows(results)
+    assert 2 <= len(rows_before) < 6, "the bench must be killed midway"
+    kept = results.read_bytes()
+    # a kill in the middle of writing a row leaves a partial last line
+    with open(results, "ab") as f:
+        f.write(b'{"id": "0123456789abcdef", "suite": "resume", "succ')
+
+    specs = expand_suite(parse_suite(RESUME))
+    summary = run_specs(specs, out, jobs=2, progress=False)
+    assert (summary.skipped, summary.ran) == (len(rows_before), 6 - len(rows_before))
+    data = results.read_bytes()
+    assert data.startswith(kept) and data.endswith(b"\n")  # earlier rows untouched, torn line gone
+    rows = read_rows(results)
+    ids = [r["id"] for r in rows]
+    assert len(ids) == len(set(ids)) == 6  # nothing computed twice
+    assert set(ids) == {s.id for s in specs}
+    assert all((out / r["log"]).is_file() for r in rows)

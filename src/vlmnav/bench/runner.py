@@ -75,7 +75,9 @@ def run_episode_spec(spec_data: dict[str, Any]) -> tuple[dict[str, Any], dict[st
         result = run_episode(world, spec.start, spec.goal, planner, settings, spec.seed)
     except Exception as exc:  # an episode must never take the benchmark down
         return error_row(spec, exc, time.perf_counter() - started), None
-    return result_row(spec, result.summary(), log_path=f"{EPISODES_DIR}/{spec.id}.json"), result.to_dict()
+    log = result.to_dict()
+    metrics = {**result.summary(), "start_actual": log["start_actual"]}
+    return result_row(spec, metrics, log_path=f"{EPISODES_DIR}/{spec.id}.json"), log
 
 
 def result_row(spec: EpisodeSpec, metrics: dict[str, Any], log_path: str | None) -> dict[str, Any]:

@@ -1,0 +1,139 @@
+"""Reports: the summary numbers (worked by hand), tables, figures and the HTML page."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+from vlmnav.bench.report import find_episode, write_report
+from vlmnav.bench.runner import finished_rows, run_specs
+from vlmnav.bench.suite import expand_suite, parse_suite
+from vlmnav.bench.summary import csv_text, excess_removed, markdown_table, summarize
+from vlmnav.errors import VlmnavError
+
+
+def _row(planner, trial, length, success=True, optimal=35.5, **extra):
+    spl = optimal / max(length, optimal) if success else 0.0
+    return {
+        "suite": "paper", "world": "willow", "pair": 0, "trial": trial, "planner": planner,
+        "planner_name": planner, "success": success, "path_length_m": length,
+        "optimal_length_m": optimal, "ratio": length / optimal if success else None, "spl": spl,
+        "travel_time_s": length + 2.0, "decisions": extra.pop("decisions", 0), "vlm_calls": 0,
+        "cost_usd": 0.0, **extra,
+    }
+
+
+ROWS = [
+    _row("dynus", 0, 42.0), _row("dynus", 1, 44.0), _row("dynus", 2, 40.0),
+    _row("offline", 0, 38.0, decisions=4, decision_latency_mean_s=0.02),
+    _row("offline", 1, 36.0, decisions=6, decision_latency_mean_s=0.04),
+    _row("offline", 2, 60.0, success=False, decisions=9, decision_latency_mean_s=0.03),
+]
+
+
+def test_summary_numbers_worked_by_hand():
+    dyn, off = summarize(ROWS)
+    # dynus: 42, 44, 40 -> mean 42, sample std sqrt((0 + 4 + 4) / 2) = 2
+    assert (dyn.successes, dyn.episodes, dyn.path_mean_m, dyn.path_std_m) == (3, 3, 42.0, 2.0)
+    assert dyn.excess_removed is None  # the baseline itself
+    # offline: the failure is left out of lengths: 38, 36 -> 37 +- sqrt(2)
+    assert (off.successes, off.success_rate) == (2, pytest.approx(2 / 3))
+    assert off.path_mean_m == 37.0 and off.path_std_m == pytest.approx(math.sqrt(2))
+    assert off.ratio_mean == pytest.approx((38 / 35.5 + 36 / 35.5) / 2)
+    # SPL over all three: 35.5/38, 35.5/36, 0
+    assert off.spl_mean == pytest.approx((35.5 / 38 + 35.5 / 36 + 0) / 3)
+    assert off.decisions_mean == pytest.approx(19 / 3)
+    assert off.latency_mean_s == pytest.approx(0.03)
+    # excess removed over trials 0 and 1 (both solve):
+    # dynus 42 + 44 = 86, offline 38 + 36 = 74, optimal 71 -> (86 - 74) / (86 - 71) = 0.8
+    assert off.excess_removed == pytest.approx(0.8) and off.excess_pairs == 2
+
+
+def test_excess_removed_matches_episodes_by_world_pair_and_trial():
+    base = [_row("dynus", 0, 40.0), _row("dynus", 1, 50.0)]
+    other = [_row("p", 1, 40.0)]  # only trial 1: (50 - 40) / (50 - 35.5)
+    assert excess_removed(base, other) == (pytest.approx(10 / 14.5), 1)
+    assert excess_removed(base, [_row("p", 5, 36.0)]) == (None, 0)
+    worse = [_row("p", 0, 45.0)]
+    assert excess_removed(base, worse)[0] == pytest.approx((40 - 45) / (40 - 35.5))
+
+
+def test_markdown_and_csv_tables():
+    summary = summarize(ROWS)
+    lines = markdown_table(summary).splitlines()
+    assert lines[0].startswith("| suite | planner | success | path length (m) |")
+    assert lines[2].startswith("| paper | dynus | 3/3 | 42.0 ± 2.0 | 35.5 |")
+    assert lines[3].startswith("| paper | offline | 2/3 | 37.0 ± 1.4 | 35.5 |")
+    assert lines[3].endswith("| 80 % (2) |")
+    table = list(csv.DictReader(io.StringIO(csv_text(summary))))
+    assert [r["planner"] for r in table] == ["dynus", "offline"]
+    assert float(table[1]["excess_removed"]) == pytest.approx(0.8)
+    assert table[0]["excess_removed"] == ""
+
+
+def test_errors_count_as_failures():
+    rows = ROWS[:3] + [{"suite": "paper", "world": "willow", "pair": 0, "trial": 0, "planner": "x",
+                        "planner_name": "offline", "success": False, "reason": "error: boom", "error": "tb"}]
+    x = summarize(rows)[1]
+    assert (x.episodes, x.successes, x.errors, x.spl_mean, x.path_mean_m) == (1, 0, 1, 0.0, None)
+    assert "0/1 (1 err)" in markdown_table([x])
+
+
+# ---------------------------------------------------------------- a real run
+
+SMALL = """
+name: small
+trials: 1
+settings: {sim: {start_jitter_m: 0.3}, planner: {blocking: true}}
+worlds:
+  - procedural: {seed: 3, width_m: 24, height_m: 16}
+    sample: {count: 1, seed: 0, min_geodesic_m: 10, min_detour_ratio: 1.3}
+planners: [dynus, offline]
+"""
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("small")
+    run_specs(expand_suite(parse_suite(SMALL)), out, jobs=2, progress=False)
+    return out
+
+
+def test_report_files_figures_and_replayed_decisions(small_run: Path):
+    rows = finished_rows(small_run)
+    offline = next(r for r in rows if r["planner"] == "offline")
+    files = write_report(small_run, episode=offline["id"][:6])
+    assert files.markdown.read_text().count("\n") == 4  # header, rule, two planners
+    assert [name for name, _ in files.path_figures] == [
+        "figures/paths-small-procedural-3-24x16-0-dynus.png",
+        "figures/paths-small-procedural-3-24x16-0-offline.png",
+    ]
+    for name, _ in files.path_figures + files.decision_figures:
+        assert (files.folder / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # one figure per scored decision (a "direct" drive to the goal asks no scorer)
+    from vlmnav.sim.results import load_episode_log
+
+    log = load_episode_log(small_run / offline["log"])
+    scored = sum(1 for d in log.decision_log if d["source"] != "direct")
+    assert len(files.decision_figures) == scored >= 1
+    assert "same path as the logged run" in files.decision_figures[0][1]
+    page = files.html.read_text()
+    assert page.count("<img ") == 2 + scored
+    # offline: no script, no external resource
+    assert "<script" not in page and not re.search(r"""(src|href)=["']?(https?:)?//""", page)
+
+
+def test_report_errors(small_run: Path, tmp_path: Path):
+    rows = finished_rows(small_run)
+    dynus = next(r for r in rows if r["planner"] == "dynus")
+    with pytest.raises(VlmnavError, match="dynus alone: it makes no high-level decisions"):
+        write_report(small_run, episode=dynus["id"], figures=False)
+    with pytest.raises(VlmnavError, match="no episode with an id starting with 'zz'"):
+        find_episode(rows, "zz")
+    with pytest.raises(VlmnavError, match="no results in"):
+        write_report(tmp_path)
