@@ -114,7 +114,7 @@ def test_block_rules():
     assert w.grid.states[0, 1] == UNKNOWN and w.grid.states[1, 1] == UNKNOWN  # off the map
 
 
-@pytest.mark.parametrize("door_offset, wall_offset", itertools.product(range(4), range(4)))
+@pytest.mark.parametrize("door_offset, wall_offset", list(itertools.product(range(4), range(4))))
 def test_07m_doorway_stays_open_at_k4(door_offset, wall_offset):
     """Two rooms split by a 0.2 m wall with a 0.7 m door, at every alignment to the 4-cell blocks:
     the coarse map must connect the rooms through free blocks."""
