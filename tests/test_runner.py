@@ -13,7 +13,13 @@ from pathlib import Path
 import pytest
 
 from vlmnav.bench.runner import RESULTS_FILE, finished_rows, pending_specs, run_specs
-from vlmnav.bench.store import ResultsError, ResultsWriter, latest_rows, read_rows, truncate_torn_tail
+from vlmnav.bench.store import (
+    ResultsError,
+    ResultsWriter,
+    latest_rows,
+    read_rows,
+    truncate_torn_tail,
+)
 from vlmnav.bench.suite import expand_suite, parse_suite
 
 # ---------------------------------------------------------------- results store
