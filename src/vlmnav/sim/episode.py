@@ -416,6 +416,7 @@ class _Episode:
         r.poses.append([self.clock, self.pos[0], self.pos[1]])
         driven = np.asarray(self.driven, float)
         r.path_length_m = polyline_length(driven)
+        r.path_xy = driven.tolist()
         timed = time_parameterize(driven, m.max_velocity, m.max_acceleration, m.max_jerk)
         r.travel_time_s = timed.duration_s
         r.trajectory = {"t": timed.t.tolist(), "xy": timed.xy.tolist(), "speed": timed.speed.tolist()}

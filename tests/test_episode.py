@@ -1,0 +1,256 @@
+"""Simulated episodes: the paper route, real buildings, sensing, cadence, budgets, bad input."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from vlmnav.errors import PoseError
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
+from vlmnav.maps.load import list_bundled_maps
+from vlmnav.planner.planner import Planner
+from vlmnav.scoring.greedy import GreedyFrontierScorer
+from vlmnav.settings import Settings
+from vlmnav.sim.episode import run_episode
+from vlmnav.sim.planners import SubgoalPlanner, make_sim_planner
+from vlmnav.sim.procedural import sample_start_goal
+from vlmnav.sim.results import EpisodeResult, load_episode_log, save_episode_log
+from vlmnav.sim.worlds import load_world, world_from_map
+
+S = Settings()
+
+
+def crossed_occupied(grid: Grid2D, path_xy, step=0.002) -> int:
+    """How many points, sampled every 2 mm along the path, lie in an occupied cell."""
+    xy = np.asarray(path_xy, float)
+    bad = 0
+    for p0, p1 in zip(xy[:-1], xy[1:], strict=True):
+        n = max(int(math.dist(p0, p1) / step), 1)
+        pts = p0 + np.linspace(0, 1, n + 1)[:, None] * (p1 - p0)
+        cells = np.floor((pts - np.asarray(grid.origin)) / grid.resolution).astype(int)
+        bad += int(np.count_nonzero(grid.states[cells[:, 0], cells[:, 1]] == OCCUPIED))
+    return bad
+
+
+def office_with_sealed_room() -> Grid2D:
+    """20 x 10 m at 0.1 m: an L of corridors 2 m wide, walled, and a sealed 3 x 3 m room
+    (free inside, no door) beside the corridor.
+
+    corridor A: x 1..19, y 1..3 (cells 10..190, 10..30); corridor B: x 17..19, y 3..9.
+    sealed room: x 5..8, y 5..8 (cells 50..80, 50..80), walls one cell thick around it.
+    """
+    s = np.full((200, 100), OCCUPIED, np.uint8)
+    s[10:190, 10:30] = FREE
+    s[170:190, 30:90] = FREE
+    s[50:80, 50:80] = FREE
+    return Grid2D(s, 0.1)
+
+
+@pytest.fixture(scope="module")
+def office():
+    return world_from_map("office", office_with_sealed_room(), S)
+
+
+@pytest.fixture(scope="module")
+def willow():
+    return load_world("willow", S)
+
+
+# -- the paper route ----------------------------------------------------------
+
+
+def test_paper_route_optimal_dynus_and_oracle(willow):
+    """Willow Garage 3D, (30, 10) -> (36, 42): the optimum is 35.5 +- 1 m (README of the map),
+    DYNUS alone reaches the goal, the oracle needs at most 1.05 x the optimum."""
+    assert willow.is_3d and isinstance(willow.truth, VoxelGrid)
+    dynus = run_episode(willow, (30, 10), (36, 42), "dynus", S, seed=0)
+    assert dynus.optimal_length_m == pytest.approx(35.5, abs=1.0)
+    assert dynus.success, dynus.reason
+    # at least the optimum (minus the taut optimum's slack); DYNUS's paper value is 42 +- 3.2 m
+    assert 0.98 * dynus.optimal_length_m < dynus.path_length_m < 48.0
+    assert crossed_occupied(willow.truth_2d, dynus.path_xy) == 0
+    oracle = run_episode(willow, (30, 10), (36, 42), make_sim_planner("oracle", S, willow), S, seed=0)
+    assert oracle.success, oracle.reason
+    assert oracle.path_length_m <= 1.05 * oracle.optimal_length_m
+    assert oracle.decisions >= 1 and oracle.vlm_calls == 0
+    assert crossed_occupied(willow.truth_2d, oracle.path_xy) == 0
+    # timing: at 1 m/s the travel time is at least the length, and speeds respect the limit
+    assert dynus.travel_time_s >= dynus.path_length_m
+    assert max(dynus.trajectory["speed"]) <= S.motion.max_velocity + 1e-6
+
+
+# -- real buildings -----------------------------------------------------------
+
+
+DEV_MAPS = [m.name for m in list_bundled_maps() if m.path.startswith("dev/")]
+
+
+def test_dev_maps_executed_paths_never_cross_walls():
+    """Every bundled real building: one sampled route, dynus and greedy-frontier, each
+    executed segment sampled every 2 mm against the ground truth. Episodes are capped at
+    80 cycles (40 m) to bound the test's time; the check covers whatever was driven."""
+    settings = S.updated(sim={"max_steps": 80})
+    assert len(DEV_MAPS) == 17
+    driven = 0.0
+    for name in DEV_MAPS:
+        world = load_world(name, settings)
+        start, goal = sample_start_goal(world, np.random.default_rng(7), min_geodesic_m=6.0)
+        for planner in ("dynus", "greedy-frontier"):
+            r = run_episode(world, start, goal, planner, settings, seed=1)
+            assert r.reason, (name, planner)
+            assert crossed_occupied(world.truth_2d, r.path_xy) == 0, (name, planner, r.reason)
+            driven += r.path_length_m
+    assert driven > 17 * 2 * 5.0  # the robots did drive
+
+
+# -- sensing: the planner's map holds only what the sensor saw ------------------
+
+
+class SpyPlanner(SubgoalPlanner):
+    """Greedy frontier planner that keeps a copy of every map it is given."""
+
+    def __init__(self, settings):
+        super().__init__("spy", Planner(settings, scorer=GreedyFrontierScorer()))
+        self.maps = []
+
+    def decide(self, belief, robot_xy, goal_xy):
+        self.maps.append(belief.states.copy())
+        return super().decide(belief, robot_xy, goal_xy)
+
+
+def test_planner_map_holds_only_what_the_sensor_saw(office):
+    spy = SpyPlanner(S)
+    r = run_episode(office, (2.0, 2.0), (18.0, 8.0), spy, S, seed=0)
+    assert r.success, r.reason
+    assert spy.maps, "the planner was asked at least once"
+    poses = np.array([[p[1], p[2]] for p in r.poses])
+    g = office.truth_2d
+    for states in spy.maps:
+        # the sealed room's inside is never seen: no ray reaches it
+        assert np.all(states[51:79, 51:79] == UNKNOWN)
+        # every known cell is within the sensor's range of a pose the robot sensed from
+        known = np.argwhere(states != UNKNOWN)
+        centres = np.asarray(g.origin) + (known + 0.5) * g.resolution
+        nearest = np.min(np.linalg.norm(centres[:, None, :] - poses[None, ::4, :], axis=2), axis=1)
+        assert nearest.max() <= S.sensor.range_m + 2.0 + 1e-9  # poses thinned: 4 cycles = 2 m
+        # and what is known agrees with the truth (no noise configured)
+        assert np.array_equal(states[states != UNKNOWN], g.states[states != UNKNOWN])
+
+
+# -- reproducibility ------------------------------------------------------------
+
+
+def test_same_seed_same_episode_other_seed_other_episode(office):
+    noisy = S.updated(sensor={"range_noise_m": 0.05, "dropout": 0.2}, sim={"start_jitter_m": 0.4})
+    a = run_episode(office, (2.0, 2.0), (18.0, 8.0), "greedy-frontier", noisy, seed=11)
+    b = run_episode(office, (2.0, 2.0), (18.0, 8.0), "greedy-frontier", noisy, seed=11)
+    c = run_episode(office, (2.0, 2.0), (18.0, 8.0), "greedy-frontier", noisy, seed=12)
+    assert a.success and b.success and c.success
+    assert a.path_xy == b.path_xy and a.start_actual == b.start_actual
+    assert [d["subgoal"] for d in a.decision_log] == [d["subgoal"] for d in b.decision_log]
+    assert a.start_actual != c.start_actual and a.path_xy != c.path_xy
+    assert math.dist(a.start_actual, (2.0, 2.0)) <= 0.4
+
+
+# -- decisions: direct drive, blocking and non-blocking -------------------------
+
+
+class SlowGreedy(GreedyFrontierScorer):
+    """The greedy scorer, 50 ms slower: a stand-in for a model's latency."""
+
+    def __init__(self):
+        super().__init__()
+        self.calls = 0
+
+    def score(self, view):
+        self.calls += 1
+        time.sleep(0.05)
+        return super().score(view)
+
+
+def test_goal_in_sight_is_driven_to_directly_without_scoring():
+    s = np.full((120, 80), OCCUPIED, np.uint8)
+    s[5:115, 5:75] = FREE  # one open hall: the goal is seen from the start
+    world = world_from_map("hall", Grid2D(s, 0.1), S)
+    scorer = SlowGreedy()
+    # the goal is 8.06 m away, within the sensor's 10 m
+    r = run_episode(world, (1.0, 1.0), (8.0, 5.0), SubgoalPlanner("slow", Planner(S, scorer=scorer)), S)
+    assert r.success
+    assert scorer.calls == 0 and r.vlm_calls == 0
+    assert [d["source"] for d in r.decision_log] == ["direct"]
+    assert r.wait_time_s == 0.0
+    # straight across the hall: the length is the distance, hypot(7, 4) = 8.06 m
+    assert r.path_length_m == pytest.approx(math.hypot(7.0, 4.0), abs=0.05)
+
+
+def test_blocking_waits_for_every_decision_non_blocking_drives_on(office):
+    runs = {}
+    for blocking in (True, False):
+        settings = S.updated(planner={"blocking": blocking})
+        scorer = SlowGreedy()
+        planner = SubgoalPlanner("slow", Planner(settings, scorer=scorer))
+        r = run_episode(office, (2.0, 2.0), (18.0, 8.0), planner, settings, seed=0)
+        assert r.success, r.reason
+        asked = [d for d in r.decision_log if d["source"] != "direct"]
+        assert len(asked) == scorer.calls >= 2
+        assert all(d["latency_s"] >= 0.05 for d in asked)
+        runs[blocking] = (r, asked)
+    blocked, asked = runs[True]
+    # blocking: the robot waited exactly the decisions' latencies, each applied when asked + latency
+    assert blocked.wait_time_s == pytest.approx(sum(d["latency_s"] for d in asked))
+    for d in asked:
+        assert d["applied_at_s"] == pytest.approx(d["asked_at_s"] + d["latency_s"])
+    free, asked = runs[False]
+    # non-blocking: decisions arrive no earlier than their latency, and the robot waits
+    # less than all of them (it only waits when it has no subgoal to drive to)
+    for d in asked:
+        if d["applied_at_s"] is not None:
+            assert d["applied_at_s"] >= d["asked_at_s"] + d["latency_s"] - 1e-9
+    assert free.wait_time_s < sum(d["latency_s"] for d in asked)
+    assert free.sim_time_s == pytest.approx(free.wait_time_s + free.path_length_m / S.motion.max_velocity, abs=1.0)
+
+
+# -- budgets and bad input --------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "sim, start_of_reason",
+    [
+        ({"max_steps": 5}, "step budget"),
+        ({"max_sim_time_s": 2.0}, "time budget"),
+        ({"stuck_steps": 3, "stuck_radius_m": 50.0}, "stuck"),
+    ],
+)
+def test_budgets_end_episodes_with_their_reason(office, sim, start_of_reason):
+    r = run_episode(office, (2.0, 2.0), (18.0, 8.0), "dynus", S.updated(sim=sim), seed=0)
+    assert not r.success and r.reason.startswith(start_of_reason)
+    assert r.spl == 0.0 and r.ratio is None
+
+
+def test_bad_poses_raise_and_unreachable_goal_fails_with_reason(office):
+    with pytest.raises(PoseError, match="inside a wall"):
+        run_episode(office, (0.5, 0.5), (18.0, 8.0), "dynus", S)
+    with pytest.raises(PoseError, match="outside the map"):
+        run_episode(office, (2.0, 2.0), (25.0, 8.0), "dynus", S)
+    with pytest.raises(PoseError, match="robot radius"):
+        run_episode(office, (2.0, 1.1), (18.0, 8.0), "dynus", S)
+    r = run_episode(office, (2.0, 2.0), (6.5, 6.5), "dynus", S)  # inside the sealed room
+    assert not r.success and r.reason.startswith("goal unreachable")
+    assert r.steps == 0 and r.path_length_m == 0.0 and r.optimal_length_m is None
+
+
+# -- results and logs ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("suffix", [".json", ".jsonl"])
+def test_episode_log_round_trips(office, tmp_path, suffix):
+    r = run_episode(office, (2.0, 2.0), (18.0, 8.0), "greedy-frontier", S, seed=0)
+    path = save_episode_log(r, tmp_path / f"episode{suffix}")
+    back = load_episode_log(path)
+    assert back == EpisodeResult.from_dict(r.to_dict())
+    assert back.summary() == r.summary()
+    assert back.decision_log and "candidates" in back.decision_log[0]
+    assert len(back.trajectory["t"]) == len(back.trajectory["speed"]) == len(back.trajectory["xy"])
+    # SPL by hand: success * optimal / max(actual, optimal)
+    assert back.spl == pytest.approx(r.optimal_length_m / max(r.path_length_m, r.optimal_length_m))
