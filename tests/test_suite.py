@@ -18,6 +18,7 @@ from vlmnav.bench.suite import (
     stable_int,
 )
 from vlmnav.errors import ConfigError
+from vlmnav.settings import Settings
 
 HOUSE = """
 name: house
@@ -161,7 +162,7 @@ planners:
     dyn, off = expand_suite(suite)
     assert dyn.settings["sim"]["max_steps"] == 200          # budgets over suite settings
     assert dyn.settings["sim"]["start_jitter_m"] == 0.3     # world over suite
-    assert dyn.settings["offline"]["near_weight"] == 0.1    # default
+    assert dyn.settings["offline"]["near_weight"] == Settings().offline.near_weight  # default
     assert off.settings["offline"]["near_weight"] == 0.5 and off.planner == "offline-near"
     assert dyn.seed == off.seed and dyn.id != off.id
 
@@ -232,7 +233,6 @@ planners: [dynus]
 
 
 def test_sampled_pairs_are_seeded_and_meet_the_rule():
-    from vlmnav.settings import Settings
     from vlmnav.sim.worlds import load_world, optimal_path
 
     text = """
@@ -261,3 +261,9 @@ planners: [dynus]
     assert {(s.start, s.goal) for s in other if s.world == "procedural:2:24x16"} != {
         (s.start, s.goal) for s in sampled
     }
+
+
+def test_an_impossible_sample_rule_names_the_world():
+    text = "name: s\nsample: {count: 1, min_geodesic_m: 500}\nworlds: [aws_small_house]\nplanners: [dynus]"
+    with pytest.raises(ConfigError, match="world 'aws_small_house': no start/goal pair .* relax its 'sample' rule"):
+        expand_suite(parse_suite(text))

@@ -42,7 +42,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from vlmnav.errors import ConfigError
+from vlmnav.errors import ConfigError, MapError
 from vlmnav.settings import Settings
 
 #: Planner names a suite may use; ``default`` is the VLM when a model is configured, else offline.
@@ -509,9 +509,12 @@ def sampled_pairs(suite: Suite, world: WorldEntry, rule: SampleRule) -> list[Pai
     rng = np.random.default_rng(stable_int(suite.seed, world.key, rule.seed, bits=63))
     pairs = []
     for _ in range(rule.count):
-        start, goal = sample_start_goal(
-            loaded, rng, rule.min_geodesic_m, rule.min_detour_ratio, settings.robot.radius_m
-        )
+        try:
+            start, goal = sample_start_goal(
+                loaded, rng, rule.min_geodesic_m, rule.min_detour_ratio, settings.robot.radius_m
+            )
+        except MapError as exc:
+            raise ConfigError(f"suite {suite.name!r}, world {world.label!r}: {exc}; relax its 'sample' rule") from None
         pairs.append(Pair(start=_rounded(start), goal=_rounded(goal)))
     return pairs
 

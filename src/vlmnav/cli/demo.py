@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from vlmnav.bench.report import print_summary, write_report
+from vlmnav.bench.report import paper_reference_markdown, print_summary, write_report
 from vlmnav.bench.runner import run_specs
 from vlmnav.bench.suite import expand_suite, load_suite
 from vlmnav.cli.bench import add_run_arguments, print_run_summary, settings_overrides
@@ -29,13 +29,15 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--out", type=Path, default=Path("vlmnav-demo"), metavar="DIR",
                         help="results folder (default: ./vlmnav-demo)")
+    parser.add_argument("--trials", type=int, metavar="N",
+                        help="trials per planner instead of the paper's 15 (a quicker look)")
     add_run_arguments(parser)
     parser.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
     suite = load_suite("paper")
-    specs = expand_suite(suite, overrides=settings_overrides(args.config, args.model))
+    specs = expand_suite(suite, overrides=settings_overrides(args.config, args.model), trials=args.trials)
     high_level = next(s for s in specs if s.planner == "default")
     if high_level.planner_name == "vlm":
         print(f"high-level planner: the VLM {high_level.settings['vlm']['model']}", file=sys.stderr)
@@ -47,5 +49,6 @@ def main(args: argparse.Namespace) -> int:
     print_run_summary(summary)
     files = write_report(args.out)
     print_summary(files.summary)
+    print(paper_reference_markdown())
     print(f"HTML report: {files.html.resolve()}", file=sys.stderr)
     return 0

@@ -1,6 +1,6 @@
 # The 17 real buildings bundled in data/maps/dev, with start/goal pairs sampled
 # so that the straight line between them crosses walls (detour ratio >= 1.3)
-# and they lie at least 15 m apart through free space.
+# and they lie at least 10 m apart through free space (the smallest house is 19 x 12 m).
 name: dev-maps
 description: >-
   17 real buildings (offices, hospitals, a hotel, university floors, houses): sampled
@@ -8,7 +8,7 @@ description: >-
   frontier and the oracle.
 seed: 0
 trials: 1
-sample: {count: 3, seed: 0, min_geodesic_m: 15.0, min_detour_ratio: 1.3}
+sample: {count: 3, seed: 0, min_geodesic_m: 10.0, min_detour_ratio: 1.3}
 budgets: {max_sim_time_s: 900}
 worlds:
   - kth_50010535_PLAN1
