@@ -92,9 +92,10 @@ def test_evidence_of_the_room_and_the_corridor():
     room, east = by_position(view)
     evidence = dict(zip(view.labels, candidate_evidence(view, Settings().offline), strict=True))
     r, e = evidence[room[0].label], evidence[east[0].label]
-    # the room: reached through the 1 m door (1.1 m between wall-cell centres, measured on
-    # 0.2 m cells: 1.2 m), three walls, almost no unknown left beyond (the 1.4 m corner)
-    assert r.opening_m == 1.2 and r.walled_sides == 3
+    # the room: reached through the 1 m door (1.1 m between wall-cell centres; on 0.2 m
+    # cells 1.2 m, which passes 1.1 but not 1.3), three walls, almost no unknown left
+    # beyond (the 1.4 m corner)
+    assert r.opening_m == 1.1 and r.walled_sides == 3
     assert r.unknown_m2 < 3.0
     # the corridor's end: 2 m wide, nothing narrower on the way, unknown ahead (its walls
     # end where it does, so rays slip past them into the unknown: no more than 2 walled)

@@ -247,10 +247,15 @@ class OfflineScorerSettings(_Section):
         0.2, gt=0, description="Cell size, metres, of the map on which passage widths are measured."
     )
     opening_widths_m: tuple[float, ...] = Field(
-        (0.6, 0.9, 1.2, 1.5, 1.8, 2.4), min_length=1, description="Passage widths tried, metres."
+        (0.6, 0.9, 1.1, 1.3, 1.6, 2.0, 2.4), min_length=1, description="Passage widths tried, metres."
     )
     door_width_m: float = Field(
-        1.5, gt=0, description="A candidate reached only through a narrower passage is behind a door."
+        1.3,
+        gt=0,
+        description="A candidate in a narrower gap, or reached only through one, is at or behind a door.",
+    )
+    passage_reach_m: float = Field(
+        3.0, gt=0, description="Rays measuring the gap a candidate stands in go this far."
     )
     unknown_radius_m: float = Field(
         5.0, gt=0, description="Unknown space beyond a frontier is measured within this radius."

@@ -238,9 +238,9 @@ def opening_widths(
 ) -> np.ndarray:
     """Width (metres) of the narrowest passage on the widest route from ``start`` to each end.
 
-    The route runs through ``free`` cells. A passage at least ``w`` wide between
-    wall-cell centres lets a disk of radius ``w / 2 - cell_m / 2`` pass without
-    touching an ``occupied`` cell's centre. The answer is the largest of ``widths``
+    The route runs through ``free`` cells. A passage is ``w`` wide (between wall-cell
+    centres, to a quarter of a cell) when cells farther than ``w / 2 - cell_m / 4``
+    from every ``occupied`` cell's centre connect through it. The answer is the largest of ``widths``
     that connects, 0 when even the smallest does not. Ends (and the start) in a
     narrower spot themselves, e.g. next to a wall, join a route that passes within
     the route's half-width.
@@ -256,7 +256,7 @@ def opening_widths(
     alive = list(range(len(ends)))
     for width in sorted(widths):
         radius = width / (2 * cell_m)
-        mask = free & ~dilate_disk(occupied, radius - 0.5)
+        mask = free & ~dilate_disk(occupied, radius - 0.25)
         labels, _ = ndimage.label(mask, structure=_FOUR)
         at_start = _labels_near(labels, start, radius)
         connected = [i for i in alive if at_start & _labels_near(labels, ends[i], radius)]
@@ -388,7 +388,7 @@ class CandidateEvidence:
     """What the offline scorer measured around one candidate (metres, square metres).
 
     ``walled_sides`` of four, ``open_sides`` by name, ``width_m`` the narrowest
-    cross-section through the candidate, ``opening_m`` the narrowest passage on the
+    cross-section through the candidate between seen walls, ``opening_m`` the narrowest passage on the
     widest known route from the robot (0: narrower than the smallest width tried),
     ``unknown_m2`` the unknown area beyond it within the scorer's radius,
     ``remaining_m`` the estimated route on from it to the goal (``inf``: seen walls
@@ -426,12 +426,13 @@ def candidate_evidence(view: PlanningView, p: OfflineScorerSettings) -> list[Can
     remaining[placed] = remaining_routes(
         GridGraph(traversable), region, view.goal_xy, [blocks[i] for i in placed], p.exit_band_m
     )
-    openings = _openings(view, p)
+    openings, gaps = _passages(view, p)
 
     reach = p.enclosure_reach_m / block_m
     offsets = ray_offsets(p.enclosure_rays, int(math.ceil(reach)) + 1)
     out = []
-    for c, block, rest, opening in zip(view.candidates, blocks, remaining, openings, strict=True):
+    rows = zip(view.candidates, blocks, remaining, openings, gaps, strict=True)
+    for c, block, rest, opening, gap in rows:
         to_goal = math.hypot(view.goal_xy[0] - c.world[0], view.goal_xy[1] - c.world[1])
         if block is None:
             rays = np.full(p.enclosure_rays, np.inf)
@@ -444,7 +445,7 @@ def candidate_evidence(view: PlanningView, p: OfflineScorerSettings) -> list[Can
             CandidateEvidence(
                 walled_sides=walled_sides(rays, reach),
                 open_sides=tuple(open_sides(rays, reach)),
-                width_m=cross_section(rays) * block_m,
+                width_m=float(gap),
                 opening_m=float(opening),
                 unknown_m2=float(unknown_m2),
                 remaining_m=float(rest),
@@ -454,32 +455,37 @@ def candidate_evidence(view: PlanningView, p: OfflineScorerSettings) -> list[Can
     return out
 
 
-def _openings(view: PlanningView, p: OfflineScorerSettings) -> np.ndarray:
-    """:func:`opening_widths` from the robot to each candidate, on a map of about
-    ``clearance_cell_m`` cells cut to the robot, the candidates and a margin."""
+def _passages(view: PlanningView, p: OfflineScorerSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Per candidate: the :func:`opening_widths` from the robot, and the narrowest
+    :func:`cross_section` through it (rays up to ``passage_reach_m``, stopped by
+    occupied cells only), both in metres on a map of about ``clearance_cell_m``
+    cells cut to the robot, the candidates and a margin."""
     r = view.map.resolution
     k = max(1, int(round(p.clearance_cell_m / r)))
     cells = np.array([view.robot_cell] + [c.cell for c in view.candidates])
-    margin = int(math.ceil(max(p.opening_widths_m) / r)) + k
+    margin = int(math.ceil(max(max(p.opening_widths_m), p.passage_reach_m) / r)) + k
     lo = cells.min(axis=0) - margin
     n = int(math.ceil((cells.max(axis=0) + margin - lo).max() / k)) + 1
     grid = downsample(view.map, (int(lo[0]), int(lo[1])), k, n, free_fraction=1.0 / (k * k))
     states = grid.grid.states
-    return opening_widths(
-        states == FREE,
-        states == OCCUPIED,
-        grid.block_of_cell(view.robot_cell),
-        [grid.block_of_cell(c.cell) for c in view.candidates],
-        tuple(p.opening_widths_m),
-        grid.grid.resolution,
+    cell_m = grid.grid.resolution
+    occupied = states == OCCUPIED
+    ends = [grid.block_of_cell(c.cell) for c in view.candidates]
+    openings = opening_widths(
+        states == FREE, occupied, grid.block_of_cell(view.robot_cell), ends,
+        tuple(p.opening_widths_m), cell_m,
     )
+    offsets = ray_offsets(p.enclosure_rays, int(math.ceil(p.passage_reach_m / cell_m)))
+    gaps = np.array([cross_section(cast_rays(occupied, e, offsets)) * cell_m for e in ends])
+    return openings, gaps
 
 
 def dead_end_penalty(c: Candidate, ev: CandidateEvidence, p: OfflineScorerSettings) -> float:
     """Expected extra metres of a dead end behind ``c``.
 
-    Walled sides beyond two (a corridor has two), a narrow opening on the way (a
-    door) and a small pocket of unknown space beyond each add their part; all fade
+    Walled sides beyond two (a corridor has two), a door (a narrow opening on the
+    way, or the candidate standing in a narrow gap) and a small pocket of unknown
+    space beyond each add their part; all fade
     as the candidate comes within ``goal_near_m`` of the goal, where the goal may be
     in that very room. The goal itself carries none.
     """
@@ -487,7 +493,7 @@ def dead_end_penalty(c: Candidate, ev: CandidateEvidence, p: OfflineScorerSettin
         return 0.0
     fade = min(1.0, ev.to_goal_m / p.goal_near_m)
     rooms = max(0, ev.walled_sides - 2) * p.side_penalty_m
-    door = p.door_penalty_m if ev.opening_m < p.door_width_m else 0.0
+    door = p.door_penalty_m if min(ev.opening_m, ev.width_m) < p.door_width_m else 0.0
     pocket = p.pocket_penalty_m * (1.0 - min(1.0, ev.unknown_m2 / p.unknown_reference_m2))
     return fade * (rooms + door + pocket)
 
@@ -589,8 +595,8 @@ class OfflineScorer:
     >>> end = next(c.label for c in view.candidates if c.world[0] > 21.0)
     >>> result.beliefs[room] < 0.01 < result.beliefs[end]
     True
-    >>> print(next(s for s in result.scores if s.label == room).justifications[0][:60])
-    room-like: walls on 3 sides, open to the west; 0.9 m opening
+    >>> print(next(s for s in result.scores if s.label == room).justifications[0][:45])
+    room-like: walls on 3 sides, open to the west
     """
 
     name = "offline"

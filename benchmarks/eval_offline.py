@@ -1,0 +1,163 @@
+"""Evaluate the offline structural scorer against DYNUS alone, greedy frontier and the oracle.
+
+Three groups of episodes, each planner on the same pairs with the same seeds:
+
+* ``paper`` -- the paper's route in the Willow Garage office (3D world), (30, 10) -> (36, 42);
+* ``dev`` -- the 17 real buildings of data/maps/dev, ``--pairs`` start/goal pairs each;
+* ``procedural`` -- procedural offices with seeds 1..``--offices`` (never used for tuning:
+  ``benchmarks/tune_offline.py`` tunes on seeds from 1000 on), one pair each.
+
+Pairs are sampled by a seeded rule (:func:`vlmnav.sim.procedural.sample_start_goal`):
+at least 15 m apart through free space and a detour ratio of at least 1.3, so the
+straight line between them crosses walls. The suite ``dev + procedural`` (44 pairs
+by default) is the one of the issue's target; the paper route is reported beside it.
+
+    python benchmarks/eval_offline.py --out runs/eval-offline [--jobs 2]
+
+Results are kept in ``OUT/<group>/results.jsonl``: a second run with the same
+arguments only prints the table (delete the folder to run again). The table gives,
+per planner, success rate, mean +- std path length of successful episodes, ratio to
+the optimum, SPL, the excess-removal ratio against ``dynus``
+``(sum L_dynus - sum L_p) / (sum L_dynus - sum L_opt)`` over the pairs both solve,
+and the reduction of the mean path length over those pairs.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vlmnav.bench.runner import finished_rows, run_specs
+from vlmnav.bench.suite import Suite, expand_suite
+from vlmnav.bench.summary import PAPER_OPTIMAL_M, PAPER_TABLE_I, excess_removed
+
+PLANNERS = ["dynus", "greedy-frontier", "offline", "oracle"]
+DEV_MAPS = [
+    "kth_50010535_PLAN1", "kth_50052748", "kth_50052751", "willow_garage", "aws_hospital",
+    "aws_small_house", "braincorp_vw_ground_truth", "rmf_clinic_L1", "rmf_hotel_L1",
+    "houseexpo_1eb932a2", "houseexpo_20ec9ec7", "houseexpo_2b2708ca", "houseexpo_4244ce90",
+    "houseexpo_4e7034e3", "houseexpo_5c4be780", "houseexpo_68a29567", "houseexpo_76d71987",
+]
+SAMPLE = {"seed": 0, "min_geodesic_m": 15.0, "min_detour_ratio": 1.3}
+BUDGETS = {"max_sim_time_s": 900}
+
+
+def suites(pairs_per_map: int, offices: int, paper_trials: int) -> dict[str, Suite]:
+    planners = [{"name": p} for p in PLANNERS]
+    return {
+        "paper": Suite.model_validate({
+            "name": "paper",
+            "trials": paper_trials,
+            "budgets": {"max_sim_time_s": 600},
+            "worlds": [{"map": "willow", "pairs": [
+                {"name": "paper-route", "start": [30.0, 10.0], "goal": [36.0, 42.0]}]}],
+            "planners": planners,
+        }),
+        "dev": Suite.model_validate({
+            "name": "dev",
+            "budgets": BUDGETS,
+            "sample": {"count": pairs_per_map, **SAMPLE},
+            "worlds": DEV_MAPS,
+            "planners": planners,
+        }),
+        "procedural": Suite.model_validate({
+            "name": "procedural",
+            "budgets": BUDGETS,
+            "sample": {"count": 1, **SAMPLE},
+            "worlds": [{"procedural": {"seed": s}} for s in range(1, offices + 1)],
+            "planners": planners,
+        }),
+    }
+
+
+def planner_rows(rows: list[dict[str, Any]], planner: str) -> list[dict[str, Any]]:
+    return [r for r in rows if r.get("planner") == planner]
+
+
+def table(rows: list[dict[str, Any]], title: str) -> str:
+    """The issue's table for one group of rows (pairs keyed by world, pair and trial)."""
+    base = planner_rows(rows, "dynus")
+    lines = [
+        f"### {title}: {len(base)} episodes per planner",
+        "",
+        "| planner | success | path length (m) | ratio to optimal | SPL | excess removed | "
+        "mean length reduction | pairs both solve |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for planner in PLANNERS:
+        mine = planner_rows(rows, planner)
+        if not mine:
+            continue
+        ok = [r for r in mine if r.get("success")]
+        lengths = [r["path_length_m"] for r in ok]
+        ratios = [r["path_length_m"] / r["optimal_length_m"] for r in ok if r.get("optimal_length_m")]
+        spl = np.mean([r.get("spl") or 0.0 for r in mine])
+        path = f"{np.mean(lengths):.1f} +- {np.std(lengths, ddof=1) if len(lengths) > 1 else 0.0:.1f}" if ok else "-"
+        ratio = f"{np.mean(ratios):.3f}" if ratios else "-"
+        removed, both = (None, 0) if planner == "dynus" else excess_removed(base, mine)
+        reduction = _mean_reduction(base, mine) if planner != "dynus" else None
+        lines.append(
+            f"| {planner} | {len(ok)}/{len(mine)} ({len(ok) / len(mine):.0%}) | {path} | {ratio} | "
+            f"{spl:.3f} | {'-' if removed is None else f'{removed:.2f}'} | "
+            f"{'-' if reduction is None else f'{reduction:.1%}'} | {both if planner != 'dynus' else '-'} |"
+        )
+    return "\n".join(lines)
+
+
+def _key(r: dict[str, Any]) -> tuple:
+    return (r.get("world"), r.get("pair"), r.get("trial"))
+
+
+def _mean_reduction(base: list[dict[str, Any]], other: list[dict[str, Any]]) -> float | None:
+    """``1 - mean L_other / mean L_dynus`` over the episodes both solve."""
+    solved = {_key(r): r for r in base if r.get("success")}
+    both = [(solved[_key(r)], r) for r in other if r.get("success") and _key(r) in solved]
+    if not both:
+        return None
+    return 1.0 - np.mean([o["path_length_m"] for _, o in both]) / np.mean(
+        [b["path_length_m"] for b, _ in both]
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="runs/eval-offline", help="results folder")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes")
+    parser.add_argument("--pairs", type=int, default=2, help="sampled pairs per dev map")
+    parser.add_argument("--offices", type=int, default=10, help="procedural offices (seeds 1..N)")
+    parser.add_argument("--paper-trials", type=int, default=1, help="trials of the paper route")
+    parser.add_argument("--progress", action="store_true", help="show a progress bar")
+    args = parser.parse_args()
+
+    out = Path(args.out)
+    rows: dict[str, list[dict[str, Any]]] = {}
+    for group, suite in suites(args.pairs, args.offices, args.paper_trials).items():
+        summary = run_specs(expand_suite(suite), out / group, jobs=args.jobs, progress=args.progress)
+        if summary.errors:
+            print(f"{group}: {summary.errors} episodes raised:", *summary.error_reasons[:5], sep="\n  ")
+        rows[group] = finished_rows(out / group)
+
+    suite_rows = [dict(r, world=f"{g}/{r['world']}") for g in ("dev", "procedural") for r in rows[g]]
+    n_pairs = len(planner_rows(suite_rows, "dynus"))
+    print(table(suite_rows, f"dev maps + procedural offices ({n_pairs} pairs)"))
+    print()
+    for group, title in (("dev", "dev maps (17 real buildings)"), ("procedural", "procedural offices")):
+        print(table(rows[group], title))
+        print()
+    print(table(rows["paper"], f"paper route, Willow Garage 3D (30, 10) -> (36, 42), optimum ~{PAPER_OPTIMAL_M} m"))
+    paper = {p: planner_rows(rows["paper"], p) for p in PLANNERS}
+    for p, rs in paper.items():
+        for r in rs:
+            opt = r.get("optimal_length_m")
+            if r.get("success") and opt:
+                print(f"  {p}: {r['path_length_m']:.1f} m = {r['path_length_m'] / opt:.3f} x optimal {opt:.1f} m")
+            else:
+                print(f"  {p}: failed ({r.get('reason')})")
+    print("  paper (Gazebo, 15 trials): " + ", ".join(f"{k} {m} +- {s} m" for k, (m, s) in PAPER_TABLE_I.items()))
+
+
+if __name__ == "__main__":
+    main()
