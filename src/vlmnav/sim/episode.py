@@ -124,7 +124,7 @@ def run_episode(
         result.wall_time_s = time.perf_counter() - wall0
         return result
     result.optimal_length_m = best[1]
-    _Episode(world, goal, planner, settings, sensor, start_actual, result).run()
+    EpisodeRun(world, goal, planner, settings, sensor, start_actual, result).run()
     result.wall_time_s = time.perf_counter() - wall0
     return result
 
@@ -172,8 +172,13 @@ class _Pending:
     arrives_s: float
 
 
-class _Episode:
-    """The state of one running episode (private: :func:`run_episode` is the interface)."""
+class EpisodeRun:
+    """The state of one running episode and its cycle's steps.
+
+    :func:`run_episode` drives it from start to end; the Gymnasium environment
+    (:mod:`vlmnav.sim.gym_env`) drives it one agent decision at a time. ``result``
+    fills in as it runs; :meth:`finish` completes it.
+    """
 
     def __init__(self, world, goal, planner, settings: Settings, sensor, start, result) -> None:
         self.world, self.goal, self.planner, self.settings = world, goal, planner, settings
@@ -183,6 +188,7 @@ class _Episode:
         self.clock = 0.0
         self.wait = 0.0
         self.speed = 0.0
+        self.steps = 0
         self.driven = [start]
         self.last_path: np.ndarray | None = None
         self.recent: list[tuple[float, float]] = []
@@ -197,33 +203,42 @@ class _Episode:
     # -- the loop --------------------------------------------------------------
 
     def run(self) -> None:
-        s = self.settings.sim
-        self._takeoff()
-        steps = 0
+        """From take-off to the end: the whole episode."""
+        self.takeoff()
         while True:
-            grid = belief_2d(self.belief.grid, self.settings)
-            reason = self._ended(steps, grid)
+            grid = self.map_2d()
+            reason = self.ended(grid)
             if reason is not None:
                 break
-            steps += 1
-            self.result.poses.append([self.clock, self.pos[0], self.pos[1]])
-            target = self.goal
-            if self.planner.high_level:
-                target = self._high_level_target(grid)
-            plan = plan_local(grid, self.pos, target, self.settings, self.speed, self.last_path)
-            if not plan.ok:
-                if self.planner.high_level and target != self.goal:
-                    self.subgoal_done = True  # no longer reachable: decide again
-                    self._idle()
-                    continue
-                reason = f"stopped: {plan.failure}"
+            target = self._high_level_target(grid) if self.planner.high_level else self.goal
+            reason = self.cycle(grid, target)
+            if reason is not None:
                 break
-            self._drive(plan, s.step_m)
-            self._sense(self.pos)
-        self._finish(reason, steps)
+        self.finish(reason)
 
-    def _ended(self, steps: int, grid: Grid2D) -> str | None:
+    def map_2d(self) -> Grid2D:
+        """The robot's current 2D map."""
+        return belief_2d(self.belief.grid, self.settings)
+
+    def cycle(self, grid: Grid2D, target) -> str | None:
+        """One cycle toward ``target``: local plan, drive, sense. A reason if it ends the episode."""
+        self.steps += 1
+        self.result.poses.append([self.clock, self.pos[0], self.pos[1]])
+        plan = plan_local(grid, self.pos, target, self.settings, self.speed, self.last_path)
+        if not plan.ok:
+            if self.planner.high_level and target != self.goal:
+                self.subgoal_done = True  # no longer reachable: decide again
+                self._idle()
+                return None
+            return f"stopped: {plan.failure}"
+        self._drive(plan, self.settings.sim.step_m)
+        self.sense(self.pos)
+        return None
+
+    def ended(self, grid: Grid2D) -> str | None:
+        """Why the episode ends now (goal reached, a budget), or ``None``."""
         s = self.settings.sim
+        steps = self.steps
         if math.dist(self.pos, self.goal) <= s.goal_tolerance_m:
             # within tolerance: cover the last bit when it is known free, so that the path
             # length compares with the optimum, which ends at the goal itself
@@ -248,17 +263,18 @@ class _Episode:
 
     # -- sensing and driving ---------------------------------------------------
 
-    def _sense(self, xy) -> None:
+    def sense(self, xy) -> None:
         self.belief.update(self.sensor.scan(self.world.truth, xy))
 
-    def _takeoff(self) -> None:
+    def takeoff(self) -> None:
+        """The first scans (a 3D world: while climbing to the LiDAR's height)."""
         if isinstance(self.world.truth, VoxelGrid):
             z_top = self.settings.sensor.height_m
             z = self.settings.robot.z_min_m
             while z < z_top - 1e-9:
-                self._sense((*self.pos, z))
+                self.sense((*self.pos, z))
                 z += _TAKEOFF_STEP_M
-        self._sense(self.pos)
+        self.sense(self.pos)
 
     def _drive(self, plan: LocalPlan, distance: float) -> None:
         """Advance ``distance`` along the executed part of ``plan``."""
@@ -292,25 +308,30 @@ class _Episode:
     def _high_level_target(self, grid: Grid2D) -> tuple[float, float]:
         """The subgoal to drive to now; asks for, waits for and applies decisions."""
         if self.pending is not None and self.clock >= self.pending.arrives_s:
-            self._apply(self.pending)
-        if self.subgoal != self.goal and self._goal_known_reachable(grid):
-            self._direct()
+            self.apply(self.pending)
+        if self.subgoal != self.goal and self.goal_known_reachable(grid):
+            self.head_for_goal()
             return self.goal
-        trigger = self._trigger(grid)
+        trigger = self.trigger(grid)
         if trigger is not None and self.pending is None:
             self._ask(trigger)
         if (self.subgoal is None or self.subgoal_done) and self.pending is not None:
             # nothing to drive to: wait for the decision
             self.wait += self.pending.arrives_s - self.clock
             self.clock = self.pending.arrives_s
-            self._apply(self.pending)
+            self.apply(self.pending)
+        return self.local_target()
+
+    def local_target(self) -> tuple[float, float]:
+        """Where the local planner heads for the current subgoal."""
         if self.subgoal is None or self.subgoal_kind == "projection":
             # P / K lie on the straight line to the goal: heading for them is heading for
             # the goal, as DYNUS alone does (it projects the goal 8 m ahead on that line)
             return self.goal
         return self.subgoal
 
-    def _trigger(self, grid: Grid2D) -> str | None:
+    def trigger(self, grid: Grid2D) -> str | None:
+        """Why the high-level planner must decide again now (DESIGN.md), or ``None``."""
         p = self.settings.planner
         if self.subgoal is None:
             return "start"
@@ -334,28 +355,33 @@ class _Episode:
         t0 = time.perf_counter()
         decision = self.planner.decide(self.belief.grid, self.pos, self.goal)
         latency = float(decision.timings.get("total_s") or (time.perf_counter() - t0))
-        self.latencies.append(latency)
+        pending = self.submit(decision, trigger, latency)
+        if self.settings.planner.blocking:
+            self.wait += latency
+            self.clock += latency
+            self.apply(pending)
+        else:
+            self.pending = pending
+
+    def submit(self, decision: Decision, trigger: str, latency_s: float) -> _Pending:
+        """Log and count a decision asked now; it arrives ``latency_s`` later."""
+        self.latencies.append(latency_s)
         self.last_asked_s = self.clock
         record = _decision_record(decision)
         record.update(
             trigger=trigger,
             robot_xy=list(self.pos),
             asked_at_s=self.clock,
-            latency_s=latency,
+            latency_s=latency_s,
             applied_at_s=None,
             superseded=False,
         )
         self.result.decision_log.append(record)
         self._count(decision)
-        pending = _Pending(record, decision, self.clock + latency)
-        if self.settings.planner.blocking:
-            self.wait += latency
-            self.clock += latency
-            self._apply(pending)
-        else:
-            self.pending = pending
+        return _Pending(record, decision, self.clock + latency_s)
 
-    def _apply(self, pending: _Pending) -> None:
+    def apply(self, pending: _Pending) -> None:
+        """Make an arrived decision's subgoal the current one."""
         d = pending.decision
         self.subgoal = (float(d.subgoal_xy[0]), float(d.subgoal_xy[1]))
         self.subgoal_kind = d.subgoal.kind if d.subgoal is not None else None
@@ -363,7 +389,7 @@ class _Episode:
         pending.record["applied_at_s"] = self.clock
         self.pending = None
 
-    def _direct(self) -> None:
+    def head_for_goal(self) -> None:
         """The goal is reachable through known free space: go straight to it, no scorer."""
         if self.pending is not None:
             self.pending.record["superseded"] = True
@@ -391,7 +417,7 @@ class _Episode:
         r.output_tokens += d.output_tokens
         r.cost_usd += d.cost_usd
 
-    def _goal_known_reachable(self, grid: Grid2D) -> bool:
+    def goal_known_reachable(self, grid: Grid2D) -> bool:
         """As the planning view judges it: a passable cell near the goal is connected to the
         robot through known free space. Checked only once known free space nears the goal."""
         r = self.settings.robot.radius_m
@@ -407,8 +433,10 @@ class _Episode:
 
     # -- the end ---------------------------------------------------------------
 
-    def _finish(self, reason: str, steps: int) -> None:
+    def finish(self, reason: str) -> None:
+        """Fill in the result's metrics and log."""
         r = self.result
+        steps = self.steps
         m = self.settings.motion
         r.success = reason == "goal reached"
         r.reason = reason

@@ -26,6 +26,7 @@ import time
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
+from vlmnav.candidates.view import PlanningView
 from vlmnav.errors import ConfigError, VlmnavError
 from vlmnav.maps.grid import Grid2D, VoxelGrid
 from vlmnav.planner.decision import Decision
@@ -80,18 +81,20 @@ class SubgoalPlanner:
             view = self.planner.view(belief, robot_xy, goal_xy)
         except VlmnavError:
             return self.planner.decide(belief, robot_xy, goal_xy)  # the planner says why
-        near = self.planner.settings.planner.subgoal_reached_m
-        far = tuple(
-            c for c in view.candidates
-            if c.kind != "frontier" or math.dist(c.world, view.robot_xy) > near
-        )
-        if len(far) < len(view.candidates):
-            view = replace(view, candidates=far)
+        view = without_reached_frontiers(view, self.planner.settings.planner.subgoal_reached_m)
         t1 = time.perf_counter()
         decision = self.planner.decide_view(view)
         decision.timings["perception_s"] = t1 - t0
         decision.timings["total_s"] = time.perf_counter() - t0
         return decision
+
+
+def without_reached_frontiers(view: PlanningView, reached_m: float) -> PlanningView:
+    """``view`` without the frontier candidates within ``reached_m`` of the robot."""
+    far = tuple(
+        c for c in view.candidates if c.kind != "frontier" or math.dist(c.world, view.robot_xy) > reached_m
+    )
+    return view if len(far) == len(view.candidates) else replace(view, candidates=far)
 
 
 def make_sim_planner(

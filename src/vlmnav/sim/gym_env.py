@@ -1,0 +1,276 @@
+"""A Gymnasium environment: the agent is the high-level planner (``vlmnav/SubgoalNav-v0``).
+
+Each step the agent picks one of the planning view's candidate subgoals (the
+VLM's choice in vlmnav); the simulator drives the DYNUS-like local planner to it
+until the next re-decision trigger (DESIGN.md "When to decide again": subgoal
+reached, no longer a frontier, no longer reachable; a goal projection ``P``/``K``
+holds for one cycle). When the goal becomes reachable through known free space
+the robot drives straight to it, ending the episode.
+
+* **action** ``Discrete(max_candidates)``: a candidate's index in the view's order
+  (``C1 .. Cn``, then ``G``/``P``/``K``). ``action_mask`` (in the observation and in
+  ``info``) marks the valid ones; an invalid index drives one cycle toward the goal,
+  as the planner does when it has no candidate.
+* **observation** ``Dict``: ``map`` the down-sampled window (``size_cells x size_cells``,
+  ``uint8`` 0 unknown / 1 free / 2 occupied, row 0 at the top), ``robot`` and ``goal``
+  (``(row, col)``; the goal's projection when it is outside the window),
+  ``candidates`` (``(max_candidates, 2)`` ``(row, col)``, ``-1`` where there is none),
+  ``action_mask`` (``int8``).
+* **reward** minus the metres driven in the step, plus ``success_bonus`` when the
+  goal is reached. ``terminated``: goal reached, or the robot cannot go on
+  (the goal walled off in its map); ``truncated``: a budget ran out (steps,
+  simulated time, stuck) or ``max_decisions`` decisions were made.
+* **render** ``render_mode="rgb_array"``: the rendered VLM map (legend colours,
+  labels) as an ``(H, W, 3)`` ``uint8`` array.
+
+Gymnasium is an optional extra (``pip install 'vlmnav[gym]'``). Importing this
+module registers the environment::
+
+    import gymnasium as gym
+    import vlmnav.sim.gym_env  # noqa: F401  (registers vlmnav/SubgoalNav-v0)
+    env = gym.make("vlmnav/SubgoalNav-v0", world="procedural:3:24x16")
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from vlmnav.errors import missing_extra
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+except ImportError:  # pragma: no cover - exercised only without the extra
+    raise missing_extra("gymnasium", "gym") from None
+
+from vlmnav.candidates.view import PlanningView, build_planning_view
+from vlmnav.errors import ConfigError, PoseError
+from vlmnav.planner.decision import Decision
+from vlmnav.settings import Settings
+from vlmnav.sim.dynus import polyline_length
+from vlmnav.sim.episode import EpisodeRun
+from vlmnav.sim.planners import without_reached_frontiers
+from vlmnav.sim.procedural import sample_start_goal
+from vlmnav.sim.results import EpisodeResult
+from vlmnav.sim.sensor import RangeSensor
+from vlmnav.sim.worlds import World, load_world, optimal_path
+
+ENV_ID = "vlmnav/SubgoalNav-v0"
+
+
+class _Agent:
+    """Stands for the learning agent in :class:`~vlmnav.sim.episode.EpisodeRun`."""
+
+    name = "agent"
+    high_level = True
+
+
+class SubgoalNavEnv(gymnasium.Env):
+    """Choose subgoals among frontier candidates; the simulator drives to them.
+
+    Parameters
+    ----------
+    world
+        A :class:`~vlmnav.sim.worlds.World` or a spec for :func:`~vlmnav.sim.worlds.load_world`
+        (a bundled map name, a map file, ``procedural:SEED[:WxH]``).
+    start, goal
+        Fixed start and goal; when ``None`` (default) each reset samples a pair from the
+        reset's seed (:func:`~vlmnav.sim.procedural.sample_start_goal`). ``reset``'s
+        ``options={"start": ..., "goal": ...}`` override both.
+    settings
+        All parameters (window size, candidates, motion, sensor, budgets).
+    render_mode
+        ``None`` or ``"rgb_array"``.
+    success_bonus
+        Reward added when the goal is reached (metres of path it is worth).
+    max_decisions
+        Truncate the episode after this many agent decisions.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(
+        self,
+        world: World | str = "procedural:0:24x16",
+        start=None,
+        goal=None,
+        settings: Settings | None = None,
+        render_mode: str | None = None,
+        success_bonus: float = 10.0,
+        max_decisions: int = 200,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.settings = settings or Settings()
+        self.world = world if isinstance(world, World) else load_world(world, self.settings)
+        self.render_mode = render_mode
+        self.success_bonus = float(success_bonus)
+        self.max_decisions = int(max_decisions)
+        self._fixed = (start, goal)
+        n = self.settings.window.size_cells
+        k = self.settings.candidates.max_candidates
+        self.action_space = spaces.Discrete(k)
+        self.observation_space = spaces.Dict(
+            {
+                "map": spaces.Box(0, 2, (n, n), np.uint8),
+                "robot": spaces.Box(0, n - 1, (2,), np.int64),
+                "goal": spaces.Box(0, n - 1, (2,), np.int64),
+                "candidates": spaces.Box(-1, n - 1, (k, 2), np.int64),
+                "action_mask": spaces.Box(0, 1, (k,), np.int8),
+            }
+        )
+        self._run: EpisodeRun | None = None
+        self._view: PlanningView | None = None
+        self._trigger = "start"
+
+    # -- Gymnasium API ---------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        start = options.get("start", self._fixed[0])
+        goal = options.get("goal", self._fixed[1])
+        if start is None or goal is None:
+            sampled = sample_start_goal(self.world, self.np_random)
+            start = sampled[0] if start is None else start
+            goal = sampled[1] if goal is None else goal
+        start = tuple(float(v) for v in start)
+        goal = tuple(float(v) for v in goal)
+        best = optimal_path(self.world, start, goal)  # checks both poses too
+        if best is None:
+            raise PoseError(f"goal {goal} is unreachable from start {start} in world {self.world.name!r}")
+        sensor = RangeSensor(self.settings.sensor, seed=int(self.np_random.integers(2**63)))
+        result = EpisodeResult("agent", self.world.name, start, goal, seed, False, "", optimal_length_m=best[1])
+        self._run = EpisodeRun(self.world, goal, _Agent(), self.settings, sensor, start, result)
+        self._run.takeoff()
+        self._trigger = "start"
+        self._view = self._planning_view()
+        return self._observation(), self._info(None)
+
+    def step(self, action):
+        run = self._require_run()
+        view = self._view
+        before = polyline_length(np.asarray(run.driven))
+        action = int(action)
+        valid = 0 <= action < len(view.candidates)
+        if valid:
+            c = view.candidates[action]
+            decision = Decision(
+                subgoal_xy=c.world, label=c.label, source="agent", subgoal=c, candidates=list(view.candidates)
+            )
+            run.apply(run.submit(decision, self._trigger, 0.0))
+            reason = self._drive_until_trigger()
+        else:
+            grid = run.map_2d()
+            reason = run.ended(grid) or run.cycle(grid, run.goal)
+            reason = reason or run.ended(run.map_2d())
+        reward = -(polyline_length(np.asarray(run.driven)) - before)
+        decisions = run.result.decisions
+        truncated = False
+        terminated = False
+        if reason == "goal reached":
+            terminated = True
+            reward += self.success_bonus
+        elif reason is not None and reason.startswith("stopped"):
+            terminated = True
+        elif reason is not None:
+            truncated = True
+        elif decisions >= self.max_decisions:
+            truncated = True
+            reason = f"decision budget: {self.max_decisions} decisions"
+        if terminated or truncated:
+            run.finish(reason)
+        else:
+            self._view = self._planning_view()
+        info = self._info(reason)
+        info["action_valid"] = valid
+        return self._observation(), float(reward), terminated, truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from vlmnav.render.image import render_window
+
+        view = self._view if self._view is not None else self._planning_view()
+        return np.asarray(render_window(view).convert("RGB"))
+
+    # -- internals ---------------------------------------------------------------
+
+    def _require_run(self) -> EpisodeRun:
+        if self._run is None:
+            raise ConfigError("call reset() before step()")
+        return self._run
+
+    def _drive_until_trigger(self) -> str | None:
+        """Cycles toward the chosen subgoal until an end (its reason) or a re-decision trigger."""
+        run = self._require_run()
+        while True:
+            grid = run.map_2d()
+            reason = run.ended(grid)
+            if reason is not None:
+                return reason
+            if run.subgoal != run.goal and run.goal_known_reachable(grid):
+                run.head_for_goal()
+            else:
+                trigger = run.trigger(grid)
+                if trigger is not None:
+                    self._trigger = trigger
+                    return None
+            reason = run.cycle(grid, run.local_target())
+            if reason is not None:
+                return reason
+
+    def _planning_view(self) -> PlanningView:
+        run = self._require_run()
+        view = build_planning_view(run.belief.grid, run.pos, run.goal, self.settings)
+        return without_reached_frontiers(view, self.settings.planner.subgoal_reached_m)
+
+    def _mask(self) -> np.ndarray:
+        mask = np.zeros(self.action_space.n, np.int8)
+        mask[: len(self._view.candidates)] = 1
+        return mask
+
+    def _observation(self) -> dict:
+        view = self._view
+        k = self.action_space.n
+        cands = np.full((k, 2), -1, np.int64)
+        for i, c in enumerate(view.candidates[:k]):
+            cands[i] = c.map_rc
+        return {
+            "map": view.window.image().astype(np.uint8),
+            "robot": np.asarray(view.robot_rc, np.int64),
+            "goal": np.asarray(view.target.map_rc, np.int64),
+            "candidates": cands,
+            "action_mask": self._mask(),
+        }
+
+    def _info(self, reason: str | None) -> dict:
+        run = self._require_run()
+        view = self._view
+        return {
+            "action_mask": self._mask(),
+            "labels": [c.label for c in view.candidates],
+            "candidates_xy": [list(c.world) for c in view.candidates],
+            "robot_xy": list(run.pos),
+            "goal_xy": list(run.goal),
+            "path_length_m": polyline_length(np.asarray(run.driven)),
+            "sim_time_s": run.clock,
+            "distance_to_goal_m": math.dist(run.pos, run.goal),
+            "reason": reason,
+        }
+
+    @property
+    def episode(self) -> EpisodeResult | None:
+        """The current episode's result (complete once the episode has ended)."""
+        return None if self._run is None else self._run.result
+
+
+def register_env() -> None:
+    """Register ``vlmnav/SubgoalNav-v0`` with Gymnasium (done on import; idempotent)."""
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point=SubgoalNavEnv)
+
+
+register_env()

@@ -1,0 +1,111 @@
+"""The Gymnasium environment vlmnav/SubgoalNav-v0."""
+
+import importlib
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from vlmnav.errors import BackendError, PoseError  # noqa: E402
+from vlmnav.sim import gym_env  # noqa: E402
+
+WORLD = "procedural:3:24x16"
+
+
+def test_check_env_passes_without_warnings():
+    env = gym.make(gym_env.ENV_ID, world=WORLD, render_mode="rgb_array").unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any checker warning fails the test
+        check_env(env, skip_render_check=False)
+
+
+def test_registered_and_made_by_id():
+    env = gym.make(gym_env.ENV_ID, world=WORLD)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert env.action_space.n == 8  # settings.candidates.max_candidates
+    assert np.array_equal(obs["action_mask"], info["action_mask"])
+    env.close()
+
+
+def test_episode_rewards_sum_to_minus_path_length_plus_bonus():
+    env = gym_env.SubgoalNavEnv(world=WORLD, success_bonus=10.0)
+    obs, info = env.reset(seed=4)
+    total, chosen = 0.0, 0
+    while True:
+        valid = np.flatnonzero(obs["action_mask"])
+        assert len(valid) == len(info["labels"])
+        # the first candidate of the view: the labels are C1..Cn then G/P/K
+        obs, reward, terminated, truncated, info = env.step(int(valid[0]) if len(valid) else 0)
+        total += reward
+        chosen += int(info["action_valid"])
+        if terminated or truncated:
+            break
+    episode = env.episode
+    assert info["reason"] == episode.reason
+    if terminated and episode.success:
+        assert total == pytest.approx(-episode.path_length_m + 10.0)
+        assert episode.path_length_m >= 0.98 * episode.optimal_length_m
+    else:
+        assert total == pytest.approx(-episode.path_length_m)
+    # every valid action is one logged decision of the agent
+    assert chosen == len([d for d in episode.decision_log if d["source"] == "agent"])
+
+
+def test_same_seed_same_observations_and_rewards():
+    def rollout(seed):
+        env = gym_env.SubgoalNavEnv(world=WORLD)
+        obs, _ = env.reset(seed=seed)
+        out = [obs["map"].copy()]
+        for _ in range(4):
+            obs, reward, terminated, truncated, _ = env.step(0)
+            out += [obs["map"].copy(), reward]
+            if terminated or truncated:
+                break
+        return out
+
+    a, b = rollout(9), rollout(9)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+def test_invalid_action_drives_one_cycle_toward_the_goal():
+    env = gym_env.SubgoalNavEnv(world=WORLD)
+    obs, info = env.reset(seed=2)
+    n = len(info["labels"])
+    assert n < env.action_space.n, "the test needs a masked action"
+    d0 = info["distance_to_goal_m"]
+    obs, reward, terminated, truncated, info = env.step(env.action_space.n - 1)
+    assert info["action_valid"] is False
+    # one cycle: at most one step of 0.5 m driven
+    assert -0.5 - 1e-9 <= reward <= 0.0
+    assert info["distance_to_goal_m"] <= d0 + 1e-9 or terminated
+
+
+def test_render_rgb_array_and_fixed_poses():
+    sampled = gym_env.SubgoalNavEnv(world=WORLD)
+    sampled.reset(seed=0)
+    start = sampled.episode.start
+    env = gym_env.SubgoalNavEnv(world=WORLD, start=start, goal=None, render_mode="rgb_array")
+    env.reset(seed=5)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert env.episode.start == start and env.episode.goal != sampled.episode.goal
+    assert gym_env.SubgoalNavEnv(world=WORLD).render() is None  # no render mode: nothing
+
+
+def test_bad_start_is_a_pose_error():
+    env = gym_env.SubgoalNavEnv(world=WORLD)
+    with pytest.raises(PoseError):
+        env.reset(seed=0, options={"start": (-5.0, -5.0), "goal": (2.0, 2.0)})
+
+
+def test_missing_gymnasium_is_a_clear_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "gymnasium", None)  # as if it were not installed
+    monkeypatch.delitem(sys.modules, "vlmnav.sim.gym_env")
+    with pytest.raises(BackendError, match=r"pip install 'vlmnav\[gym\]'"):
+        importlib.import_module("vlmnav.sim.gym_env")
