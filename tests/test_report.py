@@ -137,3 +137,15 @@ def test_report_errors(small_run: Path, tmp_path: Path):
         find_episode(rows, "zz")
     with pytest.raises(VlmnavError, match="no results in"):
         write_report(tmp_path)
+
+
+def test_cli_report_and_bench_errors(small_run: Path, tmp_path: Path, capsys):
+    from vlmnav.cli.main import main
+
+    assert main(["report", str(small_run), "--no-figures"]) == 0
+    captured = capsys.readouterr()
+    assert "small" in captured.out and "offline" in captured.out and "index.html" in captured.err
+    assert main(["report", str(tmp_path)]) == 2
+    assert "no results in" in capsys.readouterr().err
+    assert main(["bench", "nonexistent-suite", "--out", str(tmp_path)]) == 2
+    assert "built-in suites: dev-maps, paper, procedural, willow-routes" in capsys.readouterr().err
