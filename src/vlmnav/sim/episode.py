@@ -184,6 +184,7 @@ class EpisodeRun:
         self.world, self.goal, self.planner, self.settings = world, goal, planner, settings
         self.sensor, self.result = sensor, result
         self.belief = BeliefMap(world.truth)
+        self._map_2d = belief_2d(self.belief.grid, settings)
         self.pos = start
         self.clock = 0.0
         self.wait = 0.0
@@ -217,8 +218,8 @@ class EpisodeRun:
         self.finish(reason)
 
     def map_2d(self) -> Grid2D:
-        """The robot's current 2D map."""
-        return belief_2d(self.belief.grid, self.settings)
+        """The robot's current 2D map (a copy)."""
+        return self._map_2d.with_states(self._map_2d.states.copy())
 
     def cycle(self, grid: Grid2D, target) -> str | None:
         """One cycle toward ``target``: local plan, drive, sense. A reason if it ends the episode."""
@@ -264,7 +265,19 @@ class EpisodeRun:
     # -- sensing and driving ---------------------------------------------------
 
     def sense(self, xy) -> None:
-        self.belief.update(self.sensor.scan(self.world.truth, xy))
+        """Scan from ``xy`` and update the belief and its 2D map."""
+        obs = self.sensor.scan(self.world.truth, xy)
+        self.belief.update(obs)
+        belief = self.belief.grid
+        if isinstance(belief, VoxelGrid):
+            # a scan changes only the columns of its window: flatten those again
+            wx, wy = obs.window[0], obs.window[1]
+            r = belief.resolution
+            origin = (belief.origin[0] + wx.start * r, belief.origin[1] + wy.start * r, belief.origin[2])
+            part = belief_2d(VoxelGrid(belief.states[wx, wy, :], r, origin), self.settings)
+            self._map_2d.states[wx, wy] = part.states
+        else:
+            self._map_2d = belief
 
     def takeoff(self) -> None:
         """The first scans (a 3D world: while climbing to the LiDAR's height)."""
