@@ -201,7 +201,7 @@ def run_specs(
         if todo:
             jobs = min(jobs or default_jobs(), len(todo))
             outcomes = _ray_outcomes(todo, jobs, address) if executor == "ray" else _pool_outcomes(todo, jobs)
-            with _progress_bar(len(todo), summary.skipped, progress) as advance:
+            with _ProgressBar(len(todo), summary.skipped, progress) as advance:
                 for row, log in outcomes:
                     if log is not None:
                         save_episode_log(EpisodeResult.from_dict(log), out / row["log"])
@@ -261,7 +261,7 @@ def _ray_outcomes(todo: list[EpisodeSpec], jobs: int, address: str | None) -> It
             ray.shutdown()
 
 
-class _progress_bar:
+class _ProgressBar:
     """A rich progress bar with successes, errors and the time remaining; a no-op when off."""
 
     def __init__(self, total: int, skipped: int, enabled: bool):
