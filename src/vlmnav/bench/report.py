@@ -291,8 +291,8 @@ body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1200px; 
 table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
 th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: right; }
 th { background: #eee; } td.text, th.text { text-align: left; }
-figure { display: inline-block; margin: 0.5em; vertical-align: top; }
-figure img { max-width: 100%; border: 1px solid #ccc; }
+figure { display: inline-block; width: 47%; margin: 0.5em; vertical-align: top; }
+figure img { width: 100%; border: 1px solid #ccc; }
 figcaption { font-size: 0.85em; color: #555; }
 .failed { color: #a00; }
 """
