@@ -118,7 +118,8 @@ def path_figure(
         lengths = ", ".join(f"{e.path_length_m:.1f}" for e in episodes)
         title = f"{first.planner} on {first.world}: {lengths} m"
     ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
+    # below the map, where it hides no part of a path
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=8, frameon=False)
     return fig
 
 
