@@ -182,8 +182,9 @@ def test_subgoal_projected_into_a_wall_is_not_planned_through():
     g = Grid2D(s, 0.1)
     plan = plan_local(g, (1.0, 1.0), (20.0, 1.0), S)
     assert plan.ok and plan.whole_map and plan.subgoal_xy == (20.0, 1.0)
-    crossing = plan.path_xy[np.argmax(plan.path_xy[:, 0] > 9.05)]
-    assert 4.5 < crossing[1] < 5.5  # the planned path crosses the wall in the gap
+    pts = densify(plan.path_xy)
+    crossing = pts[np.abs(pts[:, 0] - 9.05) < 0.05]
+    assert len(crossing) and np.all((4.5 < crossing[:, 1]) & (crossing[:, 1] < 5.5))  # in the gap
     cells = sample_cells(g, plan.executed_xy)
     assert np.all(g.states[cells[:, 0], cells[:, 1]] == FREE)
     assert min_clearance(g, plan.executed_xy) >= 0.2 - 1e-9
