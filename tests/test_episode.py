@@ -1,7 +1,6 @@
 """Simulated episodes: the paper route, real buildings, sensing, cadence, budgets, bad input."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -157,7 +156,7 @@ def test_same_seed_same_episode_other_seed_other_episode(office):
 
 
 class SlowGreedy(GreedyFrontierScorer):
-    """The greedy scorer, 50 ms slower: a stand-in for a model's latency."""
+    """The greedy scorer reporting a model latency of 50 ms, as a VLM reports its own."""
 
     def __init__(self):
         super().__init__()
@@ -165,8 +164,9 @@ class SlowGreedy(GreedyFrontierScorer):
 
     def score(self, view):
         self.calls += 1
-        time.sleep(0.05)
-        return super().score(view)
+        result = super().score(view)
+        result.model_latency_s = 0.05
+        return result
 
 
 def test_goal_in_sight_is_driven_to_directly_without_scoring():
@@ -254,3 +254,11 @@ def test_episode_log_round_trips(office, tmp_path, suffix):
     assert len(back.trajectory["t"]) == len(back.trajectory["speed"]) == len(back.trajectory["xy"])
     # SPL by hand: success * optimal / max(actual, optimal)
     assert back.spl == pytest.approx(r.optimal_length_m / max(r.path_length_m, r.optimal_length_m))
+
+
+def test_fixed_simulated_latency_applies_to_every_decision(office):
+    settings = S.updated(sim={"decision_latency_s": 0.2})
+    r = run_episode(office, (2.0, 2.0), (18.0, 8.0), "greedy-frontier", settings, seed=0)
+    asked = [d for d in r.decision_log if d["source"] != "direct"]
+    assert asked and all(d["latency_s"] == 0.2 for d in asked)
+    assert r.decision_latency_mean_s == pytest.approx(0.2)

@@ -214,6 +214,12 @@ class SimSettings(_Section):
     max_sim_time_s: float = Field(1800.0, gt=0)
     start_jitter_m: float = Field(0.0, ge=0)
     goal_tolerance_m: float = Field(0.5, gt=0)
+    decision_latency_s: float | None = Field(
+        None,
+        ge=0,
+        description="Simulated time every decision takes. None: the model's own latency "
+        "(measured live, recorded in replays), 0 for local scorers.",
+    )
     extrude_height_m: float | None = Field(
         None, gt=0, description="Extrude 2D worlds to 3D walls this high and sense them in 3D."
     )

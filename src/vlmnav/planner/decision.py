@@ -22,6 +22,8 @@ class Decision:
     when the configured scorer produced nothing usable and another one (``scorer``)
     decided; ``fallback_reason`` then says why. With no candidate at all the subgoal
     is the goal itself (what DYNUS alone would do) and ``label`` is empty.
+    ``model_latency_s`` is the model's share of the latency as a simulated clock counts
+    it (see :class:`~vlmnav.scoring.base.ScoreResult`); ``timings`` the wall times.
     """
 
     subgoal_xy: tuple[float, float]
@@ -40,6 +42,7 @@ class Decision:
     input_tokens: int = 0
     output_tokens: int = 0
     cost_usd: float = 0.0
+    model_latency_s: float | None = None
     timings: dict[str, float] = field(default_factory=dict)
     view: PlanningView | None = field(default=None, repr=False, compare=False)
 
@@ -66,6 +69,7 @@ class Decision:
             input_tokens=result.input_tokens,
             output_tokens=result.output_tokens,
             cost_usd=result.cost_usd,
+            model_latency_s=result.model_latency_s,
             view=view,
         )
 
@@ -103,6 +107,7 @@ class Decision:
             "tokens": {"input": self.input_tokens, "output": self.output_tokens},
             "cost_usd": self.cost_usd,
             "latency_s": self.timings.get("total_s"),
+            "model_latency_s": self.model_latency_s,
             "timings": dict(self.timings),
             "view": self.view.to_dict() if self.view is not None else None,
         }

@@ -172,6 +172,7 @@ class Planner:
         decision.input_tokens = result.input_tokens
         decision.output_tokens = result.output_tokens
         decision.cost_usd = result.cost_usd
+        decision.model_latency_s = result.model_latency_s
         return decision
 
 

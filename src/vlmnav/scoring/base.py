@@ -38,7 +38,12 @@ class ScoreResult:
 
     ``source`` names who produced the beliefs (``"vlm"``, ``"offline"``,
     ``"greedy"``, ``"oracle"``); ``fallback_reason`` is set when a scorer could
-    not do its job and another one's answer is returned instead.
+    not do its job and another one's answer is returned instead. ``latency_s`` is
+    the wall time of the call; ``model_latency_s`` how long the model took to answer
+    as far as a simulated clock is concerned: the measured wall time for a live call,
+    the recorded latencies for answers served from a transcript or a cache, and
+    ``None`` for local scorers, whose milliseconds a simulation ignores (which keeps
+    its episodes reproducible from their seed).
     """
 
     scores: list[CandidateScore]
@@ -50,6 +55,7 @@ class ScoreResult:
     samples_failed: int = 0
     failures: list[str] = field(default_factory=list)
     latency_s: float = 0.0
+    model_latency_s: float | None = None
     input_tokens: int = 0
     output_tokens: int = 0
     cost_usd: float = 0.0

@@ -36,6 +36,7 @@ from vlmnav.candidates.view import PlanningView
 from vlmnav.scoring.aggregate import AggregationError, aggregate
 from vlmnav.scoring.backends import make_backend
 from vlmnav.scoring.backends.base import Backend, RequestFailed, VLMRequest, VLMResponse
+from vlmnav.scoring.backends.replay import ReplayBackend
 from vlmnav.scoring.base import ScoreResult
 from vlmnav.scoring.cache import AnswerCache, cache_key
 from vlmnav.scoring.cost import cost_usd
@@ -312,6 +313,15 @@ class VLMScorer:
             )
         self.transcript.append(record)
 
+    def _model_latency(self, samples: list[_Sample], wall_s: float) -> float:
+        """The decision's latency for a simulated clock: ``wall_s`` for live calls; when every
+        answer was replayed or cached, the slowest sample's recorded latencies (summed over
+        its attempts), so that a replayed episode runs on the recorded timeline."""
+        recorded = isinstance(self.backend, ReplayBackend)
+        if not all((recorded or s.cached) and s.responses for s in samples):
+            return wall_s
+        return max(sum(r.latency_s for r in s.responses) for s in samples)
+
     def _result(self, samples: list[_Sample], labels: list[str], latency_s: float) -> ScoreResult:
         good = [s for s in samples if s.parsed is not None]
         # an error body may echo what it was sent: keep credentials out of the result too
@@ -323,6 +333,7 @@ class VLMScorer:
         result = ScoreResult(
             scores=[],
             source=self.name,
+            model_latency_s=self._model_latency(samples, latency_s),
             samples_requested=len(samples),
             samples_ok=len(good),
             samples_failed=len(samples) - len(good),

@@ -16,8 +16,9 @@ Each cycle of :func:`run_episode`:
 
 Decisions and time. In non-blocking mode (the default) a decision is computed on
 the map of the moment it is asked, and *arrives* its latency later on the
-simulated clock (the latency measured on the real call: a live VLM's network
-time, the offline scorer's milliseconds); until then the robot keeps driving to
+simulated clock (:func:`simulated_latency`: a live VLM's measured time, a replayed
+one's recorded time, zero for local scorers unless ``sim.decision_latency_s`` sets
+one for all); until then the robot keeps driving to
 its current subgoal, and only waits when it has none (at the start, or when the
 subgoal was reached or became unreachable). In blocking mode the robot waits for
 every decision. The clock advances by driving time at ``motion.max_velocity`` and
@@ -365,9 +366,8 @@ class EpisodeRun:
         return None
 
     def _ask(self, trigger: str) -> None:
-        t0 = time.perf_counter()
         decision = self.planner.decide(self.belief.grid, self.pos, self.goal)
-        latency = float(decision.timings.get("total_s") or (time.perf_counter() - t0))
+        latency = simulated_latency(decision, self.settings)
         pending = self.submit(decision, trigger, latency)
         if self.settings.planner.blocking:
             self.wait += latency
@@ -468,6 +468,19 @@ class EpisodeRun:
             r.decision_latency_max_s = float(np.max(self.latencies))
         if self.pending is not None:
             self.pending.record["superseded"] = True
+
+
+def simulated_latency(decision: Decision, settings: Settings) -> float:
+    """How long a decision takes on the simulated clock.
+
+    ``sim.decision_latency_s`` when set; else the model's latency the decision reports
+    (measured for a live VLM, recorded for a replay), and 0 for local scorers: their
+    milliseconds of wall time would make episodes depend on the machine's load.
+    """
+    fixed = settings.sim.decision_latency_s
+    if fixed is not None:
+        return float(fixed)
+    return float(decision.model_latency_s or 0.0)
 
 
 def _near_frontier(grid: Grid2D, xy, radius_cells: int = 2) -> bool:
