@@ -8,8 +8,9 @@ Three groups of episodes, each planner on the same pairs with the same seeds:
   ``benchmarks/tune_offline.py`` tunes on seeds from 1000 on), one pair each.
 
 Pairs are sampled by a seeded rule (:func:`vlmnav.sim.procedural.sample_start_goal`):
-at least 15 m apart through free space and a detour ratio of at least 1.3, so the
-straight line between them crosses walls. The suite ``dev + procedural`` (44 pairs
+at least 15 m apart through free space (10 or 6 m in the buildings too small for
+that) and a detour ratio of at least 1.3, so the straight line between them crosses
+walls. The suite ``dev + procedural`` (44 pairs
 by default) is the one of the issue's target; the paper route is reported beside it.
 
     python benchmarks/eval_offline.py --out runs/eval-offline [--jobs 2]
@@ -31,8 +32,9 @@ from typing import Any
 import numpy as np
 
 from vlmnav.bench.runner import finished_rows, run_specs
-from vlmnav.bench.suite import Suite, expand_suite
+from vlmnav.bench.suite import EpisodeSpec, Suite, expand_suite
 from vlmnav.bench.summary import PAPER_OPTIMAL_M, PAPER_TABLE_I, excess_removed
+from vlmnav.errors import ConfigError
 
 PLANNERS = ["dynus", "greedy-frontier", "offline", "oracle"]
 DEV_MAPS = [
@@ -41,36 +43,43 @@ DEV_MAPS = [
     "houseexpo_1eb932a2", "houseexpo_20ec9ec7", "houseexpo_2b2708ca", "houseexpo_4244ce90",
     "houseexpo_4e7034e3", "houseexpo_5c4be780", "houseexpo_68a29567", "houseexpo_76d71987",
 ]
-SAMPLE = {"seed": 0, "min_geodesic_m": 15.0, "min_detour_ratio": 1.3}
+SAMPLE = {"seed": 0, "min_detour_ratio": 1.3}
+MIN_GEODESIC_M = (15.0, 10.0, 6.0)
 BUDGETS = {"max_sim_time_s": 900}
 
 
-def suites(pairs_per_map: int, offices: int, paper_trials: int) -> dict[str, Suite]:
-    planners = [{"name": p} for p in PLANNERS]
-    return {
-        "paper": Suite.model_validate({
-            "name": "paper",
-            "trials": paper_trials,
-            "budgets": {"max_sim_time_s": 600},
-            "worlds": [{"map": "willow", "pairs": [
-                {"name": "paper-route", "start": [30.0, 10.0], "goal": [36.0, 42.0]}]}],
-            "planners": planners,
-        }),
-        "dev": Suite.model_validate({
-            "name": "dev",
-            "budgets": BUDGETS,
-            "sample": {"count": pairs_per_map, **SAMPLE},
-            "worlds": DEV_MAPS,
-            "planners": planners,
-        }),
-        "procedural": Suite.model_validate({
-            "name": "procedural",
-            "budgets": BUDGETS,
-            "sample": {"count": 1, **SAMPLE},
-            "worlds": [{"procedural": {"seed": s}} for s in range(1, offices + 1)],
-            "planners": planners,
-        }),
-    }
+def paper_suite(trials: int) -> Suite:
+    return Suite.model_validate({
+        "name": "paper",
+        "trials": trials,
+        "budgets": {"max_sim_time_s": 600},
+        "worlds": [{"map": "willow", "pairs": [
+            {"name": "paper-route", "start": [30.0, 10.0], "goal": [36.0, 42.0]}]}],
+        "planners": [{"name": p} for p in PLANNERS],
+    })
+
+
+def sampled_specs(group: str, worlds: list[dict[str, Any]], count: int) -> list[EpisodeSpec]:
+    """Episodes of every world with ``count`` sampled pairs. A building too small for
+    pairs 15 m apart gets the largest of 10 m and 6 m that it has (said on stdout)."""
+    specs: list[EpisodeSpec] = []
+    for world in worlds:
+        for min_geodesic_m in MIN_GEODESIC_M:
+            suite = Suite.model_validate({
+                "name": group,
+                "budgets": BUDGETS,
+                "worlds": [{**world, "sample": {"count": count, **SAMPLE, "min_geodesic_m": min_geodesic_m}}],
+                "planners": [{"name": p} for p in PLANNERS],
+            })
+            try:
+                specs += expand_suite(suite)
+            except ConfigError as exc:
+                print(f"{group}: {exc}")
+                continue
+            if min_geodesic_m != MIN_GEODESIC_M[0]:
+                print(f"{group}: {suite.worlds[0].label} sampled with min_geodesic_m = {min_geodesic_m:g}")
+            break
+    return specs
 
 
 def planner_rows(rows: list[dict[str, Any]], planner: str) -> list[dict[str, Any]]:
@@ -134,8 +143,15 @@ def main() -> None:
 
     out = Path(args.out)
     rows: dict[str, list[dict[str, Any]]] = {}
-    for group, suite in suites(args.pairs, args.offices, args.paper_trials).items():
-        summary = run_specs(expand_suite(suite), out / group, jobs=args.jobs, progress=args.progress)
+    groups = {
+        "paper": expand_suite(paper_suite(args.paper_trials)),
+        "dev": sampled_specs("dev", [{"map": m} for m in DEV_MAPS], args.pairs),
+        "procedural": sampled_specs(
+            "procedural", [{"procedural": {"seed": s}} for s in range(1, args.offices + 1)], 1
+        ),
+    }
+    for group, specs in groups.items():
+        summary = run_specs(specs, out / group, jobs=args.jobs, progress=args.progress)
         if summary.errors:
             print(f"{group}: {summary.errors} episodes raised:", *summary.error_reasons[:5], sep="\n  ")
         rows[group] = finished_rows(out / group)
