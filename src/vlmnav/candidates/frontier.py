@@ -79,7 +79,8 @@ def frontier_clusters(
         xs = xs + sl[0].start
         ys = ys + sl[1].start
         pieces = [(xs, ys)]
-        if length > max_length_cells:
+        # a cluster the robot cannot reach anywhere has no representative: not worth cutting
+        if length > max_length_cells and reachable[xs, ys].any():
             pieces = split_cluster(xs, ys, max_length_cells)
         for px, py in pieces:
             piece_length = float(np.hypot(np.ptp(px) + 1, np.ptp(py) + 1))

@@ -141,25 +141,48 @@ def reachable_map(
             f"robot ({robot_xy[0]:g}, {robot_xy[1]:g}) is inside an obstacle (cell {robot_cell})"
         )
     r_cells = radius_m / grid.resolution
-    states = grid.states.copy()
-    _stamp(states, robot_cell, disk(r_cells), where=states == UNKNOWN, value=FREE)
-    grid = grid.with_states(states)
-    passable = passable_cells(grid, radius_m)
-    if not passable[robot_cell]:
+    # Everything outside the known cells' bounding box (plus the robot and a margin of the
+    # radius) is unknown and stays so: work on that crop only. Growing maps of a large
+    # building are mostly unknown, and this keeps the cost proportional to what is known.
+    crop = _known_box(grid.states, robot_cell, int(np.ceil(r_cells)) + 2)
+    off = (crop[0].start, crop[1].start)
+    states = grid.states[crop].copy()
+    local = (robot_cell[0] - off[0], robot_cell[1] - off[1])
+    _stamp(states, local, disk(r_cells), where=states == UNKNOWN, value=FREE)
+    passable = passable_cells(Grid2D(states, grid.resolution), radius_m)
+    if not passable[local]:
         snap_cells = (snap_m if snap_m is not None else radius_m + grid.resolution) / grid.resolution
-        snapped = _nearest_true(passable, robot_cell, snap_cells)
+        snapped = _nearest_true(passable, local, snap_cells)
         if snapped is None:
             raise PoseError(
                 f"robot ({robot_xy[0]:g}, {robot_xy[1]:g}) has no room: no cell within "
                 f"{snap_cells * grid.resolution:g} m of it is farther than the robot radius "
                 "from the walls"
             )
-        robot_cell = snapped
+        local = snapped
     labels, _ = ndimage.label(passable, structure=_FOUR)
-    reach = labels == labels[robot_cell]
-    body = dilate_disk(reach, r_cells) & (states == FREE)
-    out = np.where(states == OCCUPIED, OCCUPIED, np.where(body, FREE, UNKNOWN)).astype(np.uint8)
-    return ReachableMap(grid.with_states(out), reach, (int(robot_cell[0]), int(robot_cell[1])))
+    reach_crop = labels == labels[local]
+    body = dilate_disk(reach_crop, r_cells) & (states == FREE)
+    out = np.full(grid.shape, UNKNOWN, np.uint8)
+    out[crop] = np.where(states == OCCUPIED, OCCUPIED, np.where(body, FREE, UNKNOWN))
+    reach = np.zeros(grid.shape, bool)
+    reach[crop] = reach_crop
+    robot_cell = (int(local[0] + off[0]), int(local[1] + off[1]))
+    return ReachableMap(grid.with_states(out), reach, robot_cell)
+
+
+def _known_box(states: np.ndarray, cell, margin: int) -> tuple[slice, slice]:
+    """Bounding box of the known cells and ``cell``, grown by ``margin``, cut to the grid."""
+    xs = np.flatnonzero((states != UNKNOWN).any(axis=1))
+    ys = np.flatnonzero((states != UNKNOWN).any(axis=0))
+    x_lo = min(int(xs[0]), cell[0]) if xs.size else cell[0]
+    x_hi = max(int(xs[-1]), cell[0]) if xs.size else cell[0]
+    y_lo = min(int(ys[0]), cell[1]) if ys.size else cell[1]
+    y_hi = max(int(ys[-1]), cell[1]) if ys.size else cell[1]
+    return (
+        slice(max(x_lo - margin, 0), min(x_hi + margin + 1, states.shape[0])),
+        slice(max(y_lo - margin, 0), min(y_hi + margin + 1, states.shape[1])),
+    )
 
 
 def _stamp(states: np.ndarray, cell, mask: np.ndarray, where: np.ndarray, value: int) -> None:
