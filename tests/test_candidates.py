@@ -173,3 +173,13 @@ def test_long_frontier_arc_is_split_into_pieces():
     assert [c.size for c in pieces] == [60] * 5
     for c in pieces:
         assert any((cell == c.representative).all() for cell in c.cells)
+
+
+def test_frontier_the_robot_stands_on_is_left_out():
+    g = corridor()
+    # the robot 0.4 m from the open end: that frontier is within candidates.min_distance_m
+    near = build_planning_view(g, (14.55, 5.0), (18.0, 4.45))
+    assert not [c for c in near.candidates if c.kind == "frontier" and c.cell[0] == 149]
+    keep = build_planning_view(g, (14.55, 5.0), (18.0, 4.45),
+                               Settings().updated(candidates={"min_distance_m": 0.0}))
+    assert [c for c in keep.candidates if c.kind == "frontier" and c.cell[0] == 149]

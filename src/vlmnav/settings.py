@@ -74,6 +74,12 @@ class CandidateSettings(_Section):
     min_cluster_length_m: float = Field(
         0.6, ge=0, description="Frontier clusters shorter than this (about the robot width) are dropped."
     )
+    min_distance_m: float = Field(
+        0.5,
+        ge=0,
+        description="Frontier candidates nearer the robot than this are left out: the robot "
+        "stands on them already (a 3D sensor's blind zone makes such frontiers).",
+    )
     max_cluster_length_m: float = Field(
         6.0,
         gt=0,

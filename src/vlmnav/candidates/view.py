@@ -209,7 +209,7 @@ def build_planning_view(
             if not window.contains_cell(cell):
                 continue
             c = make("", "frontier", cell, cl.size, cl.length_cells)
-            if c is not None:
+            if c is not None and math.dist(c.world, robot_xy) > settings.candidates.min_distance_m:
                 frontiers.append(c)
 
     kept = _deduplicate(special, frontiers, graph, off, r, settings)

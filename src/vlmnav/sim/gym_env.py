@@ -51,7 +51,6 @@ from vlmnav.planner.decision import Decision
 from vlmnav.settings import Settings
 from vlmnav.sim.dynus import polyline_length
 from vlmnav.sim.episode import EpisodeRun
-from vlmnav.sim.planners import without_reached_frontiers
 from vlmnav.sim.procedural import sample_start_goal
 from vlmnav.sim.results import EpisodeResult
 from vlmnav.sim.sensor import RangeSensor
@@ -224,8 +223,7 @@ class SubgoalNavEnv(gymnasium.Env):
 
     def _planning_view(self) -> PlanningView:
         run = self._require_run()
-        view = build_planning_view(run.belief.grid, run.pos, run.goal, self.settings)
-        return without_reached_frontiers(view, self.settings.planner.subgoal_reached_m)
+        return build_planning_view(run.belief.grid, run.pos, run.goal, self.settings)
 
     def _mask(self) -> np.ndarray:
         mask = np.zeros(self.action_space.n, np.int8)

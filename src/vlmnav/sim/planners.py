@@ -21,13 +21,9 @@ False
 
 from __future__ import annotations
 
-import math
-import time
-from dataclasses import replace
 from typing import TYPE_CHECKING
 
-from vlmnav.candidates.view import PlanningView
-from vlmnav.errors import ConfigError, VlmnavError
+from vlmnav.errors import ConfigError
 from vlmnav.maps.grid import Grid2D, VoxelGrid
 from vlmnav.planner.decision import Decision
 from vlmnav.planner.planner import Planner
@@ -62,10 +58,9 @@ class SubgoalPlanner:
     and returns the :class:`~vlmnav.planner.decision.Decision`; it never raises for
     what a map or a model does (the planner falls back and says why).
 
-    Frontier candidates the robot already stands on (within ``planner.subgoal_reached_m``)
-    are left out before scoring: chosen, they would be reached at once and the robot
-    would ask again from the same place, for ever. The goal's projection (``P``/``K``)
-    stays: it stands for the goal, and the episode heads for the goal when it is chosen.
+    The planner's view leaves out frontier candidates the robot already stands on
+    (``candidates.min_distance_m``): chosen, they would be reached at once and the
+    robot would ask again from the same place, for ever.
     """
 
     high_level = True
@@ -76,25 +71,7 @@ class SubgoalPlanner:
         self.scorer_name = planner.scorer.name
 
     def decide(self, belief: Grid2D | VoxelGrid, robot_xy, goal_xy) -> Decision:
-        t0 = time.perf_counter()
-        try:
-            view = self.planner.view(belief, robot_xy, goal_xy)
-        except VlmnavError:
-            return self.planner.decide(belief, robot_xy, goal_xy)  # the planner says why
-        view = without_reached_frontiers(view, self.planner.settings.planner.subgoal_reached_m)
-        t1 = time.perf_counter()
-        decision = self.planner.decide_view(view)
-        decision.timings["perception_s"] = t1 - t0
-        decision.timings["total_s"] = time.perf_counter() - t0
-        return decision
-
-
-def without_reached_frontiers(view: PlanningView, reached_m: float) -> PlanningView:
-    """``view`` without the frontier candidates within ``reached_m`` of the robot."""
-    far = tuple(
-        c for c in view.candidates if c.kind != "frontier" or math.dist(c.world, view.robot_xy) > reached_m
-    )
-    return view if len(far) == len(view.candidates) else replace(view, candidates=far)
+        return self.planner.decide(belief, robot_xy, goal_xy)
 
 
 def make_sim_planner(
