@@ -67,6 +67,14 @@ class PlanningView:
     def labels(self) -> list[str]:
         return [c.label for c in self.candidates]
 
+    def best_label(self, beliefs: dict[str, float]) -> str:
+        """The label with the highest belief; ties go to the candidate nearer the robot
+        (geodesic), as the paper's prompt asks, then to the label."""
+        return min(
+            beliefs,
+            key=lambda lb: (-round(beliefs[lb], 9), self.candidate(lb).geodesic_m, lb),
+        )
+
     def to_dict(self) -> dict:
         """JSON-ready summary (no arrays)."""
         return {

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib import colormaps
@@ -34,7 +35,9 @@ from matplotlib.patches import Rectangle
 from vlmnav.candidates.view import PlanningView
 from vlmnav.errors import VlmnavError
 from vlmnav.render.image import render_window
-from vlmnav.scoring.base import CandidateScore, ScoreResult  # plain data, no vlmnav imports
+
+if TYPE_CHECKING:
+    from vlmnav.scoring.base import CandidateScore
 
 #: Colour maps of the two square columns and the value each saturates at.
 BELIEF_CMAP, BELIEF_MAX = "viridis", 1.0
@@ -84,7 +87,7 @@ def decision_figure(view: PlanningView, scores: list[CandidateScore],
     there as PNG.
     """
     ordered = _ordered(view, scores)
-    chosen = ScoreResult(list(ordered), source="figure").best_label(view) if ordered else None
+    chosen = view.best_label({s.label: s.belief for s in ordered}) if ordered else None
     fig = Figure(figsize=(10.0, 7.5), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(1, 3, width_ratios=[7.5, 1.2, 1.2])

@@ -66,11 +66,7 @@ class ScoreResult:
 
     def best_label(self, view: PlanningView) -> str:
         """Highest belief; ties go to the candidate nearer the robot (geodesic), then the label."""
-        by_label = {c.label: c for c in view.candidates}
-        return min(
-            self.scores,
-            key=lambda s: (-round(s.belief, 9), by_label[s.label].geodesic_m, s.label),
-        ).label
+        return view.best_label(self.beliefs)
 
     def to_dict(self) -> dict:
         d = asdict(self)
