@@ -14,7 +14,11 @@ from vlmnav.settings import Settings
 from vlmnav.sim.procedural import (
     CORRIDOR_WIDTH_M,
     DOOR_WIDTH_M,
+    HALL_WIDTH_M,
+    HOUSE_ROOM_M,
     ROOM_DEPTH_M,
+    house_layout,
+    procedural_house,
     procedural_layout,
     procedural_office,
     sample_start_goal,
@@ -120,3 +124,84 @@ def test_sample_start_goal_gives_pairs_that_need_a_detour():
     assert geodesic >= 15.0 and geodesic >= 1.4 * straight
     again = sample_start_goal(world, np.random.default_rng(0), 15.0, 1.4)
     assert again == (start, goal)
+
+
+@pytest.fixture(scope="module", params=SEEDS)
+def house(request):
+    return house_layout(request.param)
+
+
+def test_house_dimensions_are_realistic(house):
+    res = house.resolution
+    eps = res / 2 + 1e-9
+    assert house.grid().shape == (200, 150)  # default 20 x 15 m
+    for r in house.rooms:
+        # a side is only cut when both parts keep HOUSE_ROOM_M[0]; a piece beside the
+        # hall may stay uncut up to its whole length
+        assert min(r.x1 - r.x0, r.y1 - r.y0) * res >= HOUSE_ROOM_M[0] - eps
+    for r in house.corridors:
+        assert HALL_WIDTH_M[0] - eps <= min(r.x1 - r.x0, r.y1 - r.y0) * res <= HALL_WIDTH_M[1] + eps
+    for d in house.doors:
+        assert DOOR_WIDTH_M[0] - eps <= d.width_cells * res <= DOOR_WIDTH_M[1] + eps
+    # rooms and the hall tile the inside without touching: a wall between any two
+    spaces = house.rooms + house.corridors
+    for i, a in enumerate(spaces):
+        for b in spaces[i + 1 :]:
+            apart_x = a.x1 + house.wall_cells <= b.x0 or b.x1 + house.wall_cells <= a.x0
+            apart_y = a.y1 + house.wall_cells <= b.y0 or b.y1 + house.wall_cells <= a.y0
+            assert apart_x or apart_y
+
+
+def test_house_doors_are_real_gaps_between_two_spaces(house):
+    states = house.grid().states
+    spaces = house.rooms + house.corridors
+    for d in house.doors:
+        r = d.rect
+        assert (states[r.slices] == FREE).all()
+        along_x = r.x1 - r.x0 > r.y1 - r.y0
+        jambs = (states[r.x0 - 1, r.y0 : r.y1], states[r.x1, r.y0 : r.y1]) if along_x else (
+            states[r.x0 : r.x1, r.y0 - 1], states[r.x0 : r.x1, r.y1])
+        assert all((j == OCCUPIED).all() for j in jambs)
+        # the door joins exactly the two spaces it names, one on each side
+        room = house.rooms[d.room]
+        into = house.corridors[0] if d.into == -1 else house.rooms[d.into]
+        for space in (room, into):
+            g = space.grown(1)
+            assert (g.x0 < r.x1 and r.x0 < g.x1) and (g.y0 < r.y1 and r.y0 < g.y1)
+    assert len(spaces) >= 4
+
+
+def test_house_is_connected_and_every_room_reachable(house):
+    grid = house.grid()
+    _, n = ndimage.label(grid.states == FREE, structure=FOUR)
+    assert n == 1
+    border = np.concatenate([grid.states[0], grid.states[-1], grid.states[:, 0], grid.states[:, -1]])
+    assert (border == OCCUPIED).all()
+    passable = passable_cells(grid, 0.3)
+    labels, _ = ndimage.label(passable, structure=FOUR)
+    main = labels[tuple(np.argwhere(passable)[0])]
+    for r in house.rooms + house.corridors:
+        assert (labels[r.slices] == main).any()
+
+
+def test_houses_are_mostly_room_to_room_with_halls_on_some_seeds():
+    layouts = [house_layout(s) for s in range(12)]
+    doors = [d for lay in layouts for d in lay.doors]
+    assert np.mean([d.into >= 0 for d in doors]) > 0.6
+    halls = sum(len(lay.corridors) for lay in layouts)
+    assert 2 <= halls <= 10  # a hall with probability 1/2: 12 seeds give 2..10 all but ~0.6 %
+    # the spanning tree joins n spaces with n - 1 doors; extra doors make loops on some seeds
+    extra = [len(lay.doors) - (len(lay.rooms) + len(lay.corridors) - 1) for lay in layouts]
+    assert min(extra) >= 0 and max(extra) >= 1
+
+
+def test_house_seeds_and_bad_arguments():
+    assert (procedural_house(4).states == procedural_house(4).states).all()
+    assert not (procedural_house(4).states == procedural_house(5).states).all()
+    assert procedural_house(1, 12.0, 9.0, 0.05).shape == (240, 180)
+    with pytest.raises(ConfigError, match="8 x 8"):
+        procedural_house(1, 6.0, 30.0)
+    with pytest.raises(ConfigError, match="resolution"):
+        procedural_house(1, 20.0, 15.0, 0.5)
+    with pytest.raises(ConfigError, match="integer"):
+        procedural_house(1.5)

@@ -99,7 +99,11 @@ def test_load_world_specs():
     assert "seed 5" in world.source
     assert (load_world("procedural:5:30x20").truth.states == world.truth.states).all()
     assert load_world("procedural:8").truth.shape == (400, 300)  # default 40 x 30 m
-    for bad in ("procedural:x", "procedural:5:30", "procedural:5:5x5"):
+    house = load_world("procedural-house:5")
+    assert house.truth.shape == (200, 150) and "house generator, seed 5" in house.source
+    assert load_world("procedural-house:5:12x10").truth.shape == (120, 100)
+    for bad in ("procedural:x", "procedural:5:30", "procedural:5:5x5", "procedural-house:5:6x6",
+                "procedural-hut:5"):
         with pytest.raises(MapError, match="procedural"):
             load_world(bad)
     with pytest.raises(MapError, match="bundled maps"):

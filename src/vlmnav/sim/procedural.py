@@ -18,6 +18,12 @@ Everything is carved out of solid, so free space is walled in, and every room
 hangs off the corridor network through its door, so free space is connected.
 :func:`procedural_office` renders the layout as a :class:`~vlmnav.maps.grid.Grid2D`.
 
+:func:`house_layout` draws a home instead, where most routes go through doors:
+rooms 2.5-6 m tiled edge to edge, with or without a short hall 1.1-1.6 m wide,
+joined mostly room to room through doors 0.8-1.0 m wide (a random spanning tree of
+the rooms' shared walls, plus some extra doors that make loops).
+:func:`procedural_house` renders it.
+
 >>> grid = procedural_office(7, 30.0, 20.0)
 >>> grid.shape, grid.resolution
 ((300, 200), 0.1)
@@ -88,7 +94,8 @@ class Door:
 
 @dataclass(frozen=True)
 class OfficeLayout:
-    """The floor plan behind a procedural office (cells of ``resolution`` metres)."""
+    """The floor plan behind a procedural office or house (cells of ``resolution``
+    metres); a house's hall, if any, is its one corridor."""
 
     seed: int
     resolution: float
@@ -418,6 +425,178 @@ def _door_in_wall(wall: Rect, side: str, offset: int, width: int) -> Rect:
     if side in ("+y", "-y"):
         return Rect(wall.x0 + offset, wall.x0 + offset + width, wall.y0, wall.y1)
     return Rect(wall.x0, wall.x1, wall.y0 + offset, wall.y0 + offset + width)
+
+
+HOUSE_ROOM_M = (2.5, 6.0)  # side of a house room
+HALL_WIDTH_M = (1.1, 1.6)
+HALL_LENGTH_FRACTION = (0.3, 0.7)  # of the house's long side
+EXTRA_DOOR_P = 0.25  # a shared wall that the spanning tree left closed gets a door
+
+
+def procedural_house(
+    seed: int, width_m: float = 20.0, height_m: float = 15.0, resolution: float = 0.1
+) -> Grid2D:
+    """A procedural house as a 2D grid (origin at (0, 0)); see :func:`house_layout`.
+
+    >>> grid = procedural_house(3, 16.0, 12.0)
+    >>> grid.shape, bool((procedural_house(3, 16.0, 12.0).states == grid.states).all())
+    ((160, 120), True)
+    """
+    return house_layout(seed, width_m, height_m, resolution).grid()
+
+
+def house_layout(
+    seed: int, width_m: float = 20.0, height_m: float = 15.0, resolution: float = 0.1
+) -> OfficeLayout:
+    """Draw a seeded house floor plan of ``width_m`` x ``height_m`` metres.
+
+    The inside of the outer wall is cut recursively (walls 0.1-0.2 m thick) into
+    rooms of :data:`HOUSE_ROOM_M`; with probability one half a hall of
+    :data:`HALL_WIDTH_M` is cut first, along the long side from one of its ends for
+    :data:`HALL_LENGTH_FRACTION` of it. Two rooms (or a room and the hall) whose
+    shared wall is long enough for a door with its jambs are neighbours; a random
+    spanning tree of the neighbours gets doors, so every room is reachable, and each
+    other shared wall gets one with probability :data:`EXTRA_DOOR_P`. Doors are
+    ``Door(rect, room, into)`` with ``into = -1`` for the hall.
+
+    Raises
+    ------
+    ConfigError
+        For a house smaller than 8 x 8 m or a resolution coarser than 0.2 m.
+
+    Examples
+    --------
+    >>> layout = house_layout(3, 16.0, 12.0)
+    >>> len(layout.rooms) >= 4, len(layout.doors) >= len(layout.rooms) + len(layout.corridors) - 1
+    (True, True)
+    """
+    if not (isinstance(seed, int | np.integer) and not isinstance(seed, bool)):
+        raise ConfigError(f"the seed of a procedural house must be an integer, got {seed!r}")
+    if not (math.isfinite(width_m) and math.isfinite(height_m)) or min(width_m, height_m) < 8:
+        raise ConfigError(f"a procedural house needs at least 8 x 8 m, got {width_m} x {height_m} m")
+    if not (0 < resolution <= 0.2):
+        raise ConfigError(f"procedural house resolution must be in (0, 0.2] m, got {resolution}")
+    rng = np.random.default_rng(int(seed))
+    res = float(resolution)
+
+    def cells(metres: float) -> int:
+        return max(1, round(metres / res))
+
+    shape = (cells(width_m), cells(height_m))
+    wall = cells(rng.uniform(*WALL_M))
+    outer = max(wall, cells(0.2))
+    layout = OfficeLayout(int(seed), res, shape, wall)
+    inside = Rect(outer, shape[0] - outer, outer, shape[1] - outer)
+    pieces = [inside]
+    if rng.random() < 0.5:
+        hall, pieces = _cut_hall(rng, inside, wall, cells)
+        layout.corridors.append(hall)
+    lo, hi = cells(HOUSE_ROOM_M[0]), cells(HOUSE_ROOM_M[1])
+    for piece in pieces:
+        layout.rooms.extend(_split_rooms(rng, piece, wall, lo, hi))
+    spaces = layout.rooms + layout.corridors  # index len(rooms): the hall
+    door_w = (cells(DOOR_WIDTH_M[0]), cells(DOOR_WIDTH_M[1]))
+    need = door_w[1] + 2 * cells(_DOOR_MARGIN_M)
+    walls = _shared_walls(spaces, wall, need)
+    parent = list(range(len(spaces)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for k in rng.permutation(len(walls)):
+        a, b, strip = walls[k]
+        joins = root(a) != root(b)
+        if not joins and rng.random() >= EXTRA_DOOR_P:
+            continue
+        parent[root(a)] = root(b)
+        w = int(rng.integers(door_w[0], door_w[1] + 1))
+        layout.doors.append(Door(_door_in_strip(rng, strip, w, cells(_DOOR_MARGIN_M)), *_ends(a, b, layout)))
+    return layout
+
+
+def _cut_hall(rng, inside: Rect, t: int, cells) -> tuple[Rect, list[Rect]]:
+    """A hall along the long side of ``inside`` from one end, and the pieces left."""
+    along_x = inside.x1 - inside.x0 >= inside.y1 - inside.y0
+    n_along = (inside.x1 - inside.x0) if along_x else (inside.y1 - inside.y0)
+    n_across = (inside.y1 - inside.y0) if along_x else (inside.x1 - inside.x0)
+    width = cells(rng.uniform(*HALL_WIDTH_M))
+    length = round(n_along * rng.uniform(*HALL_LENGTH_FRACTION))
+    room = cells(HOUSE_ROOM_M[0])
+    # the hall leaves at least one room's depth on each side of it
+    a = int(rng.integers(room + t, max(room + t, n_across - room - t - width) + 1))
+    from_low = rng.random() < 0.5
+    b0, b1 = (0, length) if from_low else (n_along - length, n_along)
+    # hall, the two bands beside it, and the rest beyond its end (cut at the wall)
+    rects = [
+        (b0, b1, a, a + width),
+        (b0, b1, 0, a - t),
+        (b0, b1, a + width + t, n_across),
+        (b1 + t, n_along, 0, n_across) if from_low else (0, b0 - t, 0, n_across),
+    ]
+
+    def place(r):
+        u0, u1, v0, v1 = r
+        if along_x:
+            return Rect(inside.x0 + u0, inside.x0 + u1, inside.y0 + v0, inside.y0 + v1)
+        return Rect(inside.x0 + v0, inside.x0 + v1, inside.y0 + u0, inside.y0 + u1)
+
+    pieces = [place(r) for r in rects[1:] if r[1] - r[0] >= room and r[3] - r[2] >= room]
+    return place(rects[0]), pieces
+
+
+def _split_rooms(rng, r: Rect, t: int, lo: int, hi: int) -> list[Rect]:
+    """Cut ``r`` recursively, along its longer side, into rooms with sides in ``[lo, hi]``
+    where it can (a side shorter than ``2 lo + t`` is never cut), with walls ``t`` thick."""
+    nx, ny = r.x1 - r.x0, r.y1 - r.y0
+    along_x = nx >= ny
+    n = nx if along_x else ny
+    if n < 2 * lo + t or (n <= hi and rng.random() < 0.5):
+        return [r]
+    cut = int(rng.integers(lo, n - lo - t + 1))
+    if along_x:
+        a, b = Rect(r.x0, r.x0 + cut, r.y0, r.y1), Rect(r.x0 + cut + t, r.x1, r.y0, r.y1)
+    else:
+        a, b = Rect(r.x0, r.x1, r.y0, r.y0 + cut), Rect(r.x0, r.x1, r.y0 + cut + t, r.y1)
+    return _split_rooms(rng, a, t, lo, hi) + _split_rooms(rng, b, t, lo, hi)
+
+
+def _shared_walls(spaces: list[Rect], t: int, need: int) -> list[tuple[int, int, Rect]]:
+    """``(i, j, wall)`` for every two spaces separated by one wall ``t`` thick over at
+    least ``need`` cells: ``wall`` is the strip of wall cells between them."""
+    out = []
+    for i, a in enumerate(spaces):
+        for j, b in enumerate(spaces):
+            if j == i:
+                continue
+            if a.x1 + t == b.x0:  # b lies beyond a's +x wall
+                y0, y1 = max(a.y0, b.y0), min(a.y1, b.y1)
+                if y1 - y0 >= need:
+                    out.append((i, j, Rect(a.x1, b.x0, y0, y1)))
+            if a.y1 + t == b.y0:
+                x0, x1 = max(a.x0, b.x0), min(a.x1, b.x1)
+                if x1 - x0 >= need:
+                    out.append((i, j, Rect(x0, x1, a.y1, b.y0)))
+    return out
+
+
+def _door_in_strip(rng, strip: Rect, width: int, margin: int) -> Rect:
+    """A door ``width`` cells wide in a wall ``strip``, ``margin`` cells from its ends."""
+    if strip.x1 - strip.x0 > strip.y1 - strip.y0:  # the wall runs along x
+        a = int(rng.integers(strip.x0 + margin, strip.x1 - margin - width + 1))
+        return Rect(a, a + width, strip.y0, strip.y1)
+    a = int(rng.integers(strip.y0 + margin, strip.y1 - margin - width + 1))
+    return Rect(strip.x0, strip.x1, a, a + width)
+
+
+def _ends(a: int, b: int, layout: OfficeLayout) -> tuple[int, int]:
+    """``(room, into)`` of a door between spaces ``a`` and ``b`` (the hall: ``into = -1``)."""
+    n = len(layout.rooms)
+    if a >= n:
+        a, b = b, a
+    return a, (-1 if b >= n else b)
 
 
 def sample_start_goal(
