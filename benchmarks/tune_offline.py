@@ -1,16 +1,21 @@
-"""Tune the offline scorer on procedural offices that no evaluation uses, and the paper route.
+"""Tune the offline scorer on procedural offices and houses that no evaluation uses, and the paper route.
 
 The offline scorer's defaults (``OfflineScorerSettings``) were chosen with this
 script: each variant is the offline planner with some of its parameters replaced,
-run beside ``dynus`` and ``oracle`` on procedural offices with seeds from 1000 on
-(evaluation uses seeds 1..10 and the real maps, which tuning never sees) and on
-the Willow Garage paper route, the paper's own example.
+run beside ``dynus`` and ``oracle`` on procedural offices (``procedural:SEED``, 40 x
+30 m, pairs at least 15 m apart) and procedural houses (``procedural-house:SEED``,
+20 x 15 m, pairs at least 10 m apart), seeds from 1000 on (evaluation uses office
+seeds 1..10 and the real maps, which tuning never sees), and on the Willow Garage
+paper route, the paper's own example. Offices alone teach that rooms are dead ends;
+houses, where most routes go through doors, keep that prior honest.
 
-    python benchmarks/tune_offline.py --out runs/tune-offline [--offices 30] [--jobs 2]
+    python benchmarks/tune_offline.py --out runs/tune-offline [--offices 20] [--houses 20] [--jobs 2]
     python benchmarks/tune_offline.py --variant door8 door_penalty_m=8 --variant ...
 
-Prints per variant the success rate, the excess removed against ``dynus`` over the
-pairs both solve, the mean ratio to the optimum, and the paper route's ratio.
+Prints per variant and group (offices, houses, both) the success rate, the excess
+removed against ``dynus`` over the pairs both solve, the mean ratio to the optimum,
+and the paper route's ratio. Results are kept in ``OUT/<group>``: a variant already
+run (same label and values) is not run again.
 """
 
 from __future__ import annotations
@@ -37,19 +42,29 @@ def parse_variant(items: list[str]) -> tuple[str, dict[str, Any]]:
     return label, values
 
 
-def tuning_suites(variants: dict[str, dict[str, Any]], offices: int) -> dict[str, Suite]:
+def _sampled_suite(name: str, worlds: list[dict[str, Any]], min_geodesic_m: float, planners) -> Suite:
+    return Suite.model_validate({
+        "name": name,
+        "budgets": {"max_sim_time_s": 900},
+        "sample": {"count": 1, "seed": 0, "min_geodesic_m": min_geodesic_m, "min_detour_ratio": 1.3},
+        "worlds": worlds,
+        "planners": planners,
+    })
+
+
+def tuning_suites(variants: dict[str, dict[str, Any]], offices: int, houses: int) -> dict[str, Suite]:
     planners = [{"name": "dynus"}, {"name": "oracle"}] + [
         {"name": "offline", "label": label, "settings": {"offline": values} if values else {}}
         for label, values in variants.items()
     ]
-    return {
-        "tune-procedural": Suite.model_validate({
-            "name": "tune-procedural",
-            "budgets": {"max_sim_time_s": 900},
-            "sample": {"count": 1, "seed": 0, "min_geodesic_m": 15.0, "min_detour_ratio": 1.3},
-            "worlds": [{"procedural": {"seed": FIRST_TUNING_SEED + i}} for i in range(offices)],
-            "planners": planners,
-        }),
+    seeds = range(FIRST_TUNING_SEED, FIRST_TUNING_SEED + max(offices, houses))
+    suites = {
+        "tune-procedural": _sampled_suite(
+            "tune-procedural", [{"procedural": {"seed": s}} for s in seeds[:offices]], 15.0, planners
+        ),
+        "tune-house": _sampled_suite(
+            "tune-house", [{"map": f"procedural-house:{s}"} for s in seeds[:houses]], 10.0, planners
+        ),
         "tune-paper": Suite.model_validate({
             "name": "tune-paper",
             "budgets": {"max_sim_time_s": 600},
@@ -58,44 +73,53 @@ def tuning_suites(variants: dict[str, dict[str, Any]], offices: int) -> dict[str
             "planners": planners,
         }),
     }
+    return {k: v for k, v in suites.items() if v.worlds}
+
+
+def _line(label: str, rows: list[dict[str, Any]]) -> str:
+    """Success, excess removed against ``dynus`` and mean ratio to optimal of one planner."""
+    mine = [r for r in rows if r["planner"] == label]
+    ok = [r for r in mine if r.get("success")]
+    base = [r for r in rows if r["planner"] == "dynus"]
+    removed = excess_removed(base, mine)[0] if label != "dynus" else None
+    ratio = np.mean([r["path_length_m"] / r["optimal_length_m"] for r in ok]) if ok else float("nan")
+    return f"{len(ok):>3}/{len(mine):<3} {'-' if removed is None else f'{removed:.3f}':>7} {ratio:>6.3f}"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="runs/tune-offline")
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--offices", type=int, default=30)
+    parser.add_argument("--offices", type=int, default=20)
+    parser.add_argument("--houses", type=int, default=20)
     parser.add_argument(
         "--variant", nargs="+", action="append", default=[],
         metavar=("LABEL", "KEY=VALUE"), help="an offline variant: label, then offline settings",
     )
+    parser.add_argument("--no-baseline", action="store_true", help="leave out the default 'offline'")
     parser.add_argument("--no-paper", action="store_true", help="skip the Willow paper route")
     args = parser.parse_args()
-    variants = {"offline": {}} | dict(parse_variant(v) for v in args.variant)
+    variants = ({} if args.no_baseline else {"offline": {}}) | dict(parse_variant(v) for v in args.variant)
     rows = {}
-    for group, suite in tuning_suites(variants, args.offices).items():
+    for group, suite in tuning_suites(variants, args.offices, args.houses).items():
         if group == "tune-paper" and args.no_paper:
             continue
         run_specs(expand_suite(suite), Path(args.out) / group, jobs=args.jobs, progress=False)
         rows[group] = finished_rows(Path(args.out) / group)
-    proc = rows["tune-procedural"]
-    base = [r for r in proc if r["planner"] == "dynus"]
-    print(f"procedural offices, seeds {FIRST_TUNING_SEED}..{FIRST_TUNING_SEED + args.offices - 1}")
-    print(f"{'planner':<24} {'success':>8} {'excess removed':>15} {'mean ratio':>11} {'paper ratio':>12}")
+    # the two procedural groups pooled, episodes keyed apart by world
+    both = [r for g in ("tune-procedural", "tune-house") for r in rows.get(g, [])]
+    last = FIRST_TUNING_SEED + max(args.offices, args.houses) - 1
+    print(f"procedural offices ({args.offices}) and houses ({args.houses}), seeds {FIRST_TUNING_SEED}..{last}")
+    print("columns per group: success, excess removed vs dynus, mean ratio to optimal")
+    print(f"{'planner':<24} {'offices':>22} {'houses':>22} {'both':>22} {'paper ratio':>12}")
     for label in ["dynus", "oracle", *variants]:
-        mine = [r for r in proc if r["planner"] == label]
-        ok = [r for r in mine if r.get("success")]
-        removed = excess_removed(base, mine)[0] if label != "dynus" else None
-        ratio = np.mean([r["path_length_m"] / r["optimal_length_m"] for r in ok]) if ok else float("nan")
         paper = [r for r in rows.get("tune-paper", []) if r["planner"] == label]
         paper_ratio = (
             f"{paper[0]['path_length_m'] / paper[0]['optimal_length_m']:.3f}"
             if paper and paper[0].get("success") else "-"
         )
-        print(
-            f"{label:<24} {len(ok):>3}/{len(mine):<4} "
-            f"{'-' if removed is None else f'{removed:.3f}':>15} {ratio:>11.3f} {paper_ratio:>12}"
-        )
+        groups = [_line(label, rows.get(g, [])) for g in ("tune-procedural", "tune-house")]
+        print(f"{label:<24} {groups[0]:>22} {groups[1]:>22} {_line(label, both):>22} {paper_ratio:>12}")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,8 @@ from vlmnav.scoring.offline import (
     OfflineScorer,
     candidate_evidence,
     complete_walls,
+    dead_end_penalty,
+    doors_only,
     opening_widths,
     unknown_beyond,
     walled_sides,
@@ -115,6 +117,60 @@ def test_goal_in_the_room_lifts_the_room_penalty():
     room, east = by_position(view)
     result = OfflineScorer().score(view)
     assert result.best_label(view) in {c.label for c in room}
+
+
+def seen_rooms():
+    """What a robot at (4, 4) in a home has observed (0.1 m cells, 20 x 20 m): its own
+    room, x 2..6, y 2..6 m, walled all round, with a 0.9 m door in the east wall (y
+    3.5..4.4) and one in the north wall (x 3.5..4.4), and 1.4 m of floor seen through
+    each into the next rooms. No corridor anywhere: the doors are the only ways on."""
+    s = np.full((200, 200), UNKNOWN, np.uint8)
+    s[20:60, 20:60] = FREE
+    s[19, 19:61] = s[60, 19:61] = OCCUPIED
+    s[19:61, 19] = s[19:61, 60] = OCCUPIED
+    s[60, 35:44] = FREE
+    s[61:75, 30:50] = FREE
+    s[35:44, 60] = FREE
+    s[30:50, 61:75] = FREE
+    return Grid2D(s, 0.1)
+
+
+def test_doors_only_is_seen_in_a_home_not_in_an_office():
+    p = Settings().offline
+    home = build_planning_view(seen_rooms(), (4.0, 4.0), (15.0, 15.0))
+    evidence = candidate_evidence(home, p)
+    # one frontier beyond each door, both reached through the 0.9 m door (1.0 m between
+    # wall-cell centres: the 0.6 m width passes, 1.1 m does not)
+    assert len(home.candidates) == 2 and all(e.opening_m == 0.6 for e in evidence)
+    assert doors_only(home.candidates, evidence, p)
+    office = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
+    assert not doors_only(office.candidates, candidate_evidence(office, p), p)
+    # with the door prior off when doors are the only way on, what is left is the pocket
+    # part; the justification says why
+    off = p.model_copy(update={"doors_only_factor": 0.0})
+    for c, e in zip(home.candidates, evidence, strict=True):
+        pocket = p.pocket_penalty_m * (1 - min(1.0, e.unknown_m2 / p.unknown_reference_m2))
+        fade = min(1.0, e.to_goal_m / p.goal_near_m)
+        assert dead_end_penalty(c, e, off, True) == pytest.approx(fade * pocket)
+        assert dead_end_penalty(c, e, p, True) == pytest.approx(fade * (p.door_penalty_m + pocket))
+    settings = Settings().updated(offline={"doors_only_factor": 0.0})
+    why = OfflineScorer(settings).score(home).scores[0].justifications[0]
+    assert "no corridor-like exit in view" in why
+
+
+def test_open_unknown_beyond_relieves_the_room_prior():
+    view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
+    room, _ = by_position(view)
+    p = Settings().offline
+    e = dict(zip(view.labels, candidate_evidence(view, p), strict=True))[room[0].label]
+    # the same room evidence with more and more unknown space beyond: the relief lifts
+    # open_unknown_relief of the 3-walled room's 4 m and the door's 4 m at 20 m^2 and more
+    relief = p.model_copy(update={"open_unknown_relief": 0.5})
+    far = replace(e, to_goal_m=50.0)  # no fade
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=0.0), relief) == pytest.approx(8.0 + 6.0)
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=10.0), relief) == pytest.approx(6.0 + 3.0)
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), relief) == pytest.approx(4.0)
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), p) == pytest.approx(8.0)
 
 
 def observe(truth, xy):

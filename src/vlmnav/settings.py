@@ -284,6 +284,18 @@ class OfflineScorerSettings(_Section):
     pocket_penalty_m: float = Field(
         6.0, ge=0, description="Expected detour, metres, of a frontier with no unknown space beyond it."
     )
+    open_unknown_relief: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="Share of the room and door penalties lifted by open unknown space beyond a candidate.",
+    )
+    doors_only_factor: float = Field(
+        1.0,
+        ge=0,
+        le=1,
+        description="Room and door penalties are scaled by this when no corridor-like exit is in view.",
+    )
     goal_near_m: float = Field(
         6.0, gt=0, description="Dead-end penalties fade out as a candidate comes this close to the goal."
     )

@@ -20,8 +20,11 @@ view alone (what the robot has observed), in milliseconds:
 
 The estimated cost of a candidate is the estimated route plus the expected
 detour of a dead end (enclosure and pocket penalties, which fade as the
-candidate comes near the goal: the goal may lie in that very room). Beliefs are
-a softmax over the costs.
+candidate comes near the goal: the goal may lie in that very room). The
+enclosure ("rooms and doors are dead ends") prior holds in offices, not in
+homes, so it weakens on evidence against it: much unknown space beyond the
+candidate, or no corridor-like exit in view at all (:func:`doors_only`). Beliefs
+are a softmax over the costs.
 """
 
 from __future__ import annotations
@@ -480,29 +483,74 @@ def _passages(view: PlanningView, p: OfflineScorerSettings) -> tuple[np.ndarray,
     return openings, gaps
 
 
-def dead_end_penalty(c: Candidate, ev: CandidateEvidence, p: OfflineScorerSettings) -> float:
+def is_open_exit(ev: CandidateEvidence, p: OfflineScorerSettings) -> bool:
+    """Is the candidate a corridor-like or open way on: walled on at most two sides,
+    and neither behind a door nor standing in one (``door_width_m``)?
+
+    >>> from vlmnav.settings import OfflineScorerSettings
+    >>> ev = CandidateEvidence(2, ("east", "west"), 1.8, 1.6, 30.0, 12.0, 9.0)
+    >>> is_open_exit(ev, OfflineScorerSettings()), is_open_exit(
+    ...     CandidateEvidence(3, ("west",), 3.0, 0.9, 30.0, 12.0, 9.0), OfflineScorerSettings())
+    (True, False)
+    """
+    return ev.walled_sides <= 2 and min(ev.opening_m, ev.width_m) >= p.door_width_m
+
+
+def doors_only(candidates: list[Candidate], evidence: list[CandidateEvidence], p: OfflineScorerSettings) -> bool:
+    """Do doors and rooms look like the only ways on: no candidate other than the goal
+    is an :func:`is_open_exit`? In a home, where rooms open into rooms, this is the
+    usual view; in an office a corridor is nearly always in view."""
+    return not any(
+        is_open_exit(ev, p) for c, ev in zip(candidates, evidence, strict=True) if c.kind != "goal"
+    )
+
+
+def dead_end_penalty(
+    c: Candidate, ev: CandidateEvidence, p: OfflineScorerSettings, only_doors: bool = False
+) -> float:
     """Expected extra metres of a dead end behind ``c``.
 
-    Walled sides beyond two (a corridor has two), a door (a narrow opening on the
-    way, or the candidate standing in a narrow gap) and a small pocket of unknown
-    space beyond each add their part; all fade
-    as the candidate comes within ``goal_near_m`` of the goal, where the goal may be
-    in that very room. The goal itself carries none.
+    Walled sides beyond two (a corridor has two) and a door (a narrow opening on the
+    way, or the candidate standing in a narrow gap) add their part, the
+    *structural* prior; a small pocket of unknown space beyond adds another. The
+    structural prior is weakened by evidence against it: by ``open_unknown_relief``
+    times the fraction of ``unknown_reference_m2`` of unknown space beyond the
+    candidate (a room whose frontier opens onto much unknown space may lead on), and
+    by the factor ``doors_only_factor`` when ``only_doors`` (see :func:`doors_only`:
+    when every way on is a door, a door says little). All parts fade as the
+    candidate comes within ``goal_near_m`` of the goal, where the goal may be in
+    that very room. The goal itself carries none.
+
+    >>> from vlmnav.candidates.model import Candidate
+    >>> from vlmnav.settings import OfflineScorerSettings
+    >>> p = OfflineScorerSettings(open_unknown_relief=0.5, doors_only_factor=0.25)
+    >>> room = Candidate("C1", "frontier", (0, 0), (0.0, 0.0), (0, 0), 5.0, 17.0)
+    >>> ev = CandidateEvidence(3, ("west",), 3.0, 0.9, 10.0, 12.0, 12.0)
+    >>> # by hand: structural (3 - 2) 4 + 4 = 8 m, relief 1 - 0.5 (10 / 20) = 0.75, pocket 6 (1 - 0.5) = 3
+    >>> dead_end_penalty(room, ev, p), dead_end_penalty(room, ev, p, only_doors=True)
+    (9.0, 4.5)
     """
     if c.kind == "goal":
         return 0.0
     fade = min(1.0, ev.to_goal_m / p.goal_near_m)
+    openness = min(1.0, ev.unknown_m2 / p.unknown_reference_m2)
     rooms = max(0, ev.walled_sides - 2) * p.side_penalty_m
     door = p.door_penalty_m if min(ev.opening_m, ev.width_m) < p.door_width_m else 0.0
-    pocket = p.pocket_penalty_m * (1.0 - min(1.0, ev.unknown_m2 / p.unknown_reference_m2))
-    return fade * (rooms + door + pocket)
+    structural = (rooms + door) * (1.0 - p.open_unknown_relief * openness)
+    if only_doors:
+        structural *= p.doors_only_factor
+    pocket = p.pocket_penalty_m * (1.0 - openness)
+    return fade * (structural + pocket)
 
 
-def describe(c: Candidate, ev: CandidateEvidence, penalty: float, view: PlanningView) -> str:
+def describe(
+    c: Candidate, ev: CandidateEvidence, penalty: float, view: PlanningView, only_doors: bool = False
+) -> str:
     """The justification: the evidence in words.
 
     For example ``"room-like: walls on 3 sides, open to the west, 0.9 m opening;
-    2 m^2 of unknown beyond; 14.2 m from the goal projection; ..."``.
+    2 m^2 of unknown beyond; 14.2 m from the goal projection; ..."``; with
+    ``only_doors`` it says that no corridor-like exit is in view.
     """
     opening = "open to the " + " and ".join(ev.open_sides) if ev.open_sides else "closed all round"
     if ev.walled_sides >= 3:
@@ -534,6 +582,8 @@ def describe(c: Candidate, ev: CandidateEvidence, penalty: float, view: Planning
     ]
     if penalty >= 0.05:
         parts.append(f"dead-end risk +{penalty:.1f} m")
+    if only_doors and c.kind != "goal":
+        parts.append("no corridor-like exit in view: doors and rooms are the ways on")
     return "; ".join(parts)
 
 
@@ -609,11 +659,12 @@ class OfflineScorer:
             return ScoreResult(scores=[], source=self.name, fallback_reason="no candidates")
         p = self.settings.offline
         evidence = candidate_evidence(view, p)
+        only_doors = doors_only(view.candidates, evidence, p)
         costs, notes = [], []
         for c, ev in zip(view.candidates, evidence, strict=True):
-            penalty = dead_end_penalty(c, ev, p)
+            penalty = dead_end_penalty(c, ev, p, only_doors)
             costs.append(c.geodesic_m * (1.0 + p.near_weight) + ev.remaining_m + penalty)
-            notes.append(describe(c, ev, penalty, view))
+            notes.append(describe(c, ev, penalty, view, only_doors))
         beliefs = softmax_beliefs(np.asarray(costs), p.temperature_m)
         scores = [
             CandidateScore(label=c.label, belief=float(b), median=float(b), justifications=[n])
