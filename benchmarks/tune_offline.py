@@ -3,8 +3,8 @@
 The offline scorer's defaults (``OfflineScorerSettings``) were chosen with this
 script: each variant is the offline planner with some of its parameters replaced,
 run beside ``dynus`` and ``oracle`` on procedural offices (``procedural:SEED``, 40 x
-30 m, pairs at least 15 m apart) and procedural houses (``procedural-house:SEED``,
-20 x 15 m, pairs at least 10 m apart), seeds from 1000 on (evaluation uses office
+30 m, pairs at least 15 m apart) and procedural houses (``procedural-house:SEED:WxH``,
+20 x 15, 16 x 12 or 24 x 16 m, pairs at least 10 m apart), seeds from 1000 on (evaluation uses office
 seeds 1..10 and the real maps, which tuning never sees), and on the Willow Garage
 paper route, the paper's own example. Offices alone teach that rooms are dead ends;
 houses, where most routes go through doors, keep that prior honest.
@@ -31,6 +31,7 @@ from vlmnav.bench.suite import Suite, expand_suite
 from vlmnav.bench.summary import excess_removed
 
 FIRST_TUNING_SEED = 1000
+HOUSE_SIZES_M = ("20x15", "16x12", "24x16")  # cycled over the house seeds
 
 
 def parse_variant(items: list[str]) -> tuple[str, dict[str, Any]]:
@@ -58,22 +59,25 @@ def tuning_suites(variants: dict[str, dict[str, Any]], offices: int, houses: int
         for label, values in variants.items()
     ]
     seeds = range(FIRST_TUNING_SEED, FIRST_TUNING_SEED + max(offices, houses))
-    suites = {
-        "tune-procedural": _sampled_suite(
-            "tune-procedural", [{"procedural": {"seed": s}} for s in seeds[:offices]], 15.0, planners
+    worlds = {
+        "tune-procedural": ([{"procedural": {"seed": s}} for s in seeds[:offices]], 15.0),
+        "tune-house": (
+            [{"map": f"procedural-house:{s}:{HOUSE_SIZES_M[s % 3]}"} for s in seeds[:houses]], 10.0
         ),
-        "tune-house": _sampled_suite(
-            "tune-house", [{"map": f"procedural-house:{s}"} for s in seeds[:houses]], 10.0, planners
-        ),
-        "tune-paper": Suite.model_validate({
-            "name": "tune-paper",
-            "budgets": {"max_sim_time_s": 600},
-            "worlds": [{"map": "willow", "pairs": [
-                {"name": "paper-route", "start": [30.0, 10.0], "goal": [36.0, 42.0]}]}],
-            "planners": planners,
-        }),
     }
-    return {k: v for k, v in suites.items() if v.worlds}
+    suites = {
+        name: _sampled_suite(name, group, min_geodesic_m, planners)
+        for name, (group, min_geodesic_m) in worlds.items()
+        if group
+    }
+    suites["tune-paper"] = Suite.model_validate({
+        "name": "tune-paper",
+        "budgets": {"max_sim_time_s": 600},
+        "worlds": [{"map": "willow", "pairs": [
+            {"name": "paper-route", "start": [30.0, 10.0], "goal": [36.0, 42.0]}]}],
+        "planners": planners,
+    })
+    return suites
 
 
 def _line(label: str, rows: list[dict[str, Any]]) -> str:
