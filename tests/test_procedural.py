@@ -16,6 +16,7 @@ from vlmnav.sim.procedural import (
     DOOR_WIDTH_M,
     HALL_WIDTH_M,
     HOUSE_ROOM_M,
+    OPENING_WIDTH_M,
     ROOM_DEPTH_M,
     house_layout,
     procedural_house,
@@ -142,7 +143,9 @@ def test_house_dimensions_are_realistic(house):
     for r in house.corridors:
         assert HALL_WIDTH_M[0] - eps <= min(r.x1 - r.x0, r.y1 - r.y0) * res <= HALL_WIDTH_M[1] + eps
     for d in house.doors:
-        assert DOOR_WIDTH_M[0] - eps <= d.width_cells * res <= DOOR_WIDTH_M[1] + eps
+        width = d.width_cells * res
+        door = DOOR_WIDTH_M[0] - eps <= width <= DOOR_WIDTH_M[1] + eps
+        assert door or OPENING_WIDTH_M[0] - eps <= width <= OPENING_WIDTH_M[1] + eps
     # rooms and the hall tile the inside without touching: a wall between any two
     spaces = house.rooms + house.corridors
     for i, a in enumerate(spaces):
@@ -188,6 +191,9 @@ def test_houses_are_mostly_room_to_room_with_halls_on_some_seeds():
     layouts = [house_layout(s) for s in range(12)]
     doors = [d for lay in layouts for d in lay.doors]
     assert np.mean([d.into >= 0 for d in doors]) > 0.6
+    # about one in five is an open-plan passage (where the wall is long enough)
+    wide = np.mean([d.width_cells * 0.1 > DOOR_WIDTH_M[1] + 0.05 for d in doors])
+    assert 0.08 < wide < 0.3
     halls = sum(len(lay.corridors) for lay in layouts)
     assert 2 <= halls <= 10  # a hall with probability 1/2: 12 seeds give 2..10 all but ~0.6 %
     # the spanning tree joins n spaces with n - 1 doors; extra doors make loops on some seeds

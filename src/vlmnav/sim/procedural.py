@@ -20,8 +20,9 @@ hangs off the corridor network through its door, so free space is connected.
 
 :func:`house_layout` draws a home instead, where most routes go through doors:
 rooms 2.5-6 m tiled edge to edge, with or without a short hall 1.1-1.6 m wide,
-joined mostly room to room through doors 0.8-1.0 m wide (a random spanning tree of
-the rooms' shared walls, plus some extra doors that make loops).
+joined mostly room to room through doors 0.8-1.0 m wide or, one in five, open-plan
+passages 1.4-2.4 m wide (a random spanning tree of the rooms' shared walls, plus
+some extra doors that make loops).
 :func:`procedural_house` renders it.
 
 >>> grid = procedural_office(7, 30.0, 20.0)
@@ -431,6 +432,8 @@ HOUSE_ROOM_M = (2.5, 6.0)  # side of a house room
 HALL_WIDTH_M = (1.1, 1.6)
 HALL_LENGTH_FRACTION = (0.3, 0.7)  # of the house's long side
 EXTRA_DOOR_P = 0.25  # a shared wall that the spanning tree left closed gets a door
+OPENING_WIDTH_M = (1.4, 2.4)  # an open-plan passage instead of a door
+OPENING_P = 0.2
 
 
 def procedural_house(
@@ -456,7 +459,9 @@ def house_layout(
     :data:`HALL_LENGTH_FRACTION` of it. Two rooms (or a room and the hall) whose
     shared wall is long enough for a door with its jambs are neighbours; a random
     spanning tree of the neighbours gets doors, so every room is reachable, and each
-    other shared wall gets one with probability :data:`EXTRA_DOOR_P`. Doors are
+    other shared wall gets one with probability :data:`EXTRA_DOOR_P`. A door is, with
+    probability :data:`OPENING_P` and where the wall is long enough, an open-plan
+    passage of :data:`OPENING_WIDTH_M` instead of :data:`DOOR_WIDTH_M`. Doors are
     ``Door(rect, room, into)`` with ``into = -1`` for the hall.
 
     Raises
@@ -496,8 +501,8 @@ def house_layout(
         layout.rooms.extend(_split_rooms(rng, piece, wall, lo, hi))
     spaces = layout.rooms + layout.corridors  # index len(rooms): the hall
     door_w = (cells(DOOR_WIDTH_M[0]), cells(DOOR_WIDTH_M[1]))
-    need = door_w[1] + 2 * cells(_DOOR_MARGIN_M)
-    walls = _shared_walls(spaces, wall, need)
+    margin = cells(_DOOR_MARGIN_M)
+    walls = _shared_walls(spaces, wall, door_w[1] + 2 * margin)
     parent = list(range(len(spaces)))
 
     def root(i: int) -> int:
@@ -513,7 +518,10 @@ def house_layout(
             continue
         parent[root(a)] = root(b)
         w = int(rng.integers(door_w[0], door_w[1] + 1))
-        layout.doors.append(Door(_door_in_strip(rng, strip, w, cells(_DOOR_MARGIN_M)), *_ends(a, b, layout)))
+        wide = cells(rng.uniform(*OPENING_WIDTH_M))
+        if rng.random() < OPENING_P and max(strip.x1 - strip.x0, strip.y1 - strip.y0) >= wide + 2 * margin:
+            w = wide
+        layout.doors.append(Door(_door_in_strip(rng, strip, w, margin), *_ends(a, b, layout)))
     return layout
 
 
