@@ -1,8 +1,9 @@
 """The numbers of a benchmark: one summary row per suite and planner, and the excess removed.
 
-Path length, travel time and ratio to the optimum are averaged over the
-*successful* episodes, as the paper's Table I reports lengths of trials that
-reached the goal; success and SPL over all episodes (an error counts as a
+Path length, the optimal length, travel time and ratio to the optimum are
+averaged over the *successful* episodes, as the paper's Table I reports lengths
+of trials that reached the goal (so the optimal column is comparable with the
+path column); success and SPL over all episodes (an error counts as a
 failure). Standard deviations are sample standard deviations (``ddof=1``).
 
 The excess removal ratio of a planner ``p`` against the DYNUS-like baseline is
@@ -144,7 +145,7 @@ def summarize(rows: list[dict[str, Any]]) -> list[SummaryRow]:
                 success_rate=len(ok) / len(group),
                 path_mean_m=_mean(_values(ok, "path_length_m")),
                 path_std_m=_std(_values(ok, "path_length_m")),
-                optimal_mean_m=_mean(_values(group, "optimal_length_m")),
+                optimal_mean_m=_mean(_values(ok, "optimal_length_m")),
                 ratio_mean=_mean(_values(ok, "ratio")),
                 spl_mean=float(np.mean([r.get("spl") or 0.0 for r in group])),
                 travel_time_mean_s=_mean(_values(ok, "travel_time_s")),
