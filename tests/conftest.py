@@ -5,8 +5,6 @@ from pathlib import Path
 import pytest
 
 
-
-
 @pytest.fixture(scope="session")
 def willow_npz() -> Path:
     """The Willow Garage 3D voxel grid as shipped inside the package."""
