@@ -5,7 +5,9 @@ Three groups of episodes, each planner on the same pairs with the same seeds:
 * ``paper`` -- the paper's route in the Willow Garage office (3D world), (30, 10) -> (36, 42);
 * ``dev`` -- the 17 real buildings of data/maps/dev, ``--pairs`` start/goal pairs each;
 * ``procedural`` -- procedural offices with seeds 1..``--offices`` (never used for tuning:
-  ``benchmarks/tune_offline.py`` tunes on seeds from 1000 on), one pair each.
+  ``benchmarks/tune_offline.py`` tunes on seeds from 1000 on), one pair each;
+* ``house`` -- procedural houses (20 x 15 m) with seeds 1..``--houses``, one pair each
+  (10 m apart), reported on their own table, outside the issue's suite.
 
 Pairs are sampled by a seeded rule (:func:`vlmnav.sim.procedural.sample_start_goal`):
 at least 15 m apart through free space (10 or 6 m in the buildings too small for
@@ -59,12 +61,15 @@ def paper_suite(trials: int) -> Suite:
     })
 
 
-def sampled_specs(group: str, worlds: list[dict[str, Any]], count: int) -> list[EpisodeSpec]:
-    """Episodes of every world with ``count`` sampled pairs. A building too small for
-    pairs 15 m apart gets the largest of 10 m and 6 m that it has (said on stdout)."""
+def sampled_specs(
+    group: str, worlds: list[dict[str, Any]], count: int, distances_m: tuple[float, ...] = MIN_GEODESIC_M
+) -> list[EpisodeSpec]:
+    """Episodes of every world with ``count`` sampled pairs at least ``distances_m[0]``
+    apart; a building too small for that gets the largest of the others that it has
+    (said on stdout)."""
     specs: list[EpisodeSpec] = []
     for world in worlds:
-        for min_geodesic_m in MIN_GEODESIC_M:
+        for min_geodesic_m in distances_m:
             suite = Suite.model_validate({
                 "name": group,
                 "budgets": BUDGETS,
@@ -76,7 +81,7 @@ def sampled_specs(group: str, worlds: list[dict[str, Any]], count: int) -> list[
             except ConfigError as exc:
                 print(f"{group}: {exc}")
                 continue
-            if min_geodesic_m != MIN_GEODESIC_M[0]:
+            if min_geodesic_m != distances_m[0]:
                 print(f"{group}: {suite.worlds[0].label} sampled with min_geodesic_m = {min_geodesic_m:g}")
             break
     return specs
@@ -137,6 +142,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2, help="worker processes")
     parser.add_argument("--pairs", type=int, default=2, help="sampled pairs per dev map")
     parser.add_argument("--offices", type=int, default=10, help="procedural offices (seeds 1..N)")
+    parser.add_argument("--houses", type=int, default=10, help="procedural houses (seeds 1..N)")
     parser.add_argument("--paper-trials", type=int, default=1, help="trials of the paper route")
     parser.add_argument("--progress", action="store_true", help="show a progress bar")
     args = parser.parse_args()
@@ -149,6 +155,10 @@ def main() -> None:
         "procedural": sampled_specs(
             "procedural", [{"procedural": {"seed": s}} for s in range(1, args.offices + 1)], 1
         ),
+        "house": sampled_specs(
+            "house", [{"map": f"procedural-house:{s}"} for s in range(1, args.houses + 1)], 1,
+            distances_m=(10.0, 6.0),
+        ),
     }
     for group, specs in groups.items():
         summary = run_specs(specs, out / group, jobs=args.jobs, progress=args.progress)
@@ -160,9 +170,14 @@ def main() -> None:
     n_pairs = len(planner_rows(suite_rows, "dynus"))
     print(table(suite_rows, f"dev maps + procedural offices ({n_pairs} pairs)"))
     print()
-    for group, title in (("dev", "dev maps (17 real buildings)"), ("procedural", "procedural offices")):
-        print(table(rows[group], title))
-        print()
+    for group, title in (
+        ("dev", "dev maps (17 real buildings)"),
+        ("procedural", "procedural offices"),
+        ("house", "procedural houses (outside the suite)"),
+    ):
+        if rows[group]:
+            print(table(rows[group], title))
+            print()
     print(table(rows["paper"], f"paper route, Willow Garage 3D (30, 10) -> (36, 42), optimum ~{PAPER_OPTIMAL_M} m"))
     paper = {p: planner_rows(rows["paper"], p) for p in PLANNERS}
     for p, rs in paper.items():

@@ -147,30 +147,33 @@ def test_doors_only_is_seen_in_a_home_not_in_an_office():
     assert not doors_only(office.candidates, candidate_evidence(office, p), p)
     # with the door prior off when doors are the only way on, what is left is the pocket
     # part; the justification says why
-    off = p.model_copy(update={"doors_only_factor": 0.0})
+    # (with no relief from the unknown beyond, so that the door's part is all there)
+    on = p.model_copy(update={"doors_only_factor": 1.0, "open_unknown_relief": 0.0})
+    off = on.model_copy(update={"doors_only_factor": 0.0})
     for c, e in zip(home.candidates, evidence, strict=True):
         pocket = p.pocket_penalty_m * (1 - min(1.0, e.unknown_m2 / p.unknown_reference_m2))
         fade = min(1.0, e.to_goal_m / p.goal_near_m)
         assert dead_end_penalty(c, e, off, True) == pytest.approx(fade * pocket)
-        assert dead_end_penalty(c, e, p, True) == pytest.approx(fade * (p.door_penalty_m + pocket))
-    settings = Settings().updated(offline={"doors_only_factor": 0.0})
+        assert dead_end_penalty(c, e, on, True) == pytest.approx(fade * (p.door_penalty_m + pocket))
+    settings = Settings().updated(offline={"doors_only_factor": 0.0, "open_unknown_relief": 0.0})
     why = OfflineScorer(settings).score(home).scores[0].justifications[0]
     assert "no corridor-like exit in view" in why
 
 
-def test_open_unknown_beyond_relieves_the_room_prior():
+def test_open_unknown_beyond_relieves_the_room_prior_when_doors_are_the_only_ways():
     view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
     room, _ = by_position(view)
-    p = Settings().offline
+    p = Settings().offline.model_copy(update={"open_unknown_relief": 0.5, "doors_only_factor": 1.0})
     e = dict(zip(view.labels, candidate_evidence(view, p), strict=True))[room[0].label]
-    # the same room evidence with more and more unknown space beyond: the relief lifts
-    # open_unknown_relief of the 3-walled room's 4 m and the door's 4 m at 20 m^2 and more
-    relief = p.model_copy(update={"open_unknown_relief": 0.5})
+    # the same room evidence with more and more unknown space beyond: with doors the only
+    # ways on, the relief lifts half of the 3-walled room's 4 m and the door's 4 m at
+    # 20 m^2 and more; the pocket part (6 m at none) is gone at 20 m^2
     far = replace(e, to_goal_m=50.0)  # no fade
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=0.0), relief) == pytest.approx(8.0 + 6.0)
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=10.0), relief) == pytest.approx(6.0 + 3.0)
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), relief) == pytest.approx(4.0)
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), p) == pytest.approx(8.0)
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=0.0), p, True) == pytest.approx(8.0 + 6.0)
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=10.0), p, True) == pytest.approx(6.0 + 3.0)
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), p, True) == pytest.approx(4.0)
+    # with a corridor in view the office prior holds whatever lies beyond
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), p, False) == pytest.approx(8.0)
 
 
 def observe(truth, xy):
