@@ -160,20 +160,20 @@ def test_doors_only_is_seen_in_a_home_not_in_an_office():
     assert "no corridor-like exit in view" in why
 
 
-def test_open_unknown_beyond_relieves_the_room_prior_when_doors_are_the_only_ways():
+def test_open_unknown_beyond_relieves_the_room_prior():
     view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
     room, _ = by_position(view)
     p = Settings().offline.model_copy(update={"open_unknown_relief": 0.5, "doors_only_factor": 1.0})
     e = dict(zip(view.labels, candidate_evidence(view, p), strict=True))[room[0].label]
-    # the same room evidence with more and more unknown space beyond: with doors the only
-    # ways on, the relief lifts half of the 3-walled room's 4 m and the door's 4 m at
-    # 20 m^2 and more; the pocket part (6 m at none) is gone at 20 m^2
+    # the same room evidence with more and more unknown space beyond: the relief lifts
+    # half of the 3-walled room's 4 m and the door's 4 m at 20 m^2 and more; the pocket
+    # part (6 m at none) is gone at 20 m^2
     far = replace(e, to_goal_m=50.0)  # no fade
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=0.0), p, True) == pytest.approx(8.0 + 6.0)
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=10.0), p, True) == pytest.approx(6.0 + 3.0)
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), p, True) == pytest.approx(4.0)
-    # with a corridor in view the office prior holds whatever lies beyond
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), p, False) == pytest.approx(8.0)
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=0.0), p) == pytest.approx(8.0 + 6.0)
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=10.0), p) == pytest.approx(6.0 + 3.0)
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), p) == pytest.approx(4.0)
+    no_relief = p.model_copy(update={"open_unknown_relief": 0.0})
+    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), no_relief) == pytest.approx(8.0)
 
 
 def observe(truth, xy):

@@ -288,8 +288,7 @@ class OfflineScorerSettings(_Section):
         0.0,
         ge=0,
         le=1,
-        description="With no corridor-like exit in view: share of the room and door penalties lifted by "
-        "open unknown space beyond a candidate.",
+        description="Share of the room and door penalties lifted by open unknown space beyond a candidate.",
     )
     doors_only_factor: float = Field(
         1.0,

@@ -22,8 +22,8 @@ The estimated cost of a candidate is the estimated route plus the expected
 detour of a dead end (enclosure and pocket penalties, which fade as the
 candidate comes near the goal: the goal may lie in that very room). The
 enclosure ("rooms and doors are dead ends") prior holds in offices, not in
-homes, so when no corridor-like exit is in view at all (:func:`doors_only`) it
-weakens, the more so the more unknown space lies beyond the candidate. Beliefs
+homes, so it weakens on evidence against it: much unknown space beyond the
+candidate, or no corridor-like exit in view at all (:func:`doors_only`). Beliefs
 are a softmax over the costs.
 """
 
@@ -513,12 +513,11 @@ def dead_end_penalty(
     Walled sides beyond two (a corridor has two) and a door (a narrow opening on the
     way, or the candidate standing in a narrow gap) add their part, the
     *structural* prior; a small pocket of unknown space beyond adds another. The
-    structural prior is the office's: a corridor in view is the way on, and a room
-    off it is likely a dead end. When ``only_doors`` (see :func:`doors_only`: no
-    corridor-like exit in view, as in a home) it is weakened by evidence against
-    it: scaled by ``doors_only_factor``, and by ``1 - open_unknown_relief`` times the
-    fraction of ``unknown_reference_m2`` of unknown space beyond the candidate (a
-    room whose frontier opens onto much unknown space may lead on). All parts fade as the
+    structural prior is weakened by evidence against it: by ``open_unknown_relief``
+    times the fraction of ``unknown_reference_m2`` of unknown space beyond the
+    candidate (a room whose frontier opens onto much unknown space may lead on), and
+    by the factor ``doors_only_factor`` when ``only_doors`` (see :func:`doors_only`:
+    when every way on is a door, a door says little). All parts fade as the
     candidate comes within ``goal_near_m`` of the goal, where the goal may be in
     that very room. The goal itself carries none.
 
@@ -527,10 +526,10 @@ def dead_end_penalty(
     >>> p = OfflineScorerSettings(open_unknown_relief=0.5, doors_only_factor=0.25)
     >>> room = Candidate("C1", "frontier", (0, 0), (0.0, 0.0), (0, 0), 5.0, 17.0)
     >>> ev = CandidateEvidence(3, ("west",), 3.0, 0.9, 10.0, 12.0, 12.0)
-    >>> # by hand: structural (3 - 2) 4 + 4 = 8 m, pocket 6 (1 - 10 / 20) = 3 m; with doors
-    >>> # the only ways on, structural x 0.25 x (1 - 0.5 (10 / 20)) = 1.5 m
+    >>> # by hand: structural (3 - 2) 4 + 4 = 8 m x relief (1 - 0.5 (10 / 20)) = 6 m,
+    >>> # pocket 6 (1 - 10 / 20) = 3 m; with doors the only ways on, structural x 0.25 = 1.5 m
     >>> dead_end_penalty(room, ev, p), dead_end_penalty(room, ev, p, only_doors=True)
-    (11.0, 4.5)
+    (9.0, 4.5)
     """
     if c.kind == "goal":
         return 0.0
@@ -538,9 +537,9 @@ def dead_end_penalty(
     openness = min(1.0, ev.unknown_m2 / p.unknown_reference_m2)
     rooms = max(0, ev.walled_sides - 2) * p.side_penalty_m
     door = p.door_penalty_m if min(ev.opening_m, ev.width_m) < p.door_width_m else 0.0
-    structural = rooms + door
+    structural = (rooms + door) * (1.0 - p.open_unknown_relief * openness)
     if only_doors:
-        structural *= p.doors_only_factor * (1.0 - p.open_unknown_relief * openness)
+        structural *= p.doors_only_factor
     pocket = p.pocket_penalty_m * (1.0 - openness)
     return fade * (structural + pocket)
 
