@@ -163,7 +163,9 @@ def test_doors_only_is_seen_in_a_home_not_in_an_office():
 def test_open_unknown_beyond_relieves_the_room_prior():
     view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
     room, _ = by_position(view)
-    p = Settings().offline.model_copy(update={"open_unknown_relief": 0.5, "doors_only_factor": 1.0})
+    p = Settings().offline.model_copy(
+        update={"open_unknown_relief": 0.5, "doors_only_factor": 1.0, "unknown_reference_m2": 20.0}
+    )
     e = dict(zip(view.labels, candidate_evidence(view, p), strict=True))[room[0].label]
     # the same room evidence with more and more unknown space beyond: the relief lifts
     # half of the 3-walled room's 4 m and the door's 4 m at 20 m^2 and more; the pocket

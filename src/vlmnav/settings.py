@@ -238,8 +238,9 @@ class SimSettings(_Section):
 class OfflineScorerSettings(_Section):
     """The offline structural scorer (DESIGN.md section 2).
 
-    The defaults were chosen on procedurally generated offices and the paper's
-    Willow Garage route only, never on the maps it is evaluated on.
+    The defaults were chosen (benchmarks/tune_offline.py) on procedurally generated
+    offices and houses with seeds from 1000 on and the paper's Willow Garage route
+    only, never on the maps or seeds it is evaluated on.
     """
 
     region_m: float = Field(
@@ -273,7 +274,7 @@ class OfflineScorerSettings(_Section):
         5.0, gt=0, description="Unknown space beyond a frontier is measured within this radius."
     )
     unknown_reference_m2: float = Field(
-        20.0, gt=0, description="Unknown area beyond a frontier at which it no longer looks like a pocket."
+        50.0, gt=0, description="Unknown area beyond a frontier at which it no longer looks like a pocket."
     )
     side_penalty_m: float = Field(
         4.0, ge=0, description="Expected detour, metres, per walled side beyond two (a corridor's)."
@@ -285,7 +286,7 @@ class OfflineScorerSettings(_Section):
         6.0, ge=0, description="Expected detour, metres, of a frontier with no unknown space beyond it."
     )
     open_unknown_relief: float = Field(
-        0.0,
+        1.0,
         ge=0,
         le=1,
         description="Share of the room and door penalties lifted by open unknown space beyond a candidate.",

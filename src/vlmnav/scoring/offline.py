@@ -523,7 +523,8 @@ def dead_end_penalty(
 
     >>> from vlmnav.candidates.model import Candidate
     >>> from vlmnav.settings import OfflineScorerSettings
-    >>> p = OfflineScorerSettings(open_unknown_relief=0.5, doors_only_factor=0.25)
+    >>> p = OfflineScorerSettings(open_unknown_relief=0.5, doors_only_factor=0.25,
+    ...                           unknown_reference_m2=20.0)
     >>> room = Candidate("C1", "frontier", (0, 0), (0.0, 0.0), (0, 0), 5.0, 17.0)
     >>> ev = CandidateEvidence(3, ("west",), 3.0, 0.9, 10.0, 12.0, 12.0)
     >>> # by hand: structural (3 - 2) 4 + 4 = 8 m x relief (1 - 0.5 (10 / 20)) = 6 m,
@@ -665,7 +666,8 @@ class OfflineScorer:
         for c, ev in zip(view.candidates, evidence, strict=True):
             penalty = dead_end_penalty(c, ev, p, only_doors)
             costs.append(c.geodesic_m * (1.0 + p.near_weight) + ev.remaining_m + penalty)
-            notes.append(describe(c, ev, penalty, view, only_doors))
+            # the justification names the doors-only evidence only where it weighs
+            notes.append(describe(c, ev, penalty, view, only_doors and p.doors_only_factor < 1.0))
         beliefs = softmax_beliefs(np.asarray(costs), p.temperature_m)
         scores = [
             CandidateScore(label=c.label, belief=float(b), median=float(b), justifications=[n])
