@@ -14,8 +14,13 @@ houses, where most routes go through doors, keep that prior honest.
 
 Prints per variant and group (offices, houses, both) the success rate, the excess
 removed against ``dynus`` over the pairs both solve, the mean ratio to the optimum,
-and the paper route's ratio. Results are kept in ``OUT/<group>``: a variant already
-run (same label and values) is not run again.
+and the paper route's ratio. Results are kept in ``OUT/<group>``: an episode already
+run (same settings) is not run again.
+
+The current defaults (``open_unknown_relief`` 1, ``unknown_reference_m2`` 50) against
+the previous ones (0 and 20, tuned on offices alone), ``--offices 40 --houses 40``:
+excess removed vs dynus 0.20 vs 0.03 on offices, -0.12 vs -0.62 on houses, 0.08 vs
+-0.23 on both; success 78/80 vs 80/80 (dynus 74/80); paper route 1.035 vs 1.077.
 """
 
 from __future__ import annotations
