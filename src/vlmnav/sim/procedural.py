@@ -135,21 +135,7 @@ def procedural_layout(
         For a floor smaller than 12 x 12 m (no room for a corridor with offices on
         both sides) or a resolution coarser than 0.2 m (a 0.8 m door would not stay open).
     """
-    if not (isinstance(seed, int | np.integer) and not isinstance(seed, bool)):
-        raise ConfigError(f"the seed of a procedural office must be an integer, got {seed!r}")
-    if not (math.isfinite(width_m) and math.isfinite(height_m)) or min(width_m, height_m) < 12:
-        raise ConfigError(f"a procedural office needs at least 12 x 12 m, got {width_m} x {height_m} m")
-    if not (0 < resolution <= 0.2):
-        raise ConfigError(f"procedural office resolution must be in (0, 0.2] m, got {resolution}")
-    rng = np.random.default_rng(int(seed))
-    res = float(resolution)
-
-    def cells(metres: float) -> int:
-        return max(1, round(metres / res))
-
-    shape = (cells(width_m), cells(height_m))
-    wall = cells(rng.uniform(*WALL_M))
-    outer = max(wall, cells(0.2))
+    rng, res, cells, shape, wall, outer = _floor("office", seed, width_m, height_m, resolution, 12)
     label = np.zeros(shape, np.int32)  # 0 solid, 1 corridor, 2 + i room i
     layout = OfficeLayout(int(seed), res, shape, wall)
 
@@ -165,6 +151,28 @@ def procedural_layout(
             _rooms_along(rng, label, layout, corridor, side, interior, cells)
     _second_doors(rng, label, layout, cells)
     return layout
+
+
+def _floor(kind: str, seed, width_m: float, height_m: float, resolution: float, min_m: float):
+    """Check a generator's arguments; its random stream, cell size, metres-to-cells
+    function, grid shape, wall and outer-wall thickness (cells)."""
+    if not (isinstance(seed, int | np.integer) and not isinstance(seed, bool)):
+        raise ConfigError(f"the seed of a procedural {kind} must be an integer, got {seed!r}")
+    if not (math.isfinite(width_m) and math.isfinite(height_m)) or min(width_m, height_m) < min_m:
+        raise ConfigError(
+            f"a procedural {kind} needs at least {min_m:g} x {min_m:g} m, got {width_m} x {height_m} m"
+        )
+    if not (0 < resolution <= 0.2):
+        raise ConfigError(f"procedural {kind} resolution must be in (0, 0.2] m, got {resolution}")
+    rng = np.random.default_rng(int(seed))
+    res = float(resolution)
+
+    def cells(metres: float) -> int:
+        return max(1, round(metres / res))
+
+    shape = (cells(width_m), cells(height_m))
+    wall = cells(rng.uniform(*WALL_M))
+    return rng, res, cells, shape, wall, max(wall, cells(0.2))
 
 
 def _corridor_lines(rng: np.random.Generator, length_m: float, outer_m: float) -> list[tuple[float, float]]:
@@ -475,21 +483,7 @@ def house_layout(
     >>> len(layout.rooms) >= 4, len(layout.doors) >= len(layout.rooms) + len(layout.corridors) - 1
     (True, True)
     """
-    if not (isinstance(seed, int | np.integer) and not isinstance(seed, bool)):
-        raise ConfigError(f"the seed of a procedural house must be an integer, got {seed!r}")
-    if not (math.isfinite(width_m) and math.isfinite(height_m)) or min(width_m, height_m) < 8:
-        raise ConfigError(f"a procedural house needs at least 8 x 8 m, got {width_m} x {height_m} m")
-    if not (0 < resolution <= 0.2):
-        raise ConfigError(f"procedural house resolution must be in (0, 0.2] m, got {resolution}")
-    rng = np.random.default_rng(int(seed))
-    res = float(resolution)
-
-    def cells(metres: float) -> int:
-        return max(1, round(metres / res))
-
-    shape = (cells(width_m), cells(height_m))
-    wall = cells(rng.uniform(*WALL_M))
-    outer = max(wall, cells(0.2))
+    rng, res, cells, shape, wall, outer = _floor("house", seed, width_m, height_m, resolution, 8)
     layout = OfficeLayout(int(seed), res, shape, wall)
     inside = Rect(outer, shape[0] - outer, outer, shape[1] - outer)
     pieces = [inside]
