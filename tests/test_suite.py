@@ -267,3 +267,11 @@ def test_an_impossible_sample_rule_names_the_world():
     text = "name: s\nsample: {count: 1, min_geodesic_m: 500}\nworlds: [aws_small_house]\nplanners: [dynus]"
     with pytest.raises(ConfigError, match="world 'aws_small_house': no start/goal pair .* relax its 'sample' rule"):
         expand_suite(parse_suite(text))
+
+
+def test_builtin_name_wins_over_a_folder_of_that_name(tmp_path, monkeypatch):
+    from vlmnav.bench.suite import load_suite
+
+    (tmp_path / "paper").mkdir()  # e.g. the results folder of an earlier `vlmnav bench paper`
+    monkeypatch.chdir(tmp_path)
+    assert load_suite("paper").name == "paper"

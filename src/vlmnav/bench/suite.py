@@ -257,7 +257,8 @@ def load_suite(spec: str | Path) -> Suite:
     """
     text = str(spec)
     path = Path(text)
-    if text in builtin_suites() and not path.exists():
+    # a built-in name wins over a folder of that name (such as the results of a run of it)
+    if text in builtin_suites() and not path.is_file():
         resource = resources.files("vlmnav").joinpath("data", "suites", f"{text}.yaml")
         return parse_suite(resource.read_text(encoding="utf-8"), base_dir=None, source=f"built-in suite {text!r}")
     if not path.is_file():
