@@ -152,7 +152,7 @@ def reachable_map(
     passable = passable_cells(Grid2D(states, grid.resolution), radius_m)
     if not passable[local]:
         snap_cells = (snap_m if snap_m is not None else radius_m + grid.resolution) / grid.resolution
-        snapped = _nearest_true(passable, local, snap_cells)
+        snapped = nearest_true(passable, local, snap_cells)
         if snapped is None:
             raise PoseError(
                 f"robot ({robot_xy[0]:g}, {robot_xy[1]:g}) has no room: no cell within "
@@ -195,7 +195,7 @@ def _stamp(states: np.ndarray, cell, mask: np.ndarray, where: np.ndarray, value:
     states[xs, ys][m] = value
 
 
-def _nearest_true(mask: np.ndarray, cell, max_cells: float) -> tuple[int, int] | None:
+def nearest_true(mask: np.ndarray, cell, max_cells: float) -> tuple[int, int] | None:
     """Nearest ``True`` cell of ``mask`` to ``cell`` within ``max_cells`` cells (ties: lowest index)."""
     r = int(np.ceil(max_cells)) + 1
     x0, y0 = max(cell[0] - r, 0), max(cell[1] - r, 0)

@@ -40,7 +40,7 @@ from vlmnav.candidates.model import Candidate
 from vlmnav.candidates.view import PlanningView
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN
 from vlmnav.perception.geodesic import GridGraph
-from vlmnav.perception.projection import _nearest_true, dilate_disk, disk
+from vlmnav.perception.projection import dilate_disk, disk, nearest_true
 from vlmnav.perception.window import MapWindow, downsample
 from vlmnav.scoring.base import CandidateScore, ScoreResult
 from vlmnav.settings import OfflineScorerSettings, Settings
@@ -349,7 +349,7 @@ def remaining_routes(
     src = tuple(np.array(sources).T)
     goal = region.grid.world_to_cell(goal_xy)
     if 0 <= goal[0] < n and 0 <= goal[1] < n:
-        snapped = _nearest_true(graph.passable, goal, 2.0)
+        snapped = nearest_true(graph.passable, goal, 2.0)
         if snapped is not None:
             out = graph.distances([snapped])[src] * b
             if np.isfinite(out).all():
@@ -612,7 +612,7 @@ def _block(region: MapWindow, traversable: np.ndarray, cell) -> tuple[int, int] 
     n = region.size_cells
     if not (0 <= bx < n and 0 <= by < n):
         return None
-    return _nearest_true(traversable, (bx, by), 2.0)
+    return nearest_true(traversable, (bx, by), 2.0)
 
 
 class OfflineScorer:

@@ -21,7 +21,7 @@ from vlmnav.candidates.view import PlanningView
 from vlmnav.errors import MapError
 from vlmnav.maps.grid import Grid2D
 from vlmnav.perception.geodesic import GridGraph
-from vlmnav.perception.projection import _nearest_true, passable_cells
+from vlmnav.perception.projection import nearest_true, passable_cells
 from vlmnav.scoring.base import CandidateScore, ScoreResult
 from vlmnav.settings import Settings
 
@@ -42,7 +42,7 @@ def snap_to_passable(passable: np.ndarray, cell: tuple[int, int], radius_cells: 
     """
     if passable[cell[0], cell[1]]:
         return (int(cell[0]), int(cell[1]))
-    return _nearest_true(passable, cell, radius_cells)
+    return nearest_true(passable, cell, radius_cells)
 
 
 class OracleScorer:

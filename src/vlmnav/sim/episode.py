@@ -49,7 +49,7 @@ import numpy as np
 from vlmnav.candidates.frontier import frontier_mask
 from vlmnav.errors import PoseError, VlmnavError
 from vlmnav.maps.grid import FREE, Grid2D, VoxelGrid
-from vlmnav.perception.projection import _nearest_true, flatten_band, reachable_map
+from vlmnav.perception.projection import flatten_band, nearest_true, reachable_map
 from vlmnav.planner.decision import Decision
 from vlmnav.settings import Settings
 from vlmnav.sim.dynus import LocalPlan, known_free_prefix, plan_local, polyline_length
@@ -436,13 +436,13 @@ class EpisodeRun:
         r = self.settings.robot.radius_m
         snap = r / grid.resolution + 2
         goal_cell = grid.cell_of(self.goal, "goal")
-        if _nearest_true(grid.states == FREE, goal_cell, snap) is None:
+        if nearest_true(grid.states == FREE, goal_cell, snap) is None:
             return False
         try:
             reach = reachable_map(grid, self.pos, r)
         except VlmnavError:
             return False
-        return _nearest_true(reach.passable, goal_cell, snap) is not None
+        return nearest_true(reach.passable, goal_cell, snap) is not None
 
     # -- the end ---------------------------------------------------------------
 
