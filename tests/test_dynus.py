@@ -11,6 +11,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
+from vlmnav.perception.geodesic import polyline_length
 from vlmnav.settings import Settings
 from vlmnav.sim.dynus import (
     coarse_factor,
@@ -18,7 +19,6 @@ from vlmnav.sim.dynus import (
     known_free_prefix,
     local_region,
     plan_local,
-    polyline_length,
     project_subgoal,
 )
 

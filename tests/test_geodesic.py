@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vlmnav.errors import MapError
-from vlmnav.perception.geodesic import GridGraph, distance_field, path_length, shortest_path
+from vlmnav.perception.geodesic import GridGraph, distance_field, polyline_length, shortest_path
 
 
 def test_open_grid_octile_distance():
@@ -44,7 +44,7 @@ def test_path_stays_on_free_cells_and_matches_distance():
         cells, length = res
         assert free[cells[:, 0], cells[:, 1]].all()
         assert length == pytest.approx(d[39, 29])
-        assert path_length(cells) == pytest.approx(length)
+        assert polyline_length(cells) == pytest.approx(length)
         steps = np.abs(np.diff(cells, axis=0))
         assert steps.max() <= 1
         # every diagonal step has both orthogonal cells free

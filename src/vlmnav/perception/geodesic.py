@@ -145,9 +145,13 @@ def shortest_path(
     return GridGraph(passable).path(start, goal)
 
 
-def path_length(cells: np.ndarray) -> float:
-    """Length in cells of a polyline of cells."""
-    cells = np.asarray(cells, float)
-    if len(cells) < 2:
+def polyline_length(points: np.ndarray) -> float:
+    """Length of a polyline of points ``(N, 2)``, in their units (cells or metres).
+
+    >>> polyline_length(np.array([[0.0, 0.0], [3.0, 4.0], [3.0, 5.0]]))
+    6.0
+    """
+    points = np.asarray(points, float)
+    if len(points) < 2:
         return 0.0
-    return float(np.hypot(*np.diff(cells, axis=0).T).sum())
+    return float(np.hypot(*np.diff(points, axis=0).T).sum())

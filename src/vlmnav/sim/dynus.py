@@ -56,7 +56,7 @@ import numpy as np
 from vlmnav.errors import MapError
 from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
 from vlmnav.maps.visibility import segments_clear, shortcut_path
-from vlmnav.perception.geodesic import GridGraph
+from vlmnav.perception.geodesic import GridGraph, polyline_length
 from vlmnav.perception.projection import dilate_disk
 from vlmnav.settings import Settings
 
@@ -91,18 +91,6 @@ class LocalPlan:
     def length_m(self) -> float:
         """Length of the executed part."""
         return polyline_length(self.executed_xy)
-
-
-def polyline_length(xy: np.ndarray) -> float:
-    """Length of a polyline of points ``(N, 2)``.
-
-    >>> polyline_length(np.array([[0.0, 0.0], [3.0, 4.0], [3.0, 5.0]]))
-    6.0
-    """
-    xy = np.asarray(xy, float)
-    if len(xy) < 2:
-        return 0.0
-    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
 
 
 def project_subgoal(

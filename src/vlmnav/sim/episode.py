@@ -49,10 +49,11 @@ import numpy as np
 from vlmnav.candidates.frontier import frontier_mask
 from vlmnav.errors import PoseError, VlmnavError
 from vlmnav.maps.grid import FREE, Grid2D, VoxelGrid
+from vlmnav.perception.geodesic import polyline_length
 from vlmnav.perception.projection import flatten_band, nearest_true, reachable_map
 from vlmnav.planner.decision import Decision
 from vlmnav.settings import Settings
-from vlmnav.sim.dynus import LocalPlan, known_free_prefix, plan_local, polyline_length
+from vlmnav.sim.dynus import LocalPlan, known_free_prefix, plan_local
 from vlmnav.sim.planners import DynusPlanner, SubgoalPlanner, make_sim_planner
 from vlmnav.sim.results import EpisodeResult
 from vlmnav.sim.sensor import BeliefMap, RangeSensor

@@ -47,9 +47,9 @@ except ImportError:  # pragma: no cover - exercised only without the extra
 
 from vlmnav.candidates.view import PlanningView, build_planning_view
 from vlmnav.errors import ConfigError, PoseError
+from vlmnav.perception.geodesic import polyline_length
 from vlmnav.planner.decision import Decision
 from vlmnav.settings import Settings
-from vlmnav.sim.dynus import polyline_length
 from vlmnav.sim.episode import EpisodeRun
 from vlmnav.sim.procedural import sample_start_goal
 from vlmnav.sim.results import EpisodeResult

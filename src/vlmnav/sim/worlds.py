@@ -35,7 +35,7 @@ import numpy as np
 from vlmnav.errors import ConfigError, MapError, PoseError
 from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D, VoxelGrid
 from vlmnav.maps.visibility import shortcut_path
-from vlmnav.perception.geodesic import GridGraph
+from vlmnav.perception.geodesic import GridGraph, polyline_length
 from vlmnav.perception.projection import flatten_band, passable_cells
 from vlmnav.settings import Settings
 from vlmnav.sim.procedural import procedural_house, procedural_office
@@ -259,6 +259,5 @@ def optimal_path(
     grid = world.truth_2d
     xy = grid.origin + (cells + 0.5) * grid.resolution
     xy = np.vstack([[float(start[0]), float(start[1])], xy[1:-1], [float(goal[0]), float(goal[1])]])
-    length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
-    return xy, length
+    return xy, polyline_length(xy)
 
