@@ -15,6 +15,7 @@ Two steps, each a plain function:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy import ndimage
@@ -148,7 +149,9 @@ def reachable_map(
     off = (crop[0].start, crop[1].start)
     states = grid.states[crop].copy()
     local = (robot_cell[0] - off[0], robot_cell[1] - off[1])
-    _stamp(states, local, disk(r_cells), where=states == UNKNOWN, value=FREE)
+    # the robot's own footprint is free
+    xs, ys, body_disk = disk_around(states.shape, local, r_cells)
+    states[xs, ys][body_disk & (states[xs, ys] == UNKNOWN)] = FREE
     passable = passable_cells(Grid2D(states, grid.resolution), radius_m)
     if not passable[local]:
         snap_cells = (snap_m if snap_m is not None else radius_m + grid.resolution) / grid.resolution
@@ -185,14 +188,27 @@ def _known_box(states: np.ndarray, cell, margin: int) -> tuple[slice, slice]:
     )
 
 
-def _stamp(states: np.ndarray, cell, mask: np.ndarray, where: np.ndarray, value: int) -> None:
-    """Set ``states`` to ``value`` under ``mask`` centred on ``cell``, where ``where`` holds."""
-    h = mask.shape[0] // 2
-    x0, y0 = cell[0] - h, cell[1] - h
-    xs = slice(max(x0, 0), min(x0 + mask.shape[0], states.shape[0]))
-    ys = slice(max(y0, 0), min(y0 + mask.shape[1], states.shape[1]))
-    m = mask[xs.start - x0 : xs.stop - x0, ys.start - y0 : ys.stop - y0] & where[xs, ys]
-    states[xs, ys][m] = value
+def disk_around(shape, cell, radius_cells: float) -> tuple[slice, slice, np.ndarray]:
+    """The part of a grid of ``shape`` near ``cell``: slices, and the disk of
+    ``radius_cells`` around ``cell`` cut to them.
+
+    >>> xs, ys, near = disk_around((10, 10), (0, 5), 1.0)
+    >>> (xs, ys, near.astype(int).tolist())
+    (slice(0, 2, None), slice(4, 7, None), [[1, 1, 1], [0, 1, 0]])
+    """
+    d = _cached_disk(float(radius_cells))
+    r = d.shape[0] // 2
+    x0, y0 = int(cell[0]) - r, int(cell[1]) - r
+    xs = slice(max(x0, 0), min(x0 + 2 * r + 1, shape[0]))
+    ys = slice(max(y0, 0), min(y0 + 2 * r + 1, shape[1]))
+    return xs, ys, d[xs.start - x0 : xs.stop - x0, ys.start - y0 : ys.stop - y0]
+
+
+@lru_cache(maxsize=64)
+def _cached_disk(radius_cells: float) -> np.ndarray:
+    d = disk(radius_cells)
+    d.setflags(write=False)
+    return d
 
 
 def nearest_true(mask: np.ndarray, cell, max_cells: float) -> tuple[int, int] | None:

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from functools import lru_cache
 
 import numpy as np
 from scipy import ndimage
@@ -40,7 +39,7 @@ from vlmnav.candidates.model import Candidate
 from vlmnav.candidates.view import PlanningView
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN
 from vlmnav.perception.geodesic import GridGraph
-from vlmnav.perception.projection import dilate_disk, disk, nearest_true
+from vlmnav.perception.projection import dilate_disk, disk_around, nearest_true
 from vlmnav.perception.window import MapWindow, downsample
 from vlmnav.scoring.base import CandidateScore, ScoreResult
 from vlmnav.settings import OfflineScorerSettings, Settings
@@ -272,7 +271,7 @@ def opening_widths(
 
 def _labels_near(labels: np.ndarray, cell, radius_cells: float) -> set[int]:
     """Component labels within ``radius_cells`` of ``cell`` (0, the background, excluded)."""
-    xs, ys, near = _disk_crop(labels.shape, cell, radius_cells)
+    xs, ys, near = disk_around(labels.shape, cell, radius_cells)
     found = labels[xs, ys][near]
     return set(np.unique(found[found > 0]).tolist())
 
@@ -289,30 +288,12 @@ def unknown_beyond(traversable: np.ndarray, unknown: np.ndarray, cell, radius_ce
     >>> unknown_beyond(~walls, unknown & ~walls, (5, 2), 4)     # only the side y < 5
     16
     """
-    xs, ys, near = _disk_crop(traversable.shape, cell, radius_cells)
+    xs, ys, near = disk_around(traversable.shape, cell, radius_cells)
     labels, _ = ndimage.label(traversable[xs, ys] & near, structure=_FOUR)
     own = labels[int(cell[0]) - xs.start, int(cell[1]) - ys.start]
     if own == 0:
         return 0
     return int(np.count_nonzero((labels == own) & unknown[xs, ys]))
-
-
-@lru_cache(maxsize=64)
-def _disk(radius_cells: float) -> np.ndarray:
-    """:func:`~vlmnav.perception.projection.disk`, kept per radius (read-only)."""
-    d = disk(radius_cells)
-    d.setflags(write=False)
-    return d
-
-
-def _disk_crop(shape, cell, radius_cells: float) -> tuple[slice, slice, np.ndarray]:
-    """Slices of an array of ``shape`` around ``cell`` and the disk mask cut to them."""
-    d = _disk(float(radius_cells))
-    r = d.shape[0] // 2
-    x0, y0 = int(cell[0]) - r, int(cell[1]) - r
-    xs = slice(max(x0, 0), min(x0 + 2 * r + 1, shape[0]))
-    ys = slice(max(y0, 0), min(y0 + 2 * r + 1, shape[1]))
-    return xs, ys, d[xs.start - x0 : xs.stop - x0, ys.start - y0 : ys.stop - y0]
 
 
 def remaining_routes(
