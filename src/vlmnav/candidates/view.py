@@ -17,7 +17,7 @@ from vlmnav.candidates.model import Candidate
 from vlmnav.errors import MapError, PoseError
 from vlmnav.maps.grid import OCCUPIED, Grid2D, VoxelGrid
 from vlmnav.perception.geodesic import GridGraph
-from vlmnav.perception.projection import flatten_band, nearest_true, reachable_map
+from vlmnav.perception.projection import flatten_band, reachable_map
 from vlmnav.perception.window import MapWindow, fit_window, robot_window
 from vlmnav.settings import Settings
 
@@ -162,8 +162,7 @@ def build_planning_view(
     distance = np.full(grid.shape, np.inf)
     distance[region] = dist_local
 
-    snap_cells = settings.robot.radius_m / r + 2
-    goal_near = nearest_true(passable, goal_cell, snap_cells)
+    goal_near = rm.reachable_near(goal_cell)
     goal_reachable = goal_near is not None
     goal_in_window = window.contains_cell(goal_cell)
     goal_rc = window.rc_of_cell(goal_cell) if goal_in_window else None
@@ -194,7 +193,7 @@ def build_planning_view(
                 special.append(c)
     else:
         target = _projection(grid, window, robot_xy, goal_xy)
-        near = nearest_true(passable, target.cell, snap_cells)
+        near = rm.reachable_near(target.cell)
         if near is not None and window.contains_cell(near):
             c = make(target.label, "projection", near)
             if c is not None:

@@ -118,6 +118,13 @@ class ReachableMap:
     grid: Grid2D
     passable: np.ndarray
     robot_cell: tuple[int, int]
+    radius_m: float
+
+    def reachable_near(self, cell) -> tuple[int, int] | None:
+        """The reachable cell nearest ``cell`` within the robot radius plus two cells, or
+        ``None``: where the robot can get to a point that lies too close to a wall for its
+        centre (a goal by a wall, the projection K on one)."""
+        return nearest_true(self.passable, cell, self.radius_m / self.grid.resolution + 2)
 
 
 def reachable_map(
@@ -171,7 +178,7 @@ def reachable_map(
     reach = np.zeros(grid.shape, bool)
     reach[crop] = reach_crop
     robot_cell = (int(local[0] + off[0]), int(local[1] + off[1]))
-    return ReachableMap(grid.with_states(out), reach, robot_cell)
+    return ReachableMap(grid.with_states(out), reach, robot_cell, radius_m)
 
 
 def _known_box(states: np.ndarray, cell, margin: int) -> tuple[slice, slice]:

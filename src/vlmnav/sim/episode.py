@@ -435,15 +435,15 @@ class EpisodeRun:
         """As the planning view judges it: a passable cell near the goal is connected to the
         robot through known free space. Checked only once known free space nears the goal."""
         r = self.settings.robot.radius_m
-        snap = r / grid.resolution + 2
         goal_cell = grid.cell_of(self.goal, "goal")
-        if nearest_true(grid.states == FREE, goal_cell, snap) is None:
+        # cheap test first: no known free cell near the goal, no need for the whole map
+        if nearest_true(grid.states == FREE, goal_cell, r / grid.resolution + 2) is None:
             return False
         try:
             reach = reachable_map(grid, self.pos, r)
         except VlmnavError:
             return False
-        return nearest_true(reach.passable, goal_cell, snap) is not None
+        return reach.reachable_near(goal_cell) is not None
 
     # -- the end ---------------------------------------------------------------
 
