@@ -8,13 +8,13 @@ candidates -- on what the robot has observed and returns a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from vlmnav.candidates.frontier import frontier_clusters
 from vlmnav.candidates.model import Candidate
-from vlmnav.errors import MapError, PoseError
+from vlmnav.errors import MapError
 from vlmnav.maps.grid import OCCUPIED, Grid2D, VoxelGrid
 from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.projection import flatten_band, reachable_map
@@ -312,14 +312,8 @@ def _cap(cands: list[Candidate], max_candidates: int) -> list[Candidate]:
 def _label(cands: list[Candidate]) -> list[Candidate]:
     """``C1..Cn`` in reading order of the VLM map, then the goal or its projection."""
     frontier = sorted((c for c in cands if c.kind == "frontier"), key=lambda c: (c.map_rc, c.cell))
-    out = [_relabel(c, f"C{i}") for i, c in enumerate(frontier, start=1)]
+    out = [replace(c, label=f"C{i}") for i, c in enumerate(frontier, start=1)]
     return out + [c for c in cands if c.kind != "frontier"]
 
 
-def _relabel(c: Candidate, label: str) -> Candidate:
-    from dataclasses import replace
-
-    return replace(c, label=label)
-
-
-__all__ = ["PlanningView", "Target", "build_planning_view", "to_2d", "PoseError"]
+__all__ = ["PlanningView", "Target", "build_planning_view", "to_2d"]
