@@ -113,9 +113,9 @@ class SpyPlanner(SubgoalPlanner):
         super().__init__("spy", Planner(settings, scorer=GreedyFrontierScorer()))
         self.maps = []
 
-    def decide(self, belief, robot_xy, goal_xy):
+    def decide(self, belief, robot_xy, goal_xy, exclude_xy=()):
         self.maps.append(belief.states.copy())
-        return super().decide(belief, robot_xy, goal_xy)
+        return super().decide(belief, robot_xy, goal_xy, exclude_xy)
 
 
 def test_planner_map_holds_only_what_the_sensor_saw(office):

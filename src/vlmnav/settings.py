@@ -80,6 +80,12 @@ class CandidateSettings(_Section):
         description="Frontier candidates nearer the robot than this are left out: the robot "
         "stands on them already (a 3D sensor's blind zone makes such frontiers).",
     )
+    exclude_radius_m: float = Field(
+        1.0,
+        ge=0,
+        description="Candidates this near a place the robot's local planner could not reach "
+        "(passed as exclude_xy) are left out.",
+    )
     max_cluster_length_m: float = Field(
         6.0,
         gt=0,

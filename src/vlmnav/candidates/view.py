@@ -8,6 +8,7 @@ candidates -- on what the robot has observed and returns a
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -117,8 +118,14 @@ def build_planning_view(
     robot_xy: tuple[float, float],
     goal_xy: tuple[float, float],
     settings: Settings | None = None,
+    exclude_xy: Sequence[Sequence[float]] = (),
 ) -> PlanningView:
     """Steps 1-3 of the pipeline: 3D to 2D, window, candidates.
+
+    ``exclude_xy`` are places the robot's own stack has found it cannot reach (its
+    local planner found no way to a subgoal there): candidates within
+    ``candidates.exclude_radius_m`` of one are left out, so that the same
+    unreachable subgoal is not chosen again and again.
 
     Raises :class:`~vlmnav.errors.PoseError` when the robot is outside the map or in a
     wall, or the goal is outside the map.
@@ -219,6 +226,11 @@ def build_planning_view(
             if c is not None and math.dist(c.world, robot_xy) > settings.candidates.min_distance_m:
                 frontiers.append(c)
 
+    excluded = [(float(x), float(y)) for x, y in exclude_xy]
+    if excluded:
+        radius = settings.candidates.exclude_radius_m
+        special = [c for c in special if all(math.dist(c.world, e) > radius for e in excluded)]
+        frontiers = [c for c in frontiers if all(math.dist(c.world, e) > radius for e in excluded)]
     kept = _deduplicate(special, frontiers, graph, off, r, settings)
     kept = _cap(kept, settings.candidates.max_candidates)
     candidates = _label(kept)

@@ -62,15 +62,19 @@ class Planner:
         self.fallback = fallback
 
     def view(
-        self, occupancy: Grid2D | VoxelGrid, robot_xy, goal_xy
+        self, occupancy: Grid2D | VoxelGrid, robot_xy, goal_xy, exclude_xy=()
     ) -> PlanningView:
         """Steps 1-3 only (raises :class:`VlmnavError` on bad input)."""
-        return build_planning_view(occupancy, robot_xy, goal_xy, self.settings)
+        return build_planning_view(occupancy, robot_xy, goal_xy, self.settings, exclude_xy)
 
-    def decide(self, occupancy: Grid2D | VoxelGrid, robot_xy, goal_xy) -> Decision:
-        """One decision, blocking until the scorer answers (or its deadline passes)."""
+    def decide(self, occupancy: Grid2D | VoxelGrid, robot_xy, goal_xy, exclude_xy=()) -> Decision:
+        """One decision, blocking until the scorer answers (or its deadline passes).
+
+        ``exclude_xy``: places the robot's local planner could not reach; candidates
+        near them are left out (see :func:`~vlmnav.candidates.view.build_planning_view`).
+        """
         t0 = time.perf_counter()
-        view_or_decision = self._view_or_failure(occupancy, robot_xy, goal_xy)
+        view_or_decision = self._view_or_failure(occupancy, robot_xy, goal_xy, exclude_xy)
         if isinstance(view_or_decision, Decision):
             return view_or_decision
         t1 = time.perf_counter()
@@ -79,10 +83,12 @@ class Planner:
         decision.timings["total_s"] = time.perf_counter() - t0
         return decision
 
-    async def adecide(self, occupancy: Grid2D | VoxelGrid, robot_xy, goal_xy) -> Decision:
+    async def adecide(
+        self, occupancy: Grid2D | VoxelGrid, robot_xy, goal_xy, exclude_xy=()
+    ) -> Decision:
         """Like :meth:`decide`, awaiting the scorer (for asyncio robot stacks)."""
         t0 = time.perf_counter()
-        view_or_decision = self._view_or_failure(occupancy, robot_xy, goal_xy)
+        view_or_decision = self._view_or_failure(occupancy, robot_xy, goal_xy, exclude_xy)
         if isinstance(view_or_decision, Decision):
             return view_or_decision
         view = view_or_decision
@@ -121,9 +127,9 @@ class Planner:
 
     # -- internals -------------------------------------------------------------
 
-    def _view_or_failure(self, occupancy, robot_xy, goal_xy) -> PlanningView | Decision:
+    def _view_or_failure(self, occupancy, robot_xy, goal_xy, exclude_xy) -> PlanningView | Decision:
         try:
-            return self.view(occupancy, robot_xy, goal_xy)
+            return self.view(occupancy, robot_xy, goal_xy, exclude_xy)
         except VlmnavError as exc:
             return Decision(
                 subgoal_xy=(float(goal_xy[0]), float(goal_xy[1])),

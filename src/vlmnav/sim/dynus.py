@@ -57,7 +57,7 @@ from vlmnav.errors import MapError
 from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
 from vlmnav.maps.visibility import segments_clear, shortcut_path
 from vlmnav.perception.geodesic import GridGraph, polyline_length
-from vlmnav.perception.projection import dilate_disk
+from vlmnav.perception.projection import dilate_disk, disk_around
 from vlmnav.settings import Settings
 
 #: A path stops this many cells (of the fine map) before the first cell it may not touch.
@@ -305,8 +305,12 @@ def plan_local(
     (it is not snapped) or in an enclosed pocket (the unobserved inside of a thick
     wall). DYNUS's local map then grows with its last path; here the search is run
     on the whole belief map toward the target itself, so that the robot follows the
-    optimistic route instead of spinning in place. Only when the target cannot be
-    reached even so is the plan a failure: the target is walled off in the belief.
+    optimistic route instead of spinning in place. If that fails too, the robot may
+    stand inside the inflation (it drove there before a wall beside it was seen): the
+    search is run once more with the obstacle-free cells within the inflation radius
+    of the robot opened, so that it backs away from the wall. Only when the target
+    cannot be reached even so is the plan a failure: the target is walled off in the
+    belief.
 
     Examples
     --------
@@ -331,7 +335,10 @@ def plan_local(
     k = coarse_factor(belief.resolution, m.local_resolution_m)
     plan = _search(belief, downsample(belief, k, bounds), a, target, subgoal, settings)
     if plan is None:
-        plan = _search(belief, downsample(belief, k), a, target, target, settings, whole_map=True)
+        whole = downsample(belief, k)
+        plan = _search(belief, whole, a, target, target, settings, whole_map=True)
+        if plan is None:
+            plan = _search(belief, whole, a, target, target, settings, whole_map=True, escape=True)
     if plan is None:
         here = np.asarray([a])
         return LocalPlan(
@@ -345,7 +352,7 @@ def plan_local(
     return plan
 
 
-def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=False):
+def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=False, escape=False):
     """Search ``a -> subgoal`` on ``coarse``; ``None`` when the subgoal cannot be reached."""
     passable = ~dilate_disk(coarse.occupied, inflation_cells(settings, coarse.resolution))
     # DYNUS forces a box around its (unsnapped) subgoal free, so that a subgoal near a
@@ -361,6 +368,12 @@ def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=F
     start = coarse.cell_of(a)
     goal = coarse.cell_of(subgoal)
     passable[start] = True
+    if escape:
+        # the robot stands inside the inflation (it drove there before a wall beside it
+        # was seen): the cells around it that hold no obstacle are opened, so that it
+        # backs away instead of being walled in by its own safety margin
+        xs, ys, near = disk_around(passable.shape, start, inflation_cells(settings, coarse.resolution) + 1)
+        passable[xs, ys] |= near & ~coarse.occupied[xs, ys]
     if subgoal == target and belief.states[belief.cell_of(target, "target")] != OCCUPIED:
         passable[goal] = True  # its coarse cell may hold a wall beside a free target
     found = GridGraph(passable).path(start, goal)

@@ -7,8 +7,8 @@ Each cycle of :func:`run_episode`:
    and the 2D map is the real 3D -> 2D step, :func:`~vlmnav.perception.projection.flatten_band`);
 2. **decide** (high-level planners only) when DESIGN.md "When to decide again" says
    so: no subgoal yet, the subgoal reached, no longer a frontier, no longer
-   reachable (the local search cannot reach it), or ``planner.redecide_period_s``
-   elapsed. When the goal is reachable through known free space the robot heads
+   reachable (the local search cannot reach it: later decisions leave out candidates
+   near it), or ``planner.redecide_period_s`` elapsed. When the goal is reachable through known free space the robot heads
    straight for it, with no scorer call (a ``"direct"`` decision);
 3. **plan** -- the DYNUS-like local planner (:func:`~vlmnav.sim.dynus.plan_local`)
    toward the current subgoal (``dynus``: always the terminal goal);
@@ -202,6 +202,8 @@ class EpisodeRun:
         self.pending: _Pending | None = None
         self.last_asked_s = -math.inf
         self.latencies: list[float] = []
+        # subgoals the local planner found no way to: left out of later decisions
+        self.unreachable: list[tuple[float, float]] = []
 
     # -- the loop --------------------------------------------------------------
 
@@ -230,7 +232,9 @@ class EpisodeRun:
         plan = plan_local(grid, self.pos, target, self.settings, self.speed, self.last_path)
         if not plan.ok:
             if self.planner.high_level and target != self.goal:
-                self.subgoal_done = True  # no longer reachable: decide again
+                # no longer reachable: decide again, without candidates near it
+                self.subgoal_done = True
+                self.unreachable.append(target)
                 self._idle()
                 return None
             return f"stopped: {plan.failure}"
@@ -367,7 +371,7 @@ class EpisodeRun:
         return None
 
     def _ask(self, trigger: str) -> None:
-        decision = self.planner.decide(self.belief.grid, self.pos, self.goal)
+        decision = self.planner.decide(self.belief.grid, self.pos, self.goal, self.unreachable)
         latency = simulated_latency(decision, self.settings)
         pending = self.submit(decision, trigger, latency)
         if self.settings.planner.blocking:

@@ -70,8 +70,8 @@ class SubgoalPlanner:
         self.planner = planner
         self.scorer_name = planner.scorer.name
 
-    def decide(self, belief: Grid2D | VoxelGrid, robot_xy, goal_xy) -> Decision:
-        return self.planner.decide(belief, robot_xy, goal_xy)
+    def decide(self, belief: Grid2D | VoxelGrid, robot_xy, goal_xy, exclude_xy=()) -> Decision:
+        return self.planner.decide(belief, robot_xy, goal_xy, exclude_xy)
 
 
 def make_sim_planner(
