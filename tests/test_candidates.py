@@ -183,3 +183,22 @@ def test_frontier_the_robot_stands_on_is_left_out():
     keep = build_planning_view(g, (14.55, 5.0), (18.0, 4.45),
                                Settings().updated(candidates={"min_distance_m": 0.0}))
     assert [c for c in keep.candidates if c.kind == "frontier" and c.cell[0] == 149]
+
+
+def test_candidates_near_a_place_the_robot_could_not_reach_are_left_out():
+    # twin corridors, the goal beyond their open ends: the goal's projection P at the end
+    # of the southern one (y 5.15 m), a frontier at the end of the northern one (6.45 m)
+    g = twin_corridors()
+    robot, goal = (3.0, 4.7), (19.0, 5.6)
+    view = build_planning_view(g, robot, goal)
+    assert [c.kind for c in view.candidates] == ["frontier", "projection"]
+    dropped = view.candidates[0]
+    # the local planner found no way to a subgoal 0.8 m from it: within the 1 m radius
+    near = (dropped.world[0], dropped.world[1] + 0.8)
+    view2 = build_planning_view(g, robot, goal, exclude_xy=[near])
+    assert all(math.dist(c.world, dropped.world) > 1e-9 for c in view2.candidates)
+    assert {c.world for c in view2.candidates} == {c.world for c in view.candidates} - {dropped.world}
+    # a radius of 0 leaves everything in; an excluded place far away changes nothing
+    none = Settings().updated(candidates={"exclude_radius_m": 0.0})
+    assert len(build_planning_view(g, robot, goal, none, exclude_xy=[near]).candidates) == len(view.candidates)
+    assert len(build_planning_view(g, robot, goal, exclude_xy=[(50.0, 50.0)]).candidates) == len(view.candidates)

@@ -238,3 +238,27 @@ def test_executed_path_touches_only_known_free_cells(seed, unknown_frac):
         away = np.max(np.abs(pts - np.asarray(plan.subgoal_xy)), axis=1) > 0.4 + 0.2
         assert points_clearance(g, pts[away]) >= 0.2 - 1e-9
     assert plan.length_m == pytest.approx(polyline_length(plan.executed_xy))
+
+
+def test_a_robot_walled_in_by_its_own_inflation_backs_out():
+    """A 0.6 m niche (walls at x = 2.0-2.1 and 2.7-2.8 m, closed at y = 5.0 m), with the
+    robot 0.3 m from either wall: every coarse cell around it lies within the 0.4 m
+    inflation, so the plain search finds no way out; the recovery search opens the
+    obstacle-free cells within the inflation radius of the robot, and the robot drives
+    out through the niche's mouth (y = 4.0 m) on known free cells only."""
+    s = np.full((60, 60), FREE, np.uint8)
+    s[0, :] = s[-1, :] = s[:, 0] = s[:, -1] = OCCUPIED
+    s[20, 40:51] = OCCUPIED
+    s[27, 40:51] = OCCUPIED
+    s[20:28, 50] = OCCUPIED
+    g = Grid2D(s, 0.1)
+    robot = (2.4, 4.3)
+    plan = plan_local(g, robot, (1.0, 1.0), S)
+    assert plan.ok and plan.whole_map
+    assert plan.executed_xy[-1][1] < robot[1]
+    cells = sample_cells(g, plan.executed_xy)
+    assert np.all(g.states[cells[:, 0], cells[:, 1]] == FREE)
+    # deeper in the niche (0.6 m from its mouth) the recovery is not enough: a failure
+    # that says why, not a path through the inflation of the whole niche
+    deep = plan_local(g, (2.4, 4.5), (1.0, 1.0), S)
+    assert not deep.ok and "walled off" in deep.failure
