@@ -111,6 +111,25 @@ def test_projection_k_stops_at_the_wall():
     assert k.label == "K" and k.cell == (146, 100)
 
 
+def test_goal_in_view_but_not_reachable_gets_its_projection_onto_the_known_space():
+    # the corridor (known to x = 15 m, unknown beyond) and the goal 3 m past its end, in
+    # the window: P is where the straight line to the goal leaves the known free space,
+    # the last free cell before x = 15.0 m, on the robot's line y = 5.05 m
+    g = corridor()
+    view = build_planning_view(g, (8.0, 5.05), (18.0, 5.05))
+    assert view.target.label == "G" and not view.goal_reachable
+    (p,) = [c for c in view.candidates if c.kind == "projection"]
+    assert p.label == "P" and p.cell == (149, 50)
+    assert p.geodesic_m == pytest.approx(6.9)
+    # a wall across the line (the corridor closed at x = 15 m) gives no projection
+    closed = corridor(east_open=False)
+    s = closed.states.copy()
+    s[151:, :] = UNKNOWN
+    view = build_planning_view(Grid2D(s, 0.1), (8.0, 5.05), (18.0, 5.05))
+    assert view.target.label == "G" and not view.goal_reachable
+    assert not [c for c in view.candidates if c.kind == "projection"]
+
+
 def test_labels_follow_reading_order_and_cap():
     g = twin_corridors()
     view = build_planning_view(g, (1.5, 5.5), (18.0, 5.5))
@@ -178,11 +197,12 @@ def test_long_frontier_arc_is_split_into_pieces():
 def test_frontier_the_robot_stands_on_is_left_out():
     g = corridor()
     # the robot 0.4 m from the open end: that frontier is within candidates.min_distance_m
+    # (nor the goal's projection onto the known free space there, at the same place)
     near = build_planning_view(g, (14.55, 5.0), (18.0, 4.45))
-    assert not [c for c in near.candidates if c.kind == "frontier" and c.cell[0] == 149]
+    assert not [c for c in near.candidates if c.cell[0] >= 148]
     keep = build_planning_view(g, (14.55, 5.0), (18.0, 4.45),
                                Settings().updated(candidates={"min_distance_m": 0.0}))
-    assert [c for c in keep.candidates if c.kind == "frontier" and c.cell[0] == 149]
+    assert [c for c in keep.candidates if c.cell[0] >= 148]
 
 
 def test_candidates_near_a_place_the_robot_could_not_reach_are_left_out():

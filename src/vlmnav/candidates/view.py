@@ -3,6 +3,14 @@
 :func:`build_planning_view` runs DESIGN.md steps 1-3 -- 3D to 2D, window,
 candidates -- on what the robot has observed and returns a
 :class:`PlanningView`. Scorers receive nothing else.
+
+The goal-like candidate (DESIGN.md 1.3): the goal ``G`` when it lies in the
+window and is reachable through known free space; outside the window its
+projection ``P`` on the window border, or ``K`` where a wall stops the straight
+line first. Where the paper leaves it open -- the goal in the window but not yet
+reachable -- the candidate is ``P`` where the straight line to the goal leaves the
+known free space for unknown space: heading there is heading straight on, as
+DYNUS alone does, so "straight on" is always among the choices.
 """
 
 from __future__ import annotations
@@ -16,7 +24,7 @@ import numpy as np
 from vlmnav.candidates.frontier import frontier_clusters
 from vlmnav.candidates.model import Candidate
 from vlmnav.errors import MapError
-from vlmnav.maps.grid import OCCUPIED, Grid2D, VoxelGrid
+from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D, VoxelGrid
 from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.projection import flatten_band, reachable_map
 from vlmnav.perception.window import MapWindow, fit_window, robot_window
@@ -145,6 +153,7 @@ def build_planning_view(
     goal_xy = (float(goal_xy[0]), float(goal_xy[1]))
     goal_cell = grid.cell_of(goal_xy, "goal")
     rm = reachable_map(grid, robot_xy, settings.robot.radius_m)
+    observed = grid  # as sensed (rm.grid shows free only what the robot's body can cover)
     grid, passable, robot_cell = rm.grid, rm.passable, rm.robot_cell
     r = grid.resolution
     ws = settings.window
@@ -198,6 +207,16 @@ def build_planning_view(
             c = make("G", "goal", goal_near)
             if c is not None:
                 special.append(c)
+        elif not goal_reachable:
+            # the goal is in view but not reachable yet: where the straight line to it
+            # leaves the known free space for unknown space (P) is the way straight on,
+            # where DYNUS alone heads (a wall across the line gives nothing: no way on)
+            cell = _known_projection(observed, robot_xy, goal_xy)
+            near = rm.reachable_near(cell) if cell is not None else None
+            if near is not None and window.contains_cell(near):
+                c = make("P", "projection", near)
+                if c is not None and math.dist(c.world, robot_xy) > settings.candidates.min_distance_m:
+                    special.append(c)
     else:
         target = _projection(grid, window, robot_xy, goal_xy)
         near = rm.reachable_near(target.cell)
@@ -252,6 +271,27 @@ def build_planning_view(
     )
 
 
+def _segment_cells(grid: Grid2D, robot_xy, goal_xy, t_end: float):
+    """Cells of the segment robot -> robot + ``t_end`` (goal - robot), sampled every
+    quarter cell; the last sample a hair before ``t_end``. Returns ``(xs, ys, ts)``."""
+    (rx, ry), (gx, gy) = robot_xy, goal_xy
+    dx, dy = gx - rx, gy - ry
+    length = t_end * math.hypot(dx, dy)
+    n = max(int(length / (grid.resolution / 4)), 1)
+    ts = np.linspace(0.0, t_end, n + 1)
+    ts[-1] = max(t_end - 1e-6 / max(math.hypot(dx, dy), 1e-12), 0.0)
+    xs = np.floor((rx + ts * dx - grid.origin[0]) / grid.resolution).astype(int)
+    ys = np.floor((ry + ts * dy - grid.origin[1]) / grid.resolution).astype(int)
+    return xs, ys, ts
+
+
+def _last_before(xs, ys, first: int) -> tuple[int, int]:
+    """The last sample before sample ``first`` that lies in another cell than it."""
+    before = np.nonzero((xs[:first] != xs[first]) | (ys[:first] != ys[first]))[0]
+    j = int(before[-1]) if before.size else 0
+    return (int(xs[j]), int(ys[j]))
+
+
 def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:
     """Where the segment robot -> goal leaves the window (P), or the last non-occupied
     cell before the first wall on the way (K)."""
@@ -265,26 +305,32 @@ def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:
         elif d < 0:
             t_exit = min(t_exit, (lo - p) / d)
     t_exit = max(t_exit, 0.0)
-    length = t_exit * math.hypot(dx, dy)
-    # walk the segment in steps of a quarter cell; stop just inside the window
-    n = max(int(length / (grid.resolution / 4)), 1)
-    ts = np.linspace(0.0, t_exit, n + 1)
-    ts[-1] = max(t_exit - 1e-6 / max(math.hypot(dx, dy), 1e-12), 0.0)
-    xs = np.floor((rx + ts * dx - grid.origin[0]) / grid.resolution).astype(int)
-    ys = np.floor((ry + ts * dy - grid.origin[1]) / grid.resolution).astype(int)
+    # stop just inside the window
+    xs, ys, ts = _segment_cells(grid, robot_xy, goal_xy, t_exit)
     inside = (xs >= 0) & (xs < grid.shape[0]) & (ys >= 0) & (ys < grid.shape[1])
     hit = np.zeros(len(xs), bool)
     hit[inside] = grid.states[xs[inside], ys[inside]] == OCCUPIED
     if hit.any():
-        first = int(np.argmax(hit))
-        # the last sample before the wall that lies in another cell than the wall
-        before = np.nonzero((xs[:first] != xs[first]) | (ys[:first] != ys[first]))[0]
-        j = int(before[-1]) if before.size else 0
-        last = (int(xs[j]), int(ys[j]))
+        last = _last_before(xs, ys, int(np.argmax(hit)))
         return Target("K", grid.cell_to_world(last), last, window.rc_of_cell(last))
     last = (int(xs[-1]), int(ys[-1]))
     world = (rx + ts[-1] * dx, ry + ts[-1] * dy)
     return Target("P", world, last, window.rc_of_cell(last))
+
+
+def _known_projection(grid: Grid2D, robot_xy, goal_xy) -> tuple[int, int] | None:
+    """The last known-free cell on the segment robot -> goal before unknown space (the
+    goal is in the map); ``None`` when a wall ends the known free part first, or no
+    unknown space lies on the segment."""
+    xs, ys, _ = _segment_cells(grid, robot_xy, goal_xy, 1.0)
+    states = grid.states[xs, ys]
+    stop = states != FREE
+    if not stop.any():
+        return None
+    first = int(np.argmax(stop))
+    if states[first] == OCCUPIED:
+        return None
+    return _last_before(xs, ys, first)
 
 
 def _deduplicate(special, frontiers, graph: GridGraph, off, r, settings) -> list[Candidate]:
