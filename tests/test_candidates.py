@@ -121,13 +121,19 @@ def test_goal_in_view_but_not_reachable_gets_its_projection_onto_the_known_space
     (p,) = [c for c in view.candidates if c.kind == "projection"]
     assert p.label == "P" and p.cell == (149, 50)
     assert p.geodesic_m == pytest.approx(6.9)
-    # a wall across the line (the corridor closed at x = 15 m) gives no projection
-    closed = corridor(east_open=False)
-    s = closed.states.copy()
+    # a wall across the line (the corridor closed at x = 15 m, a way on through a side
+    # opening at x = 12 m): K, the last free cell before the wall
+    s = corridor(east_open=False).states.copy()
     s[151:, :] = UNKNOWN
+    s[116:128, 60] = FREE  # a 1.2 m side opening: a frontier
     view = build_planning_view(Grid2D(s, 0.1), (8.0, 5.05), (18.0, 5.05))
     assert view.target.label == "G" and not view.goal_reachable
-    assert not [c for c in view.candidates if c.kind == "projection"]
+    (k,) = [c for c in view.candidates if c.kind == "projection"]
+    assert k.label == "K" and k.cell == (146, 50)  # 0.3 m + a cell from the wall at x = 15 m
+    # ... and with no frontier at all (the side opening closed) there is no way on
+    s[116:128, 60] = OCCUPIED
+    sealed = build_planning_view(Grid2D(s, 0.1), (8.0, 5.05), (18.0, 5.05))
+    assert sealed.candidates == ()
 
 
 def test_labels_follow_reading_order_and_cap():

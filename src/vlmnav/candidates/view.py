@@ -8,9 +8,10 @@ The goal-like candidate (DESIGN.md 1.3): the goal ``G`` when it lies in the
 window and is reachable through known free space; outside the window its
 projection ``P`` on the window border, or ``K`` where a wall stops the straight
 line first. Where the paper leaves it open -- the goal in the window but not yet
-reachable -- the candidate is ``P`` where the straight line to the goal leaves the
-known free space for unknown space: heading there is heading straight on, as
-DYNUS alone does, so "straight on" is always among the choices.
+reachable -- the candidate is where the straight line to the goal leaves the known
+free space: ``P`` where unknown space begins, ``K`` where a wall stops it. Heading
+there is heading straight on, as DYNUS alone does, so "straight on" is among the
+choices whenever there is a frontier at all.
 """
 
 from __future__ import annotations
@@ -201,6 +202,7 @@ def build_planning_view(
         )
 
     special: list[Candidate] = []
+    straight_on: Candidate | None = None
     if goal_in_window:
         target = Target("G", goal_xy, goal_cell, goal_rc)
         if goal_reachable and window.contains_cell(goal_near):
@@ -209,14 +211,15 @@ def build_planning_view(
                 special.append(c)
         elif not goal_reachable:
             # the goal is in view but not reachable yet: where the straight line to it
-            # leaves the known free space for unknown space (P) is the way straight on,
-            # where DYNUS alone heads (a wall across the line gives nothing: no way on)
-            cell = _known_projection(observed, robot_xy, goal_xy)
-            near = rm.reachable_near(cell) if cell is not None else None
+            # leaves the known free space (P into unknown space, K at a wall) is the way
+            # straight on, where DYNUS alone heads; offered below when there is a
+            # frontier at all (in a sealed place straight on leads nowhere)
+            label, cell = _known_projection(observed, robot_xy, goal_xy)
+            near = rm.reachable_near(cell)
             if near is not None and window.contains_cell(near):
-                c = make("P", "projection", near)
+                c = make(label, "projection", near)
                 if c is not None and math.dist(c.world, robot_xy) > settings.candidates.min_distance_m:
-                    special.append(c)
+                    straight_on = c
     else:
         target = _projection(grid, window, robot_xy, goal_xy)
         near = rm.reachable_near(target.cell)
@@ -245,6 +248,8 @@ def build_planning_view(
             if c is not None and math.dist(c.world, robot_xy) > settings.candidates.min_distance_m:
                 frontiers.append(c)
 
+    if straight_on is not None and frontiers:
+        special.append(straight_on)
     excluded = [(float(x), float(y)) for x, y in exclude_xy]
     if excluded:
         radius = settings.candidates.exclude_radius_m
@@ -318,19 +323,17 @@ def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:
     return Target("P", world, last, window.rc_of_cell(last))
 
 
-def _known_projection(grid: Grid2D, robot_xy, goal_xy) -> tuple[int, int] | None:
-    """The last known-free cell on the segment robot -> goal before unknown space (the
-    goal is in the map); ``None`` when a wall ends the known free part first, or no
-    unknown space lies on the segment."""
+def _known_projection(grid: Grid2D, robot_xy, goal_xy) -> tuple[str, tuple[int, int]]:
+    """The last known-free cell on the segment robot -> goal (the goal is in the map):
+    ``("K", cell)`` when a wall ends the known free part, ``("P", cell)`` when unknown
+    space does, the goal's cell when the whole segment is known free."""
     xs, ys, _ = _segment_cells(grid, robot_xy, goal_xy, 1.0)
     states = grid.states[xs, ys]
     stop = states != FREE
     if not stop.any():
-        return None
+        return "P", (int(xs[-1]), int(ys[-1]))
     first = int(np.argmax(stop))
-    if states[first] == OCCUPIED:
-        return None
-    return _last_before(xs, ys, first)
+    return ("K" if states[first] == OCCUPIED else "P"), _last_before(xs, ys, first)
 
 
 def _deduplicate(special, frontiers, graph: GridGraph, off, r, settings) -> list[Candidate]:
