@@ -1,26 +1,21 @@
-"""Tune the offline scorer on procedural offices and houses that no evaluation uses, and the paper route.
+"""Validate offline scorer variants on procedural offices and houses that no evaluation uses.
 
-The offline scorer's defaults (``OfflineScorerSettings``) were chosen with this
-script: each variant is the offline planner with some of its parameters replaced,
-run beside ``dynus`` and ``oracle`` on procedural offices (``procedural:SEED``, 40 x
-30 m, pairs at least 15 m apart) and procedural houses (``procedural-house:SEED:WxH``,
-20 x 15, 16 x 12 or 24 x 16 m, pairs at least 10 m apart), seeds from 1000 on (evaluation uses office
-seeds 1..10 and the real maps, which tuning never sees), and on the Willow Garage
-paper route, the paper's own example. Offices alone teach that rooms are dead ends;
-houses, where most routes go through doors, keep that prior honest.
+Each variant is the offline planner with some of its settings replaced (for example
+another fitted model: ``model=PATH``), run beside ``dynus`` and ``oracle`` on
+procedural offices (``procedural:SEED``, 40 x 30 m, pairs at least 15 m apart) and
+procedural houses (``procedural-house:SEED:WxH``, 20 x 15, 16 x 12 or 24 x 16 m, pairs
+at least 10 m apart), seeds from ``--first-seed`` on (at least 1000: evaluation uses
+office and house seeds 1..10 and the real maps, which tuning never sees;
+``benchmarks/fit_offline.py`` fits on seeds 1000.., so validate on others, e.g.
+2000..), and on the Willow Garage paper route, the paper's own example.
 
-    python benchmarks/tune_offline.py --out runs/tune-offline [--offices 20] [--houses 20] [--jobs 2]
-    python benchmarks/tune_offline.py --variant door8 door_penalty_m=8 --variant ...
+    python benchmarks/tune_offline.py --out runs/tune-offline --first-seed 2000 \
+        [--offices 30] [--houses 30] [--jobs 2] --variant mine model=runs/fit/model.json
 
 Prints per variant and group (offices, houses, both) the success rate, the excess
 removed against ``dynus`` over the pairs both solve, the mean ratio to the optimum,
 and the paper route's ratio. Results are kept in ``OUT/<group>``: an episode already
 run (same settings) is not run again.
-
-The current defaults (``open_unknown_relief`` 1, ``unknown_reference_m2`` 50) against
-the previous ones (0 and 20, tuned on offices alone), ``--offices 40 --houses 40``:
-excess removed vs dynus 0.20 vs 0.03 on offices, -0.12 vs -0.62 on houses, 0.08 vs
--0.23 on both; success 78/80 vs 80/80 (dynus 74/80); paper route 1.035 vs 1.077.
 """
 
 from __future__ import annotations
@@ -44,7 +39,13 @@ def parse_variant(items: list[str]) -> tuple[str, dict[str, Any]]:
     values: dict[str, Any] = {}
     for a in assignments:
         key, _, text = a.partition("=")
-        values[key] = float(text) if any(ch in text for ch in ".e") else int(text)
+        try:
+            values[key] = int(text)
+        except ValueError:
+            try:
+                values[key] = float(text)
+            except ValueError:
+                values[key] = text  # e.g. model=PATH
     return label, values
 
 
@@ -58,12 +59,14 @@ def _sampled_suite(name: str, worlds: list[dict[str, Any]], min_geodesic_m: floa
     })
 
 
-def tuning_suites(variants: dict[str, dict[str, Any]], offices: int, houses: int) -> dict[str, Suite]:
+def tuning_suites(
+    variants: dict[str, dict[str, Any]], offices: int, houses: int, first_seed: int = FIRST_TUNING_SEED
+) -> dict[str, Suite]:
     planners = [{"name": "dynus"}, {"name": "oracle"}] + [
         {"name": "offline", "label": label, "settings": {"offline": values} if values else {}}
         for label, values in variants.items()
     ]
-    seeds = range(FIRST_TUNING_SEED, FIRST_TUNING_SEED + max(offices, houses))
+    seeds = range(first_seed, first_seed + max(offices, houses))
     worlds = {
         "tune-procedural": ([{"procedural": {"seed": s}} for s in seeds[:offices]], 15.0),
         "tune-house": (
@@ -105,20 +108,26 @@ def main() -> None:
         "--variant", nargs="+", action="append", default=[],
         metavar=("LABEL", "KEY=VALUE"), help="an offline variant: label, then offline settings",
     )
+    parser.add_argument(
+        "--first-seed", type=int, default=FIRST_TUNING_SEED,
+        help=f"first procedural seed (at least {FIRST_TUNING_SEED}: lower ones are evaluation's)",
+    )
     parser.add_argument("--no-baseline", action="store_true", help="leave out the default 'offline'")
     parser.add_argument("--no-paper", action="store_true", help="skip the Willow paper route")
     args = parser.parse_args()
     variants = ({} if args.no_baseline else {"offline": {}}) | dict(parse_variant(v) for v in args.variant)
     rows = {}
-    for group, suite in tuning_suites(variants, args.offices, args.houses).items():
+    if args.first_seed < FIRST_TUNING_SEED:
+        parser.error(f"--first-seed must be at least {FIRST_TUNING_SEED}")
+    for group, suite in tuning_suites(variants, args.offices, args.houses, args.first_seed).items():
         if group == "tune-paper" and args.no_paper:
             continue
         run_specs(expand_suite(suite), Path(args.out) / group, jobs=args.jobs, progress=False)
         rows[group] = finished_rows(Path(args.out) / group)
     # the two procedural groups pooled, episodes keyed apart by world
     both = [r for g in ("tune-procedural", "tune-house") for r in rows.get(g, [])]
-    last = FIRST_TUNING_SEED + max(args.offices, args.houses) - 1
-    print(f"procedural offices ({args.offices}) and houses ({args.houses}), seeds {FIRST_TUNING_SEED}..{last}")
+    last = args.first_seed + max(args.offices, args.houses) - 1
+    print(f"procedural offices ({args.offices}) and houses ({args.houses}), seeds {args.first_seed}..{last}")
     print("columns per group: success, excess removed vs dynus, mean ratio to optimal")
     print(f"{'planner':<24} {'offices':>22} {'houses':>22} {'both':>22} {'paper ratio':>12}")
     for label in ["dynus", "oracle", *variants]:

@@ -14,11 +14,14 @@ from vlmnav.maps.load import load_map
 from vlmnav.scoring.base import Scorer
 from vlmnav.scoring.greedy import GreedyFrontierScorer
 from vlmnav.scoring.offline import (
+    FEATURE_NAMES,
+    OfflineModel,
     OfflineScorer,
     candidate_evidence,
+    candidate_features,
     complete_walls,
-    dead_end_penalty,
     doors_only,
+    load_offline_model,
     opening_widths,
     unknown_beyond,
     walled_sides,
@@ -68,25 +71,35 @@ def test_the_corridor_beats_a_dead_end_room_that_faces_the_goal():
     assert room and len(east) == 1
     # By hand: the room's frontier is ~8 m from the robot and ~9 m in a straight line from
     # the goal (17 m), the corridor's end 12 m + 11 m (23 m): the greedy frontier cost
-    # prefers the room, and its choice (the room or the wall beside the door, K) leads there
+    # prefers the room, or K on the corridor's wall below it
     assert room[0].goal_cost_m == pytest.approx(17.8, abs=0.5)
     assert east[0].goal_cost_m == pytest.approx(23.0, abs=0.5)
     greedy = GreedyFrontierScorer().score(view)
-    assert greedy.best_label(view) != east[0].label
+    assert greedy.best_label(view) in {room[0].label, "K"}
     # ... but the room is closed once its shadow is taken as wall: out through the door
-    # and east again, more than 30 m. The corridor wins.
+    # and east again, more than 30 m. The room gets no belief; the corridor's end beats it.
     result = OfflineScorer().score(view)
     assert result.source == "offline"
-    assert result.best_label(view) == east[0].label
-    assert result.beliefs[east[0].label] > 0.9
+    assert result.beliefs[room[0].label] < 1e-3
+    assert result.beliefs[east[0].label] > result.beliefs[room[0].label]
+    # (the goal is in the window and the straight line to it meets the corridor's wall
+    # first: K, straight on, whose estimated route also runs east through the corridor,
+    # takes the rest: the bundled model adds 5 m to every other choice's cost)
+    assert result.best_label(view) in {east[0].label, "K"}
     assert sum(result.beliefs.values()) == pytest.approx(1.0)
     assert [s.label for s in result.scores] == view.labels
     why_room = next(s for s in result.scores if s.label == room[0].label).justifications[0]
     assert why_room.startswith("room-like: walls on 3 sides")
-    assert "m opening on the way" in why_room and "dead-end risk" in why_room
+    assert "m opening on the way" in why_room and "estimated route" in why_room
     why_east = next(s for s in result.scores if s.label == east[0].label).justifications[0]
     assert why_east.startswith("corridor-like: 2.")
     assert "from the goal" in why_east and "estimated route" in why_east
+    # K's estimated route is the corridor's: it runs east through the corridor too
+    ev = dict(zip(view.labels, candidate_evidence(view, Settings().offline), strict=True))
+    k = view.candidate("K")
+    assert k.geodesic_m + ev["K"].remaining_m == pytest.approx(
+        east[0].geodesic_m + ev[east[0].label].remaining_m, abs=1.0
+    )
 
 
 def test_evidence_of_the_room_and_the_corridor():
@@ -113,10 +126,12 @@ def test_evidence_of_the_room_and_the_corridor():
 
 def test_goal_in_the_room_lifts_the_room_penalty():
     # the same map, the goal now in the room's unseen corner: the room is where to go
+    # (or straight on toward it, K, the corridor's wall below the room, 1.2 m away)
     view = build_planning_view(seen_room_and_corridor(), ROBOT, (13.0, 8.0))
     room, east = by_position(view)
     result = OfflineScorer().score(view)
-    assert result.best_label(view) in {c.label for c in room}
+    assert result.best_label(view) in {c.label for c in room} | {"K"}
+    assert result.beliefs[room[0].label] > result.beliefs[east[0].label]
 
 
 def seen_rooms():
@@ -140,42 +155,79 @@ def test_doors_only_is_seen_in_a_home_not_in_an_office():
     home = build_planning_view(seen_rooms(), (4.0, 4.0), (15.0, 15.0))
     evidence = candidate_evidence(home, p)
     # one frontier beyond each door, both reached through the 0.9 m door (1.0 m between
-    # wall-cell centres: the 0.6 m width passes, 1.1 m does not)
-    assert len(home.candidates) == 2 and all(e.opening_m == 0.6 for e in evidence)
+    # wall-cell centres: the 0.6 m width passes, 1.1 m does not), and the goal's
+    # straight-on K at the room's wall
+    frontiers = [i for i, c in enumerate(home.candidates) if c.kind == "frontier"]
+    assert len(frontiers) == 2 and all(evidence[i].opening_m == 0.6 for i in frontiers)
+    assert [c.label for c in home.candidates if c.kind == "projection"] == ["K"]
     assert doors_only(home.candidates, evidence, p)
     office = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
     assert not doors_only(office.candidates, candidate_evidence(office, p), p)
-    # with the door prior off when doors are the only way on, what is left is the pocket
-    # part; the justification says why
-    # (with no relief from the unknown beyond, so that the door's part is all there)
-    on = p.model_copy(update={"doors_only_factor": 1.0, "open_unknown_relief": 0.0})
-    off = on.model_copy(update={"doors_only_factor": 0.0})
-    for c, e in zip(home.candidates, evidence, strict=True):
-        pocket = p.pocket_penalty_m * (1 - min(1.0, e.unknown_m2 / p.unknown_reference_m2))
-        fade = min(1.0, e.to_goal_m / p.goal_near_m)
-        assert dead_end_penalty(c, e, off, True) == pytest.approx(fade * pocket)
-        assert dead_end_penalty(c, e, on, True) == pytest.approx(fade * (p.door_penalty_m + pocket))
-    settings = Settings().updated(offline={"doors_only_factor": 0.0, "open_unknown_relief": 0.0})
-    why = OfflineScorer(settings).score(home).scores[0].justifications[0]
-    assert "no corridor-like exit in view" in why
+    # the door feature counts apart when doors are the only way on (a home's view)
+    col = FEATURE_NAMES.index("door_x_only_doors")
+    home_features = candidate_features(home, evidence, p)
+    assert home_features[frontiers, col].tolist() == [1.0, 1.0]
+    office_features = candidate_features(office, candidate_evidence(office, p), p)
+    assert not office_features[:, col].any()
 
 
-def test_open_unknown_beyond_relieves_the_room_prior():
+def test_features_of_the_room_by_hand():
     view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
-    room, _ = by_position(view)
-    p = Settings().offline.model_copy(
-        update={"open_unknown_relief": 0.5, "doors_only_factor": 1.0, "unknown_reference_m2": 20.0}
-    )
-    e = dict(zip(view.labels, candidate_evidence(view, p), strict=True))[room[0].label]
-    # the same room evidence with more and more unknown space beyond: the relief lifts
-    # half of the 3-walled room's 4 m and the door's 4 m at 20 m^2 and more; the pocket
-    # part (6 m at none) is gone at 20 m^2
-    far = replace(e, to_goal_m=50.0)  # no fade
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=0.0), p) == pytest.approx(8.0 + 6.0)
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=10.0), p) == pytest.approx(6.0 + 3.0)
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), p) == pytest.approx(4.0)
-    no_relief = p.model_copy(update={"open_unknown_relief": 0.0})
-    assert dead_end_penalty(room[0], replace(far, unknown_m2=40.0), no_relief) == pytest.approx(8.0)
+    room, east = by_position(view)
+    p = Settings().offline
+    evidence = candidate_evidence(view, p)
+    features = candidate_features(view, evidence, p)
+    i = view.labels.index(room[0].label)
+    f, e = dict(zip(FEATURE_NAMES, features[i], strict=True)), evidence[i]
+    # walled on 3 sides: a room, one side more than a corridor's two; reached through the
+    # 1.1 m door (narrower than door_width_m 1.3); under 3 m^2 of unknown beyond, of the
+    # 50 m^2 reference: nearly all pocket; 9 m from the goal, beyond goal_near_m (6 m)
+    assert (f["room"], f["extra_walled_sides"], f["door"], f["opening_m"]) == (1.0, 1.0, 1.0, 1.1)
+    assert f["openness"] == pytest.approx(e.unknown_m2 / 50.0) and f["openness"] < 0.06
+    assert f["pocket"] == pytest.approx(1.0 - f["openness"])
+    assert f["fade"] == 1.0 and f["room_x_fade"] == 1.0 and f["pocket_x_fade"] == f["pocket"]
+    assert f["geodesic_m"] == room[0].geodesic_m and f["remaining_m"] == e.remaining_m
+    # the robot at (8, 3), the goal at (20, 14): the room's frontier lies up and to the
+    # right, the same general way
+    rx, ry = room[0].world
+    expected_cos = ((rx - 8) * 12 + (ry - 3) * 11) / (math.hypot(rx - 8, ry - 3) * math.hypot(12, 11))
+    assert f["heading_cos"] == pytest.approx(expected_cos)
+    assert f["projection"] == 0.0
+    j = view.labels.index(east[0].label)
+    assert features[j, FEATURE_NAMES.index("room")] == 0.0
+
+
+def test_the_model_weighs_the_features_and_comes_from_settings(tmp_path):
+    view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
+    room, east = by_position(view)
+    zero = OfflineModel(features=FEATURE_NAMES, weights=(0.0,) * len(FEATURE_NAMES), temperature_m=1.0)
+    # a model that prices a room at 100 m: every room-like candidate's cost is its route + 100
+    weights = [0.0] * len(FEATURE_NAMES)
+    weights[FEATURE_NAMES.index("room")] = 100.0
+    rooms_cost = zero.model_copy(update={"weights": tuple(weights)})
+    base, _, evidence = OfflineScorer(model=zero).costs(view)
+    priced, detours, _ = OfflineScorer(model=rooms_cost).costs(view)
+    is_room = np.array([e.walled_sides >= 3 for e in evidence])
+    assert np.allclose(detours, 100.0 * is_room) and np.allclose(priced - base, detours)
+    # the model file named in the settings is the one used
+    path = tmp_path / "rooms.json"
+    path.write_text(rooms_cost.model_dump_json())
+    scorer = OfflineScorer(Settings().updated(offline={"model": str(path)}))
+    assert scorer.model == rooms_cost
+    assert "expected detour +100.0 m" in next(
+        s for s in scorer.score(view).scores if s.label == room[0].label
+    ).justifications[0]
+
+
+def test_a_broken_or_outdated_model_file_is_a_clear_error(tmp_path):
+    missing = tmp_path / "none.json"
+    with pytest.raises(ConfigError, match="cannot read the offline model .*none.json"):
+        load_offline_model(missing)
+    old = tmp_path / "old.json"
+    old.write_text('{"features": ["geodesic_m"], "weights": [1.0], "temperature_m": 1.0}')
+    with pytest.raises(ConfigError, match="(?s)old.json is not valid.*fit it again"):
+        load_offline_model(old)
+    assert load_offline_model().features == FEATURE_NAMES  # the bundled one fits this version
 
 
 def observe(truth, xy):
@@ -203,7 +255,9 @@ def test_willow_paper_start_agrees_with_the_oracle():
 
 def test_the_ground_truth_cannot_reach_the_scorer():
     # The scorer is built from settings only and scores a planning view only.
-    assert list(inspect.signature(OfflineScorer).parameters) == ["settings"]
+    # (the model is weights only: an OfflineModel holds numbers, no map)
+    assert list(inspect.signature(OfflineScorer).parameters) == ["settings", "model"]
+    assert set(OfflineModel.model_fields) == {"features", "weights", "temperature_m", "fitted"}
     assert list(inspect.signature(OfflineScorer.score).parameters) == ["self", "view"]
     scorer = OfflineScorer()
     assert isinstance(scorer, Scorer) and scorer.name == "offline"
@@ -237,13 +291,12 @@ def test_no_candidates_is_a_fallback_not_an_error():
 def test_settings_are_validated():
     with pytest.raises(ConfigError, match="multiple of 4"):
         validate_settings({"offline": {"enclosure_rays": 30}})
-    s = Settings().updated(offline={"side_penalty_m": 0.0, "door_penalty_m": 0.0,
-                                    "pocket_penalty_m": 0.0})
-    # without dead-end penalties the scorer is a route estimate: still better than greedy
+    # without the detour model the scorer is a route estimate: still better than greedy
     # on the closed room, which seen walls already rule out
+    zero = OfflineModel(features=FEATURE_NAMES, weights=(0.0,) * len(FEATURE_NAMES), temperature_m=2.0)
     view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
     room, east = by_position(view)
-    assert OfflineScorer(s).score(view).best_label(view) not in {c.label for c in room}
+    assert OfflineScorer(model=zero).score(view).best_label(view) not in {c.label for c in room}
 
 
 # -- the features on small arrays, expected values by hand ----------------------------

@@ -157,13 +157,13 @@ worlds:
     pairs: [{start: [2, 2], goal: [15, 8]}]
 planners:
   - dynus
-  - {name: offline, label: offline-near, settings: {offline: {near_weight: 0.5}}}
+  - {name: offline, label: offline-wide, settings: {offline: {unknown_radius_m: 8.0}}}
 """)
     dyn, off = expand_suite(suite)
     assert dyn.settings["sim"]["max_steps"] == 200          # budgets over suite settings
     assert dyn.settings["sim"]["start_jitter_m"] == 0.3     # world over suite
-    assert dyn.settings["offline"]["near_weight"] == Settings().offline.near_weight  # default
-    assert off.settings["offline"]["near_weight"] == 0.5 and off.planner == "offline-near"
+    assert dyn.settings["offline"]["unknown_radius_m"] == Settings().offline.unknown_radius_m  # default
+    assert off.settings["offline"]["unknown_radius_m"] == 8.0 and off.planner == "offline-wide"
     assert dyn.seed == off.seed and dyn.id != off.id
 
 

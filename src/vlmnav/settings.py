@@ -244,9 +244,10 @@ class SimSettings(_Section):
 class OfflineScorerSettings(_Section):
     """The offline structural scorer (DESIGN.md section 2).
 
-    The defaults were chosen (benchmarks/tune_offline.py) on procedurally generated
-    offices and houses with seeds from 1000 on and the paper's Willow Garage route
-    only, never on the maps or seeds it is evaluated on.
+    These parameters say how the evidence is measured; how it is weighed is the
+    fitted detour model (``model``; the bundled one was fitted by
+    benchmarks/fit_offline.py on procedurally generated offices and houses with
+    seeds from 1000 on, never on the maps or seeds it is evaluated on).
     """
 
     region_m: float = Field(
@@ -282,35 +283,15 @@ class OfflineScorerSettings(_Section):
     unknown_reference_m2: float = Field(
         50.0, gt=0, description="Unknown area beyond a frontier at which it no longer looks like a pocket."
     )
-    side_penalty_m: float = Field(
-        4.0, ge=0, description="Expected detour, metres, per walled side beyond two (a corridor's)."
-    )
-    door_penalty_m: float = Field(
-        4.0, ge=0, description="Expected detour, metres, of a candidate behind a door."
-    )
-    pocket_penalty_m: float = Field(
-        6.0, ge=0, description="Expected detour, metres, of a frontier with no unknown space beyond it."
-    )
-    open_unknown_relief: float = Field(
-        1.0,
-        ge=0,
-        le=1,
-        description="Share of the room and door penalties lifted by open unknown space beyond a candidate.",
-    )
-    doors_only_factor: float = Field(
-        1.0,
-        ge=0,
-        le=1,
-        description="Room and door penalties are scaled by this when no corridor-like exit is in view.",
-    )
     goal_near_m: float = Field(
-        6.0, gt=0, description="Dead-end penalties fade out as a candidate comes this close to the goal."
+        6.0,
+        gt=0,
+        description="Room, door and pocket features fade out as a candidate comes this close to the goal.",
     )
-    near_weight: float = Field(
-        0.05, ge=0, description="Extra cost per metre from the robot: the nearer of similar options wins."
-    )
-    temperature_m: float = Field(
-        2.0, gt=0, description="Softmax temperature: cost difference, metres, for a factor e in belief."
+    model: str | None = Field(
+        None,
+        description="A fitted detour model (JSON, benchmarks/fit_offline.py) to use instead of the "
+        "bundled one.",
     )
 
     @model_validator(mode="after")

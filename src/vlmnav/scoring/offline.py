@@ -15,28 +15,34 @@ view alone (what the robot has observed), in milliseconds:
 * **dead-end risk** -- how much unknown space lies beyond the frontier without
   crossing a seen wall (:func:`unknown_beyond`): a frontier into a small pocket
   of unknown space bounded by seen walls is likely a dead end.
-* **distance from the robot** -- a small extra cost per metre, so that the
-  nearer of two similar options wins.
+* **distance from the robot** -- the geodesic itself, and the angle between the
+  ways to the candidate and to the goal.
 
-The estimated cost of a candidate is the estimated route plus the expected
-detour of a dead end (enclosure and pocket penalties, which fade as the
-candidate comes near the goal: the goal may lie in that very room). The
-enclosure ("rooms and doors are dead ends") prior holds in offices, not in
-homes, so it weakens on evidence against it: much unknown space beyond the
-candidate, or no corridor-like exit in view at all (:func:`doors_only`). Beliefs
-are a softmax over the costs.
+The estimated cost of a candidate is its geodesic plus its estimated route on,
+plus an expected detour: a weighted sum of its :func:`candidate_features`
+(rooms, doors and pockets, fading as the candidate comes near the goal, where
+the goal may lie in that very room). The weights are not set by hand: they were
+fitted (``benchmarks/fit_offline.py``) on procedurally generated offices and
+houses to minimise the expected extra metres of the choice against the true
+routes there, and ship as :data:`BUNDLED_MODEL`. Beliefs are a softmax over the
+costs.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from scipy import ndimage
 
 from vlmnav.candidates.model import Candidate
 from vlmnav.candidates.view import PlanningView
+from vlmnav.errors import ConfigError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN
 from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.projection import dilate_disk, disk_around, nearest_true
@@ -486,54 +492,87 @@ def doors_only(candidates: list[Candidate], evidence: list[CandidateEvidence], p
     )
 
 
-def dead_end_penalty(
-    c: Candidate, ev: CandidateEvidence, p: OfflineScorerSettings, only_doors: bool = False
-) -> float:
-    """Expected extra metres of a dead end behind ``c``.
+#: The features of a candidate the fitted detour model weighs (see :func:`candidate_features`).
+FEATURE_NAMES: tuple[str, ...] = (
+    "geodesic_m",
+    "remaining_m",
+    "to_goal_m",
+    "extra_walled_sides",
+    "room",
+    "door",
+    "opening_m",
+    "width_m",
+    "openness",
+    "pocket",
+    "fade",
+    "room_x_fade",
+    "door_x_fade",
+    "pocket_x_fade",
+    "projection",
+    "frontier_length_m",
+    "heading_cos",
+    "door_x_only_doors",
+)
 
-    Walled sides beyond two (a corridor has two) and a door (a narrow opening on the
-    way, or the candidate standing in a narrow gap) add their part, the
-    *structural* prior; a small pocket of unknown space beyond adds another. The
-    structural prior is weakened by evidence against it: by ``open_unknown_relief``
-    times the fraction of ``unknown_reference_m2`` of unknown space beyond the
-    candidate (a room whose frontier opens onto much unknown space may lead on), and
-    by the factor ``doors_only_factor`` when ``only_doors`` (see :func:`doors_only`:
-    when every way on is a door, a door says little). All parts fade as the
-    candidate comes within ``goal_near_m`` of the goal, where the goal may be in
-    that very room. The goal itself carries none.
 
-    >>> from vlmnav.candidates.model import Candidate
-    >>> from vlmnav.settings import OfflineScorerSettings
-    >>> p = OfflineScorerSettings(open_unknown_relief=0.5, doors_only_factor=0.25,
-    ...                           unknown_reference_m2=20.0)
-    >>> room = Candidate("C1", "frontier", (0, 0), (0.0, 0.0), (0, 0), 5.0, 17.0)
-    >>> ev = CandidateEvidence(3, ("west",), 3.0, 0.9, 10.0, 12.0, 12.0)
-    >>> # by hand: structural (3 - 2) 4 + 4 = 8 m x relief (1 - 0.5 (10 / 20)) = 6 m,
-    >>> # pocket 6 (1 - 10 / 20) = 3 m; with doors the only ways on, structural x 0.25 = 1.5 m
-    >>> dead_end_penalty(room, ev, p), dead_end_penalty(room, ev, p, only_doors=True)
-    (9.0, 4.5)
+def candidate_features(
+    view: PlanningView, evidence: list[CandidateEvidence], p: OfflineScorerSettings
+) -> np.ndarray:
+    """The candidates' features, an array ``(n_candidates, len(FEATURE_NAMES))``.
+
+    Distances in metres; ``room`` (walled on three sides or more), ``door`` (narrower
+    than ``door_width_m`` on the way or where it stands) and ``projection`` (the P/K
+    candidate) are 0/1; ``openness`` is the unknown area beyond as a fraction of
+    ``unknown_reference_m2`` (at most 1) and ``pocket`` its complement; ``fade`` grows
+    from 0 at the goal to 1 at ``goal_near_m`` from it; ``heading_cos`` is the cosine
+    of the angle between the ways to the candidate and to the goal from the robot;
+    ``door_x_only_doors`` is ``door`` when :func:`doors_only` holds (a home's view,
+    where a door says little), else 0. An infinite ``remaining_m`` (seen walls block
+    every way) is kept infinite.
     """
-    if c.kind == "goal":
-        return 0.0
-    fade = min(1.0, ev.to_goal_m / p.goal_near_m)
-    openness = min(1.0, ev.unknown_m2 / p.unknown_reference_m2)
-    rooms = max(0, ev.walled_sides - 2) * p.side_penalty_m
-    door = p.door_penalty_m if min(ev.opening_m, ev.width_m) < p.door_width_m else 0.0
-    structural = (rooms + door) * (1.0 - p.open_unknown_relief * openness)
-    if only_doors:
-        structural *= p.doors_only_factor
-    pocket = p.pocket_penalty_m * (1.0 - openness)
-    return fade * (structural + pocket)
+    rx, ry = view.robot_xy
+    gx, gy = view.goal_xy
+    to_goal_from_robot = math.hypot(gx - rx, gy - ry)
+    only_doors = doors_only(list(view.candidates), evidence, p)
+    rows = []
+    for c, ev in zip(view.candidates, evidence, strict=True):
+        fade = min(1.0, ev.to_goal_m / p.goal_near_m)
+        openness = min(1.0, ev.unknown_m2 / p.unknown_reference_m2)
+        room = float(ev.walled_sides >= 3)
+        door = float(min(ev.opening_m, ev.width_m) < p.door_width_m)
+        pocket = 1.0 - openness if c.kind == "frontier" else 0.0
+        dx, dy = c.world[0] - rx, c.world[1] - ry
+        norm = math.hypot(dx, dy) * to_goal_from_robot
+        heading = ((dx * (gx - rx) + dy * (gy - ry)) / norm) if norm > 0 else 1.0
+        rows.append((
+            c.geodesic_m,
+            ev.remaining_m,
+            ev.to_goal_m,
+            max(0, ev.walled_sides - 2),
+            room,
+            door,
+            min(ev.opening_m, max(p.opening_widths_m)),
+            min(ev.width_m, 2 * p.passage_reach_m),
+            openness,
+            pocket,
+            fade,
+            room * fade,
+            door * fade,
+            pocket * fade,
+            float(c.kind == "projection"),
+            c.cluster_length_m,
+            heading,
+            door * only_doors,
+        ))
+    return np.asarray(rows, float).reshape(len(rows), len(FEATURE_NAMES))
 
 
-def describe(
-    c: Candidate, ev: CandidateEvidence, penalty: float, view: PlanningView, only_doors: bool = False
-) -> str:
+def describe(c: Candidate, ev: CandidateEvidence, detour_m: float, view: PlanningView) -> str:
     """The justification: the evidence in words.
 
-    For example ``"room-like: walls on 3 sides, open to the west, 0.9 m opening;
-    2 m^2 of unknown beyond; 14.2 m from the goal projection; ..."``; with
-    ``only_doors`` it says that no corridor-like exit is in view.
+    For example ``"room-like: walls on 3 sides, open to the west; 0.9 m opening on
+    the way; 2 m^2 of unknown beyond; 14.2 m from the goal projection; ...;
+    expected detour +6.1 m"``.
     """
     opening = "open to the " + " and ".join(ev.open_sides) if ev.open_sides else "closed all round"
     if ev.walled_sides >= 3:
@@ -563,10 +602,8 @@ def describe(
         f"{c.geodesic_m:.1f} m from the robot",
         route,
     ]
-    if penalty >= 0.05:
-        parts.append(f"dead-end risk +{penalty:.1f} m")
-    if only_doors and c.kind != "goal":
-        parts.append("no corridor-like exit in view: doors and rooms are the ways on")
+    if abs(detour_m) >= 0.05:
+        parts.append(f"expected detour {detour_m:+.1f} m")
     return "; ".join(parts)
 
 
@@ -596,18 +633,76 @@ def _block(region: MapWindow, traversable: np.ndarray, cell) -> tuple[int, int] 
     return nearest_true(traversable, (bx, by), 2.0)
 
 
+class OfflineModel(BaseModel):
+    """The fitted part of the offline scorer: the weights of its detour model.
+
+    A candidate's estimated cost is ``geodesic + remaining route + features . weights``
+    (metres), its belief ``softmax(-cost / temperature_m)``. ``fitted`` says how the
+    weights were obtained (script, worlds, seeds, losses).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    features: tuple[str, ...]
+    weights: tuple[float, ...]
+    temperature_m: float = Field(gt=0)
+    fitted: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _same_features(self) -> OfflineModel:
+        if self.features != FEATURE_NAMES:
+            raise ValueError(
+                f"the model's features {list(self.features)} are not this version's "
+                f"{list(FEATURE_NAMES)}: fit it again (benchmarks/fit_offline.py)"
+            )
+        if len(self.weights) != len(self.features):
+            raise ValueError(f"{len(self.weights)} weights for {len(self.features)} features")
+        return self
+
+    def detours(self, features: np.ndarray) -> np.ndarray:
+        """The expected detour, metres, of each row of ``features``."""
+        finite = np.where(np.isfinite(features), features, 0.0)
+        return finite @ np.asarray(self.weights)
+
+
+BUNDLED_MODEL = "offline_model.json"
+
+
+def load_offline_model(path: str | Path | None = None) -> OfflineModel:
+    """The offline scorer's fitted model from ``path``, or the one bundled with vlmnav.
+
+    Raises :class:`~vlmnav.errors.ConfigError` naming the file when it cannot be read
+    or does not fit this version.
+    """
+    if path is None:
+        source = resources.files("vlmnav.data").joinpath(BUNDLED_MODEL)
+        where = f"the bundled {BUNDLED_MODEL}"
+    else:
+        source = Path(path)
+        where = str(path)
+    try:
+        return OfflineModel.model_validate_json(source.read_text())
+    except OSError as exc:
+        raise ConfigError(f"cannot read the offline model {where}: {exc}") from None
+    except ValidationError as exc:
+        raise ConfigError(f"the offline model {where} is not valid: {exc}") from None
+
+
 class OfflineScorer:
     """Beliefs from the observed map's structure: rooms, corridors, dead ends, progress.
 
-    The cost of a candidate is ``(1 + near_weight) geodesic + estimated remaining
-    route + dead-end penalty`` (metres); beliefs are a softmax over the costs with
-    temperature ``temperature_m``. It reads nothing but the planning view.
+    The cost of a candidate is ``geodesic + estimated remaining route + expected
+    detour`` (metres), the detour a weighted sum of its :func:`candidate_features`
+    (:class:`OfflineModel`, fitted on procedural buildings by
+    ``benchmarks/fit_offline.py``); beliefs are a softmax over the costs. It reads
+    nothing but the planning view.
 
     Parameters
     ----------
     settings
         ``settings.offline`` holds the scorer's parameters (see
-        :class:`~vlmnav.settings.OfflineScorerSettings`).
+        :class:`~vlmnav.settings.OfflineScorerSettings`); ``settings.offline.model``
+        a fitted model file to use instead of the bundled one.
 
     Examples
     --------
@@ -626,7 +721,9 @@ class OfflineScorer:
     >>> result = OfflineScorer().score(view)
     >>> room = next(c.label for c in view.candidates if c.world[1] > 6.0)
     >>> end = next(c.label for c in view.candidates if c.world[0] > 21.0)
-    >>> result.beliefs[room] < 0.01 < result.beliefs[end]
+    >>> result.beliefs[room] < 0.01          # the room behind the door: a dead end
+    True
+    >>> result.best_label(view) in {end, "K"}  # the corridor's end, or straight on (K)
     True
     >>> print(next(s for s in result.scores if s.label == room).justifications[0][:45])
     room-like: walls on 3 sides, open to the west
@@ -634,24 +731,32 @@ class OfflineScorer:
 
     name = "offline"
 
-    def __init__(self, settings: Settings | None = None) -> None:
+    def __init__(self, settings: Settings | None = None, model: OfflineModel | None = None) -> None:
         self.settings = settings or Settings()
+        self.model = model or load_offline_model(self.settings.offline.model)
+
+    def costs(self, view: PlanningView) -> tuple[np.ndarray, np.ndarray, list[CandidateEvidence]]:
+        """Per candidate: estimated cost and expected detour (metres), and the evidence."""
+        p = self.settings.offline
+        evidence = candidate_evidence(view, p)
+        features = candidate_features(view, evidence, p)
+        detours = self.model.detours(features)
+        geodesic = np.array([c.geodesic_m for c in view.candidates])
+        remaining = np.array([ev.remaining_m for ev in evidence])
+        return geodesic + remaining + detours, detours, evidence
 
     def score(self, view: PlanningView) -> ScoreResult:
         if not view.candidates:
             return ScoreResult(scores=[], source=self.name, fallback_reason="no candidates")
-        p = self.settings.offline
-        evidence = candidate_evidence(view, p)
-        only_doors = doors_only(view.candidates, evidence, p)
-        costs, notes = [], []
-        for c, ev in zip(view.candidates, evidence, strict=True):
-            penalty = dead_end_penalty(c, ev, p, only_doors)
-            costs.append(c.geodesic_m * (1.0 + p.near_weight) + ev.remaining_m + penalty)
-            # the justification names the doors-only evidence only where it weighs
-            notes.append(describe(c, ev, penalty, view, only_doors and p.doors_only_factor < 1.0))
-        beliefs = softmax_beliefs(np.asarray(costs), p.temperature_m)
+        costs, detours, evidence = self.costs(view)
+        beliefs = softmax_beliefs(costs, self.model.temperature_m)
         scores = [
-            CandidateScore(label=c.label, belief=float(b), median=float(b), justifications=[n])
-            for c, b, n in zip(view.candidates, beliefs, notes, strict=True)
+            CandidateScore(
+                label=c.label,
+                belief=float(b),
+                median=float(b),
+                justifications=[describe(c, ev, float(d), view)],
+            )
+            for c, b, d, ev in zip(view.candidates, beliefs, detours, evidence, strict=True)
         ]
         return ScoreResult(scores=scores, source=self.name)

@@ -1,0 +1,308 @@
+"""Fit the offline scorer's detour model on procedural buildings that no evaluation uses.
+
+The offline scorer estimates each candidate's cost as ``geodesic + remaining route
++ features . weights`` (metres; :mod:`vlmnav.scoring.offline`). This script fits the
+weights and the softmax temperature:
+
+1. **Data.** Episodes on procedural offices (``procedural:SEED``) and procedural
+   houses (``procedural-house:SEED:WxH``), seeds from 1000 on (evaluation uses office
+   seeds 1..10, house seeds 1..10 and the real maps, which fitting never sees), one
+   sampled start/goal pair each. At every decision the candidates' features are
+   recorded with each candidate's *true* route (known geodesic + true shortest path
+   to the goal, the oracle's number). Decisions are taken by a behaviour planner:
+   the oracle in some episodes, the current model in others (the states the model
+   itself leads to, as DAgger does); ``--rounds`` repeats the collection with each
+   newly fitted model.
+2. **Fit.** The weights minimise the expected regret of the softmax choice,
+   ``mean over decisions of sum_c belief_c (T_c - min T)`` (metres), plus a small
+   L2 penalty, with L-BFGS (scipy). Candidates with no true route count
+   ``--unreachable-m`` beyond the best.
+3. **Straight on.** The per-decision regret does not see what a change of direction
+   costs over a whole episode: heading straight on (the P/K candidate, which hands
+   DYNUS the goal itself) is worth more than one decision shows. ``--projection-weight``
+   replaces the fitted weight of the ``projection`` feature in the written model; its
+   value is chosen on whole episodes with ``benchmarks/tune_offline.py`` on other
+   seeds (2000..).
+
+    python benchmarks/fit_offline.py --offices 60 --houses 60 --rounds 2 --jobs 2 \\
+        --out runs/fit-offline --write src/vlmnav/data/offline_model.json
+
+Prints the mean regret per decision (metres) of the hand-set prior, of the
+greedy choice (lowest ``geodesic + remaining``) and of the fitted model, on the
+data and on a held-out fifth of the episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import time
+import zlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize
+
+from vlmnav.bench.suite import Suite, expand_suite
+from vlmnav.errors import ConfigError
+from vlmnav.planner.planner import Planner
+from vlmnav.scoring.offline import (
+    FEATURE_NAMES,
+    OfflineModel,
+    OfflineScorer,
+    candidate_evidence,
+    candidate_features,
+    load_offline_model,
+)
+from vlmnav.scoring.oracle import OracleScorer
+from vlmnav.settings import Settings
+from vlmnav.sim.episode import run_episode
+from vlmnav.sim.planners import SubgoalPlanner
+from vlmnav.sim.worlds import load_world
+
+FIRST_SEED = 1000
+HOUSE_SIZES_M = ("20x15", "16x12", "24x16")
+
+
+class RecordingScorer:
+    """Scores with ``behaviour`` and records every view's features and true routes."""
+
+    name = "recording"
+
+    def __init__(self, behaviour, oracle: OracleScorer, settings: Settings) -> None:
+        self.behaviour, self.oracle, self.settings = behaviour, oracle, settings
+        self.records: list[dict[str, Any]] = []
+
+    def score(self, view):
+        if view.candidates:
+            p = self.settings.offline
+            features = candidate_features(view, candidate_evidence(view, p), p)
+            routes = self.oracle.true_route_m(view)
+            self.records.append({
+                "features": features.tolist(),
+                "true_m": [routes[c.label] for c in view.candidates],
+            })
+        return self.behaviour.score(view)
+
+
+def specs(offices: int, houses: int) -> list[dict[str, Any]]:
+    seeds = range(FIRST_SEED, FIRST_SEED + max(offices, houses))
+    groups = [
+        ([{"procedural": {"seed": s}} for s in seeds[:offices]], 15.0),
+        ([{"map": f"procedural-house:{s}:{HOUSE_SIZES_M[s % 3]}"} for s in seeds[:houses]], 10.0),
+    ]
+    out = []
+    for worlds, min_geodesic_m in groups:
+        if not worlds:
+            continue
+        suite = Suite.model_validate({
+            "name": "fit",
+            "budgets": {"max_sim_time_s": 900},
+            "sample": {"count": 1, "seed": 0, "min_geodesic_m": min_geodesic_m, "min_detour_ratio": 1.3},
+            "worlds": worlds,
+            "planners": [{"name": "dynus"}],
+        })
+        for spec in expand_suite(suite):
+            out.append({"world_spec": spec.world_spec, "start": spec.start, "goal": spec.goal, "seed": spec.seed})
+    return out
+
+
+def collect(job: tuple[dict[str, Any], str, dict | None]) -> dict[str, Any]:
+    """Run one episode with the behaviour planner; its decisions' records."""
+    spec, behaviour, model = job
+    settings = Settings()
+    world = load_world(spec["world_spec"], settings)
+    oracle = OracleScorer(world.truth_2d, settings)
+    if behaviour == "oracle":
+        scorer = oracle
+    else:
+        scorer = OfflineScorer(settings, OfflineModel.model_validate(model) if model else None)
+    recorder = RecordingScorer(scorer, oracle, settings)
+    planner = SubgoalPlanner("fit", Planner(settings, scorer=recorder))
+    result = run_episode(world, spec["start"], spec["goal"], planner, settings, seed=spec["seed"])
+    return {
+        "spec": spec,
+        "behaviour": behaviour,
+        "success": result.success,
+        "path_m": result.path_length_m,
+        "optimal_m": result.optimal_length_m,
+        "records": recorder.records,
+    }
+
+
+def decisions(episodes: list[dict[str, Any]], unreachable_m: float):
+    """Per decision: (features (n, F) with infinities, true costs (n,), finite remaining mask)."""
+    out = []
+    for ep in episodes:
+        for rec in ep["records"]:
+            f = np.asarray(rec["features"], float)
+            t = np.asarray(rec["true_m"], float)
+            if len(t) < 2 or not np.isfinite(t).any():
+                continue
+            best = t[np.isfinite(t)].min()
+            t = np.where(np.isfinite(t), t, best + unreachable_m) - best
+            usable = np.isfinite(f[:, FEATURE_NAMES.index("remaining_m")])
+            if usable.sum() < 2 or np.ptp(t[usable]) == 0:
+                continue
+            out.append((f, t, usable))
+    return out
+
+
+def pack(data):
+    """Stack decisions into padded arrays for a vectorised loss."""
+    n = max(len(t) for _, t, _ in data)
+    d = len(data)
+    F = np.zeros((d, n, len(FEATURE_NAMES)))
+    base = np.zeros((d, n))
+    regret = np.zeros((d, n))
+    mask = np.zeros((d, n), bool)
+    gi, ri = FEATURE_NAMES.index("geodesic_m"), FEATURE_NAMES.index("remaining_m")
+    for i, (f, t, usable) in enumerate(data):
+        m = len(t)
+        F[i, :m] = np.where(np.isfinite(f), f, 0.0)
+        base[i, :m] = np.where(usable, f[:, gi] + np.where(usable, f[:, ri], 0.0), 0.0)
+        regret[i, :m] = t
+        mask[i, :m] = usable
+    return F, base, regret, mask
+
+
+def expected_regret(params, F, base, regret, mask, l2, scale):
+    """Mean expected regret of the softmax over costs, and its gradient."""
+    w, log_t = params[:-1], params[-1]
+    temp = math.exp(log_t)
+    cost = base + F @ (w * scale)
+    z = np.where(mask, -cost / temp, -np.inf)
+    z = z - z.max(axis=1, keepdims=True)
+    e = np.where(mask, np.exp(z), 0.0)
+    p = e / e.sum(axis=1, keepdims=True)
+    r = (p * regret).sum(axis=1)
+    loss = r.mean() + l2 * float(w @ w)
+    # d r / d cost_c = -p_c (regret_c - r) / temp
+    dcost = -p * (regret - r[:, None]) / temp / len(r)
+    grad_w = np.einsum("dn,dnf->f", dcost, F) * scale + 2 * l2 * w
+    grad_log_t = float(-(dcost * cost).sum())
+    return loss, np.append(grad_w, grad_log_t)
+
+
+def fit(data, init: OfflineModel, l2: float) -> tuple[OfflineModel, float]:
+    F, base, regret, mask = pack(data)
+    scale = np.maximum(np.abs(F).reshape(-1, F.shape[2]).max(axis=0), 1e-6)
+    scale = 1.0 / scale  # weights are fitted per unit of each feature's range
+    x0 = np.append(np.asarray(init.weights) / scale, math.log(init.temperature_m))
+    res = minimize(
+        expected_regret, x0, args=(F, base, regret, mask, l2, scale), jac=True, method="L-BFGS-B",
+        bounds=[(None, None)] * len(FEATURE_NAMES) + [(math.log(0.05), math.log(20.0))],
+    )
+    w = res.x[:-1] * scale
+    model = OfflineModel(features=FEATURE_NAMES, weights=tuple(float(v) for v in w),
+                         temperature_m=float(math.exp(res.x[-1])))
+    return model, float(res.fun)
+
+
+def mean_regret(data, model: OfflineModel | None) -> float:
+    """Mean regret per decision: the softmax's expected regret, or the greedy pick's (``None``)."""
+    F, base, regret, mask = pack(data)
+    if model is None:
+        cost = np.where(mask, base, np.inf)
+        pick = cost.argmin(axis=1)
+        return float(regret[np.arange(len(pick)), pick].mean())
+    scale = np.ones(len(FEATURE_NAMES))
+    x = np.append(np.asarray(model.weights), math.log(model.temperature_m))
+    return float(expected_regret(x, F, base, regret, mask, 0.0, scale)[0])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--offices", type=int, default=60)
+    parser.add_argument("--houses", type=int, default=60)
+    parser.add_argument("--rounds", type=int, default=2, help="collections with the newest model")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--l2", type=float, default=1e-3)
+    parser.add_argument("--unreachable-m", type=float, default=30.0)
+    parser.add_argument("--out", type=Path, default=Path("runs/fit-offline"))
+    parser.add_argument("--write", type=Path, help="write the fitted model here")
+    parser.add_argument(
+        "--projection-weight", type=float, default=None,
+        help="metres added to the P/K candidate's cost in the written model (instead of the fitted weight)",
+    )
+    args = parser.parse_args()
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    episodes_spec = specs(args.offices, args.houses)
+    try:
+        prior = load_offline_model()
+    except ConfigError as exc:  # the bundled model has other features: start from none
+        print(f"starting from zero weights ({exc})")
+        prior = OfflineModel(features=FEATURE_NAMES, weights=(0.0,) * len(FEATURE_NAMES), temperature_m=2.0)
+    model = prior
+    episodes: list[dict[str, Any]] = []
+    ctx = multiprocessing.get_context("spawn")
+    for round_ in range(args.rounds + 1):
+        behaviour = "oracle" if round_ == 0 else "offline"
+        cache = args.out / f"round{round_}.jsonl"
+        if cache.exists():
+            got = [json.loads(line) for line in cache.open()]
+        else:
+            t0 = time.perf_counter()
+            jobs = [(s, behaviour, None if model is prior else model.model_dump()) for s in episodes_spec]
+            with ctx.Pool(args.jobs) as pool, cache.open("w") as f:
+                got = []
+                for ep in pool.imap_unordered(collect, jobs):
+                    f.write(json.dumps(ep) + "\n")
+                    got.append(ep)
+            print(f"round {round_}: {len(got)} episodes with {behaviour} in {time.perf_counter() - t0:.0f} s")
+        got.sort(key=lambda e: e["spec"]["world_spec"])  # the same order, whatever the pool did
+        ok = sum(e["success"] for e in got)
+        ratio = np.mean([e["path_m"] / e["optimal_m"] for e in got if e["success"] and e["optimal_m"]])
+        print(f"round {round_} behaviour {behaviour}: success {ok}/{len(got)}, mean ratio {ratio:.3f}")
+        episodes += got
+        held = [e for e in episodes if zlib.crc32(e["spec"]["world_spec"].encode()) % 5 == 0]
+        train = [e for e in episodes if e not in held]
+        data_train = decisions(train, args.unreachable_m)
+        data_held = decisions(held, args.unreachable_m)
+        model, loss = fit(data_train, model, args.l2)
+        for name, data in (("fitted on", data_train), ("held out", data_held)):
+            if data:
+                print(
+                    f"  {name} {len(data)} decisions: regret per decision greedy "
+                    f"{mean_regret(data, None):.2f} m, prior {mean_regret(data, prior):.2f} m, "
+                    f"fitted {mean_regret(data, model):.2f} m"
+                )
+    for name, w in zip(FEATURE_NAMES, model.weights, strict=True):
+        print(f"  {name:20s} {w:+.4f}")
+    print(f"  temperature_m {model.temperature_m:.3f}")
+    if args.write:
+        data_all = decisions(episodes, args.unreachable_m)
+        final, _ = fit(data_all, model, args.l2)
+        fitted = {
+            "how": "benchmarks/fit_offline.py: expected regret of the softmax choice against the true "
+            "routes, L-BFGS",
+            "command": f"python benchmarks/fit_offline.py --offices {args.offices} --houses {args.houses} "
+            f"--rounds {args.rounds} --l2 {args.l2} --unreachable-m {args.unreachable_m}",
+            "worlds": f"procedural offices and houses, seeds {FIRST_SEED}..{FIRST_SEED + max(args.offices, args.houses) - 1}",
+            "decisions": len(data_all),
+            "regret_per_decision_m (before --projection-weight)": {
+                "greedy": round(mean_regret(data_all, None), 3),
+                "prior": round(mean_regret(data_all, prior), 3),
+                "fitted": round(mean_regret(data_all, final), 3),
+            },
+        }
+        weights = list(final.weights)
+        if args.projection_weight is not None:
+            fitted["projection_weight"] = (
+                f"{args.projection_weight:g} m, set by --projection-weight (fitted: "
+                f"{weights[FEATURE_NAMES.index('projection')]:.3f} m)"
+            )
+            fitted["command"] += f" --projection-weight {args.projection_weight:g}"
+            weights[FEATURE_NAMES.index("projection")] = args.projection_weight
+        final = OfflineModel(features=final.features, weights=tuple(weights),
+                             temperature_m=final.temperature_m, fitted=fitted)
+        args.write.write_text(json.dumps(final.model_dump(), indent=1) + "\n")
+        print(f"wrote {args.write}")
+
+
+if __name__ == "__main__":
+    main()
