@@ -20,12 +20,12 @@ weights and the softmax temperature:
 3. **Straight on.** The per-decision regret does not see what a change of direction
    costs over a whole episode: heading straight on (the P/K candidate, which hands
    DYNUS the goal itself) is worth more than one decision shows. ``--projection-weight``
-   replaces the fitted weight of the ``projection`` feature in the written model; its
-   value is chosen on whole episodes with ``benchmarks/tune_offline.py`` on other
-   seeds (2000..).
+   replaces the fitted weight of the ``projection`` feature in the model that drives
+   the collection rounds and in the written model; its value is chosen on whole
+   episodes with ``benchmarks/tune_offline.py`` on other seeds (2000..).
 
     python benchmarks/fit_offline.py --offices 60 --houses 60 --rounds 2 --jobs 2 \\
-        --out runs/fit-offline --write src/vlmnav/data/offline_model.json
+        --projection-weight -5 --out runs/fit-offline --write src/vlmnav/data/offline_model.json
 
 Prints the mean regret per decision (metres) of the hand-set prior, of the
 greedy choice (lowest ``geodesic + remaining``) and of the fitted model, on the
@@ -110,7 +110,7 @@ def specs(offices: int, houses: int) -> list[dict[str, Any]]:
     return out
 
 
-def collect(job: tuple[dict[str, Any], str, dict | None]) -> dict[str, Any]:
+def collect(job: tuple[dict[str, Any], str, dict]) -> dict[str, Any]:
     """Run one episode with the behaviour planner; its decisions' records."""
     spec, behaviour, model = job
     settings = Settings()
@@ -119,7 +119,7 @@ def collect(job: tuple[dict[str, Any], str, dict | None]) -> dict[str, Any]:
     if behaviour == "oracle":
         scorer = oracle
     else:
-        scorer = OfflineScorer(settings, OfflineModel.model_validate(model) if model else None)
+        scorer = OfflineScorer(settings, OfflineModel.model_validate(model))
     recorder = RecordingScorer(scorer, oracle, settings)
     planner = SubgoalPlanner("fit", Planner(settings, scorer=recorder))
     result = run_episode(world, spec["start"], spec["goal"], planner, settings, seed=spec["seed"])
@@ -214,6 +214,15 @@ def mean_regret(data, model: OfflineModel | None) -> float:
     return float(expected_regret(x, F, base, regret, mask, 0.0, scale)[0])
 
 
+def with_projection_weight(model: OfflineModel, weight: float | None) -> OfflineModel:
+    """``model`` with the ``projection`` feature's weight replaced by ``weight`` (``None``: as is)."""
+    if weight is None:
+        return model
+    weights = list(model.weights)
+    weights[FEATURE_NAMES.index("projection")] = weight
+    return model.model_copy(update={"weights": tuple(weights)})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--offices", type=int, default=60)
@@ -232,12 +241,14 @@ def main() -> None:
 
     args.out.mkdir(parents=True, exist_ok=True)
     episodes_spec = specs(args.offices, args.houses)
+    # every fit starts from zero weights (the route estimate alone), so that the same
+    # command gives the same model; the bundled model is printed beside it as the prior
+    model = OfflineModel(features=FEATURE_NAMES, weights=(0.0,) * len(FEATURE_NAMES), temperature_m=2.0)
     try:
         prior = load_offline_model()
-    except ConfigError as exc:  # the bundled model has other features: start from none
-        print(f"starting from zero weights ({exc})")
-        prior = OfflineModel(features=FEATURE_NAMES, weights=(0.0,) * len(FEATURE_NAMES), temperature_m=2.0)
-    model = prior
+    except ConfigError as exc:  # the bundled model has other features
+        print(f"no prior to compare with: {exc}")
+        prior = model
     episodes: list[dict[str, Any]] = []
     ctx = multiprocessing.get_context("spawn")
     for round_ in range(args.rounds + 1):
@@ -247,7 +258,8 @@ def main() -> None:
             got = [json.loads(line) for line in cache.open()]
         else:
             t0 = time.perf_counter()
-            jobs = [(s, behaviour, None if model is prior else model.model_dump()) for s in episodes_spec]
+            drives = with_projection_weight(model, args.projection_weight)
+            jobs = [(s, behaviour, drives.model_dump()) for s in episodes_spec]
             with ctx.Pool(args.jobs) as pool, cache.open("w") as f:
                 got = []
                 for ep in pool.imap_unordered(collect, jobs):
@@ -290,16 +302,13 @@ def main() -> None:
                 "fitted": round(mean_regret(data_all, final), 3),
             },
         }
-        weights = list(final.weights)
         if args.projection_weight is not None:
             fitted["projection_weight"] = (
                 f"{args.projection_weight:g} m, set by --projection-weight (fitted: "
-                f"{weights[FEATURE_NAMES.index('projection')]:.3f} m)"
+                f"{final.weights[FEATURE_NAMES.index('projection')]:.3f} m)"
             )
             fitted["command"] += f" --projection-weight {args.projection_weight:g}"
-            weights[FEATURE_NAMES.index("projection")] = args.projection_weight
-        final = OfflineModel(features=final.features, weights=tuple(weights),
-                             temperature_m=final.temperature_m, fitted=fitted)
+        final = with_projection_weight(final, args.projection_weight).model_copy(update={"fitted": fitted})
         args.write.write_text(json.dumps(final.model_dump(), indent=1) + "\n")
         print(f"wrote {args.write}")
 
