@@ -218,8 +218,8 @@ class _DecisionRecorder:
         self.scorer_name = planner.scorer_name
         self.decisions: list = []
 
-    def decide(self, belief, robot_xy, goal_xy):
-        decision = self.planner.decide(belief, robot_xy, goal_xy)
+    def decide(self, belief, robot_xy, goal_xy, exclude_xy=()):
+        decision = self.planner.decide(belief, robot_xy, goal_xy, exclude_xy)
         self.decisions.append(decision)
         return decision
 
