@@ -75,7 +75,7 @@ def test_same_seed_same_observations_and_rewards():
 
 def test_invalid_action_drives_one_cycle_toward_the_goal():
     env = gym_env.SubgoalNavEnv(world=WORLD)
-    obs, info = env.reset(seed=2)
+    obs, info = env.reset(seed=3)  # a start with 2 candidates of 8 actions
     n = len(info["labels"])
     assert n < env.action_space.n, "the test needs a masked action"
     d0 = info["distance_to_goal_m"]
