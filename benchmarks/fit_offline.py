@@ -235,7 +235,8 @@ def main() -> None:
     parser.add_argument("--write", type=Path, help="write the fitted model here")
     parser.add_argument(
         "--projection-weight", type=float, default=None,
-        help="metres added to the P/K candidate's cost in the written model (instead of the fitted weight)",
+        help="weight of the projection feature (metres added to a P/K candidate's cost) in the model "
+        "that drives the rounds and in the written one, instead of the fitted weight",
     )
     args = parser.parse_args()
 
