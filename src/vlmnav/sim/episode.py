@@ -8,8 +8,9 @@ Each cycle of :func:`run_episode`:
 2. **decide** (high-level planners only) when DESIGN.md "When to decide again" says
    so: no subgoal yet, the subgoal reached, no longer a frontier, no longer
    reachable (the local search cannot reach it: later decisions leave out candidates
-   near it), or ``planner.redecide_period_s`` elapsed. When the goal is reachable through known free space the robot heads
-   straight for it, with no scorer call (a ``"direct"`` decision);
+   near it), or ``planner.redecide_period_s`` elapsed. When the goal is reachable
+   through known free space the robot heads straight for it, with no scorer call (a
+   ``"direct"`` decision);
 3. **plan** -- the DYNUS-like local planner (:func:`~vlmnav.sim.dynus.plan_local`)
    toward the current subgoal (``dynus``: always the terminal goal);
 4. **drive** ``sim.step_m`` along the executed (known-free) part of the local plan.
