@@ -230,7 +230,8 @@ def test_executed_path_touches_only_known_free_cells(seed, unknown_frac):
     plan = plan_local(g, (0.4, 0.4), (11.0, 11.5), S)
     cells = sample_cells(g, plan.executed_xy)
     assert np.all(g.states[cells[:, 0], cells[:, 1]] == FREE)
-    if occ.any() and len(plan.executed_xy) > 1:
+    # (a robot walled in by its own inflation backs out closer to a wall: tested below)
+    if occ.any() and len(plan.executed_xy) > 1 and not plan.backed_out:
         assert min_clearance(g, plan.executed_xy) > 0
         # farther than the box around the subgoal (0.4 m, inflation lifted) plus a cell,
         # the executed part keeps a coarse cell of clearance
@@ -254,7 +255,7 @@ def test_a_robot_walled_in_by_its_own_inflation_backs_out():
     g = Grid2D(s, 0.1)
     robot = (2.4, 4.3)
     plan = plan_local(g, robot, (1.0, 1.0), S)
-    assert plan.ok and plan.whole_map
+    assert plan.ok and plan.whole_map and plan.backed_out
     assert plan.executed_xy[-1][1] < robot[1]
     cells = sample_cells(g, plan.executed_xy)
     assert np.all(g.states[cells[:, 0], cells[:, 1]] == FREE)

@@ -73,6 +73,10 @@ class LocalPlan:
     drive (it starts at the robot). ``reached_target`` is true when the executed part
     ends at ``target_xy`` itself. When the search fails, ``path_xy`` and
     ``executed_xy`` hold the robot's position only and ``failure`` says why.
+    ``whole_map``: the search ran on the whole belief map; ``backed_out``: it also
+    opened the inflation around the robot (see :func:`plan_local`), so near the
+    robot the path keeps less than the usual clearance (it still touches known-free
+    cells only).
     """
 
     target_xy: tuple[float, float]
@@ -82,6 +86,7 @@ class LocalPlan:
     reached_target: bool
     failure: str | None = None
     whole_map: bool = False
+    backed_out: bool = False
 
     @property
     def ok(self) -> bool:
@@ -382,7 +387,7 @@ def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=F
     polyline = _pull_taut(passable, coarse, found[0], a, target if subgoal == target else None)
     executed, cut = known_free_prefix(belief, polyline)
     reached = (not cut) and subgoal == target
-    return LocalPlan(target, subgoal, polyline, executed, reached, whole_map=whole_map)
+    return LocalPlan(target, subgoal, polyline, executed, reached, whole_map=whole_map, backed_out=escape)
 
 
 def _pull_taut(passable, coarse: CoarseMap, cells: np.ndarray, a, end) -> np.ndarray:
