@@ -45,8 +45,9 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
+from tune_offline import FIRST_TUNING_SEED, procedural_worlds, sampled_suite
 
-from vlmnav.bench.suite import Suite, expand_suite
+from vlmnav.bench.suite import expand_suite
 from vlmnav.errors import ConfigError
 from vlmnav.planner.planner import Planner
 from vlmnav.scoring.offline import (
@@ -62,9 +63,6 @@ from vlmnav.settings import Settings
 from vlmnav.sim.episode import run_episode
 from vlmnav.sim.planners import SubgoalPlanner
 from vlmnav.sim.worlds import load_world
-
-FIRST_SEED = 1000
-HOUSE_SIZES_M = ("20x15", "16x12", "24x16")
 
 
 class RecordingScorer:
@@ -89,23 +87,12 @@ class RecordingScorer:
 
 
 def specs(offices: int, houses: int) -> list[dict[str, Any]]:
-    seeds = range(FIRST_SEED, FIRST_SEED + max(offices, houses))
-    groups = [
-        ([{"procedural": {"seed": s}} for s in seeds[:offices]], 15.0),
-        ([{"map": f"procedural-house:{s}:{HOUSE_SIZES_M[s % 3]}"} for s in seeds[:houses]], 10.0),
-    ]
+    """The fitting episodes: the tuning script's procedural worlds from seed 1000 on."""
     out = []
-    for worlds, min_geodesic_m in groups:
+    for worlds, min_geodesic_m in procedural_worlds(offices, houses, FIRST_TUNING_SEED).values():
         if not worlds:
             continue
-        suite = Suite.model_validate({
-            "name": "fit",
-            "budgets": {"max_sim_time_s": 900},
-            "sample": {"count": 1, "seed": 0, "min_geodesic_m": min_geodesic_m, "min_detour_ratio": 1.3},
-            "worlds": worlds,
-            "planners": [{"name": "dynus"}],
-        })
-        for spec in expand_suite(suite):
+        for spec in expand_suite(sampled_suite("fit", worlds, min_geodesic_m, [{"name": "dynus"}])):
             out.append({"world_spec": spec.world_spec, "start": spec.start, "goal": spec.goal, "seed": spec.seed})
     return out
 
@@ -295,7 +282,7 @@ def main() -> None:
             "routes, L-BFGS",
             "command": f"python benchmarks/fit_offline.py --offices {args.offices} --houses {args.houses} "
             f"--rounds {args.rounds} --l2 {args.l2} --unreachable-m {args.unreachable_m}",
-            "worlds": f"procedural offices and houses, seeds {FIRST_SEED}..{FIRST_SEED + max(args.offices, args.houses) - 1}",
+            "worlds": f"procedural offices and houses, seeds {FIRST_TUNING_SEED}..{FIRST_TUNING_SEED + max(args.offices, args.houses) - 1}",
             "decisions": len(data_all),
             "regret_per_decision_m (before --projection-weight)": {
                 "greedy": round(mean_regret(data_all, None), 3),

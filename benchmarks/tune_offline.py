@@ -49,7 +49,8 @@ def parse_variant(items: list[str]) -> tuple[str, dict[str, Any]]:
     return label, values
 
 
-def _sampled_suite(name: str, worlds: list[dict[str, Any]], min_geodesic_m: float, planners) -> Suite:
+def sampled_suite(name: str, worlds: list[dict[str, Any]], min_geodesic_m: float, planners) -> Suite:
+    """One sampled start/goal pair per world, at least ``min_geodesic_m`` apart, detour ratio 1.3."""
     return Suite.model_validate({
         "name": name,
         "budgets": {"max_sim_time_s": 900},
@@ -59,6 +60,20 @@ def _sampled_suite(name: str, worlds: list[dict[str, Any]], min_geodesic_m: floa
     })
 
 
+def procedural_worlds(
+    offices: int, houses: int, first_seed: int = FIRST_TUNING_SEED
+) -> dict[str, tuple[list[dict[str, Any]], float]]:
+    """The procedural offices and houses from ``first_seed`` on, with their pairs' minimum
+    distance: ``{"tune-procedural": (worlds, 15.0), "tune-house": (worlds, 10.0)}``."""
+    seeds = range(first_seed, first_seed + max(offices, houses))
+    return {
+        "tune-procedural": ([{"procedural": {"seed": s}} for s in seeds[:offices]], 15.0),
+        "tune-house": (
+            [{"map": f"procedural-house:{s}:{HOUSE_SIZES_M[s % 3]}"} for s in seeds[:houses]], 10.0
+        ),
+    }
+
+
 def tuning_suites(
     variants: dict[str, dict[str, Any]], offices: int, houses: int, first_seed: int = FIRST_TUNING_SEED
 ) -> dict[str, Suite]:
@@ -66,15 +81,9 @@ def tuning_suites(
         {"name": "offline", "label": label, "settings": {"offline": values} if values else {}}
         for label, values in variants.items()
     ]
-    seeds = range(first_seed, first_seed + max(offices, houses))
-    worlds = {
-        "tune-procedural": ([{"procedural": {"seed": s}} for s in seeds[:offices]], 15.0),
-        "tune-house": (
-            [{"map": f"procedural-house:{s}:{HOUSE_SIZES_M[s % 3]}"} for s in seeds[:houses]], 10.0
-        ),
-    }
+    worlds = procedural_worlds(offices, houses, first_seed)
     suites = {
-        name: _sampled_suite(name, group, min_geodesic_m, planners)
+        name: sampled_suite(name, group, min_geodesic_m, planners)
         for name, (group, min_geodesic_m) in worlds.items()
         if group
     }
