@@ -253,8 +253,12 @@ def build_planning_view(
     excluded = [(float(x), float(y)) for x, y in exclude_xy]
     if excluded:
         radius = settings.candidates.exclude_radius_m
-        special = [c for c in special if all(math.dist(c.world, e) > radius for e in excluded)]
-        frontiers = [c for c in frontiers if all(math.dist(c.world, e) > radius for e in excluded)]
+
+        def allowed(c: Candidate) -> bool:
+            return all(math.dist(c.world, e) > radius for e in excluded)
+
+        special = [c for c in special if allowed(c)]
+        frontiers = [c for c in frontiers if allowed(c)]
     kept = _deduplicate(special, frontiers, graph, off, r, settings)
     kept = _cap(kept, settings.candidates.max_candidates)
     candidates = _label(kept)
