@@ -69,19 +69,22 @@ def test_doors_are_real_gaps_in_walls(layout):
             assert (states[r.x0 : r.x1, r.y1] == OCCUPIED).all()
 
 
-def test_free_space_is_connected_walled_in_and_every_room_is_reachable(layout):
-    grid = layout.grid()
-    free = grid.states == FREE
-    _, n = ndimage.label(free, structure=FOUR)
+def assert_connected_walled_in_and_reachable(grid, spaces):
+    """One free region, a wall all round, and a robot of 0.3 m radius can stand in every
+    one of ``spaces``, all in one region."""
+    _, n = ndimage.label(grid.states == FREE, structure=FOUR)
     assert n == 1
     border = np.concatenate([grid.states[0], grid.states[-1], grid.states[:, 0], grid.states[:, -1]])
     assert (border == OCCUPIED).all()
-    # A robot of 0.3 m radius can stand in every room, all in one region.
     passable = passable_cells(grid, 0.3)
     labels, _ = ndimage.label(passable, structure=FOUR)
     main = labels[tuple(np.argwhere(passable)[0])]
-    for r in layout.rooms:
+    for r in spaces:
         assert (labels[r.slices] == main).any()
+
+
+def test_free_space_is_connected_walled_in_and_every_room_is_reachable(layout):
+    assert_connected_walled_in_and_reachable(layout.grid(), layout.rooms)
 
 
 def test_dead_end_rooms_two_door_rooms_and_corridor_loops(layout):
@@ -175,16 +178,7 @@ def test_house_doors_are_real_gaps_between_two_spaces(house):
 
 
 def test_house_is_connected_and_every_room_reachable(house):
-    grid = house.grid()
-    _, n = ndimage.label(grid.states == FREE, structure=FOUR)
-    assert n == 1
-    border = np.concatenate([grid.states[0], grid.states[-1], grid.states[:, 0], grid.states[:, -1]])
-    assert (border == OCCUPIED).all()
-    passable = passable_cells(grid, 0.3)
-    labels, _ = ndimage.label(passable, structure=FOUR)
-    main = labels[tuple(np.argwhere(passable)[0])]
-    for r in house.rooms + house.corridors:
-        assert (labels[r.slices] == main).any()
+    assert_connected_walled_in_and_reachable(house.grid(), house.rooms + house.corridors)
 
 
 def test_houses_are_mostly_room_to_room_with_halls_on_some_seeds():
