@@ -74,8 +74,10 @@ def test_corridor_end_split_by_a_speck_is_one_candidate():
 def test_candidates_on_either_side_of_a_wall_are_kept():
     g = twin_corridors()
     view = build_planning_view(g, (6.0, 4.5), (18.0, 4.5))
-    ends = sorted(c.cell[1] for c in view.candidates if c.kind == "frontier" and c.cell[0] == 149)
-    assert len(ends) == 2 and ends[0] < 55 < 57 <= ends[1]
+    # the lower corridor's end is the way straight on (P), the upper one's a frontier
+    ends = sorted((c.cell[1], c.kind) for c in view.candidates if c.cell[0] == 149)
+    assert [kind for _, kind in ends] == ["projection", "frontier"]
+    assert ends[0][0] < 55 < 57 <= ends[1][0]
 
 
 def test_goal_candidate_when_reachable_in_window():
@@ -111,25 +113,28 @@ def test_projection_k_stops_at_the_wall():
     assert k.label == "K" and k.cell == (146, 100)
 
 
-def test_goal_in_view_but_not_reachable_gets_its_projection_onto_the_known_space():
+def test_goal_in_view_but_not_reachable_gets_the_way_straight_on():
     # the corridor (known to x = 15 m, unknown beyond) and the goal 3 m past its end, in
-    # the window: P is where the straight line to the goal leaves the known free space,
-    # the last free cell before x = 15.0 m, on the robot's line y = 5.05 m
+    # the window: P is where the shortest way to the goal through space not seen
+    # occupied leaves the known free space, the last free cell before x = 15.0 m, on
+    # the robot's line y = 5.05 m
     g = corridor()
     view = build_planning_view(g, (8.0, 5.05), (18.0, 5.05))
     assert view.target.label == "G" and not view.goal_reachable
     (p,) = [c for c in view.candidates if c.kind == "projection"]
     assert p.label == "P" and p.cell == (149, 50)
     assert p.geodesic_m == pytest.approx(6.9)
-    # a wall across the line (the corridor closed at x = 15 m, a way on through a side
-    # opening at x = 12 m): K, the last free cell before the wall
+    # a wall across the line (the corridor closed at x = 15 m) and a way on through a
+    # 1.2 m side opening (x = 11.6 .. 12.7 m) into unknown space: straight on is that
+    # opening, not the wall the straight line meets; the frontier there is the same place
     s = corridor(east_open=False).states.copy()
     s[151:, :] = UNKNOWN
-    s[116:128, 60] = FREE  # a 1.2 m side opening: a frontier
+    s[116:128, 60] = FREE
     view = build_planning_view(Grid2D(s, 0.1), (8.0, 5.05), (18.0, 5.05))
     assert view.target.label == "G" and not view.goal_reachable
-    (k,) = [c for c in view.candidates if c.kind == "projection"]
-    assert k.label == "K" and k.cell == (146, 50)  # 0.3 m + a cell from the wall at x = 15 m
+    assert [(c.label, c.kind, c.cell) for c in view.candidates] == [("P", "projection", (122, 60))]
+    # octile distance from cell (80, 50): 10 diagonal steps and 32 straight ones
+    assert view.candidates[0].geodesic_m == pytest.approx((10 * math.sqrt(2) + 32) * 0.1)
     # ... and with no frontier at all (the side opening closed) there is no way on
     s[116:128, 60] = OCCUPIED
     sealed = build_planning_view(Grid2D(s, 0.1), (8.0, 5.05), (18.0, 5.05))

@@ -37,21 +37,21 @@ def base_args(yaml_path, *extra):
 
 
 def test_json_decision_with_outputs(junction_yaml, to_server, tmp_path, capsys):
-    to_server.script = [answer({"C1": 0.1, "C2": 0.1, "C3": 0.8})]
+    to_server.script = [answer({"C1": 0.1, "P": 0.1, "C2": 0.8})]
     out_dir = tmp_path / "out"
     code, out, _ = score(base_args(junction_yaml, "--samples", 2, "--json", "--out", out_dir), capsys)
     assert code == 0
     d = json.loads(out)
-    assert d["subgoal"]["label"] == "C3"
+    assert d["subgoal"]["label"] == "C2"
     assert d["subgoal"]["world"] == pytest.approx([9.95, 4.05])
     assert d["source"] == "vlm" and d["fallback_reason"] is None
-    assert [c["label"] for c in d["candidates"]] == ["C1", "C2", "C3"]
-    c3 = d["candidates"][2]
-    assert c3["belief"] == pytest.approx(0.8) and c3["mad"] == 0.0 and len(c3["justifications"]) == 2
+    assert [c["label"] for c in d["candidates"]] == ["C1", "C2", "P"]
+    south = d["candidates"][1]
+    assert south["belief"] == pytest.approx(0.8) and south["mad"] == 0.0 and len(south["justifications"]) == 2
     assert d["tokens"] == {"input": 2000, "output": 400}
     assert d["latency_s"] > 0
     assert len(to_server.requests) == 2
-    assert json.loads((out_dir / "decision.json").read_text())["subgoal"]["label"] == "C3"
+    assert json.loads((out_dir / "decision.json").read_text())["subgoal"]["label"] == "C2"
     with Image.open(out_dir / "map.png") as im:
         assert im.size[0] >= 720
     with Image.open(out_dir / "decision.png") as im:
@@ -61,9 +61,9 @@ def test_json_decision_with_outputs(junction_yaml, to_server, tmp_path, capsys):
 
 
 def test_string_format_sends_text_and_writes_it(junction_yaml, to_server, tmp_path, capsys):
-    to_server.script = [favour("C2")]
+    to_server.script = [favour("P")]
     code, out, _ = score(base_args(junction_yaml, "--format", "string", "--json", "--out", tmp_path / "o"), capsys)
-    assert code == 0 and json.loads(out)["subgoal"]["label"] == "C2"
+    assert code == 0 and json.loads(out)["subgoal"]["label"] == "P"
     sent = to_server.requests[0].body["messages"][1]["content"]
     assert isinstance(sent, str)
     assert (tmp_path / "o" / "map.txt").read_text().strip() in sent

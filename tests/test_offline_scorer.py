@@ -154,19 +154,20 @@ def test_doors_only_is_seen_in_a_home_not_in_an_office():
     p = Settings().offline
     home = build_planning_view(seen_rooms(), (4.0, 4.0), (15.0, 15.0))
     evidence = candidate_evidence(home, p)
-    # one frontier beyond each door, both reached through the 0.9 m door (1.0 m between
-    # wall-cell centres: the 0.6 m width passes, 1.1 m does not), and the goal's
-    # straight-on K at the room's wall
-    frontiers = [i for i, c in enumerate(home.candidates) if c.kind == "frontier"]
-    assert len(frontiers) == 2 and all(evidence[i].opening_m == 0.6 for i in frontiers)
-    assert [c.label for c in home.candidates if c.kind == "projection"] == ["K"]
+    # beyond each door one candidate, both reached through the 0.9 m door (1.0 m between
+    # wall-cell centres: the 0.6 m width passes, 1.1 m does not): a frontier, and
+    # straight on (P), where the way to the goal enters unknown space
+    beyond = list(range(len(home.candidates)))
+    assert sorted(c.kind for c in home.candidates) == ["frontier", "projection"]
+    assert all(evidence[i].opening_m == 0.6 for i in beyond)
+    assert home.candidate("P").kind == "projection"
     assert doors_only(home.candidates, evidence, p)
     office = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
     assert not doors_only(office.candidates, candidate_evidence(office, p), p)
     # the door feature counts apart when doors are the only way on (a home's view)
     col = FEATURE_NAMES.index("door_x_only_doors")
     home_features = candidate_features(home, evidence, p)
-    assert home_features[frontiers, col].tolist() == [1.0, 1.0]
+    assert home_features[beyond, col].tolist() == [1.0, 1.0]
     office_features = candidate_features(office, candidate_evidence(office, p), p)
     assert not office_features[:, col].any()
 

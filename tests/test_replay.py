@@ -15,8 +15,8 @@ pytest_plugins = ["conftest_vlm"]
 # the robot walks east along the corridor; each position is another view, another prompt
 ROBOTS = [(5.0, 10.0), (6.5, 10.0), (8.0, 10.0)]
 SCRIPTS = [
-    [answer({"C1": 0.2, "C2": 0.7, "C3": 0.1}), answer({"C1": 0.1, "C2": 0.8, "C3": 0.1}), answer({"C1": 0.3, "C2": 0.3, "C3": 0.4})],
-    [answer({"C1": 0.6, "C2": 0.3, "C3": 0.1}), raw("not json"), answer({"C1": 0.5, "C2": 0.4, "C3": 0.1})],
+    [answer({"C1": 0.2, "P": 0.7, "C2": 0.1}), answer({"C1": 0.1, "P": 0.8, "C2": 0.1}), answer({"C1": 0.3, "P": 0.3, "C2": 0.4})],
+    [answer({"C1": 0.6, "P": 0.3, "C2": 0.1}), raw("not json"), answer({"C1": 0.5, "P": 0.4, "C2": 0.1})],
     [raw(""), raw("{"), raw("[]")],  # nothing usable: the fallback decides
 ]
 
@@ -54,7 +54,7 @@ def test_recorded_sequence_replays_to_identical_decisions(chat_server, fake_keys
     path = tmp_path / "run.jsonl"
     recorded = record(chat_server, path)
     assert [d.source for d in recorded] == ["vlm", "vlm", "fallback"]
-    assert recorded[0].label == "C2" and recorded[1].samples_failed == 1
+    assert recorded[0].label == "P" and recorded[1].samples_failed == 1
     chat_server.stop()  # offline from here on
     n_requests = len(chat_server.requests)
     replayed = replay(path)
@@ -68,13 +68,13 @@ def test_the_same_prompt_twice_replays_in_recorded_order(chat_server, fake_keys,
         vlm={"model": "openai:gpt-4.1", "base_url": chat_server.base_url, "transcript": str(path), "samples": 1}
     )
     planner = Planner(s, scorer=VLMScorer(s))
-    chat_server.script = [answer({"C1": 1, "C2": 0, "C3": 0}), answer({"C1": 0, "C2": 0, "C3": 1})]
+    chat_server.script = [answer({"C1": 1, "P": 0, "C2": 0}), answer({"C1": 0, "P": 0, "C2": 1})]
     first = planner.decide(junction_map(), ROBOTS[0], GOAL)
     second = planner.decide(junction_map(), ROBOTS[0], GOAL)
-    assert (first.label, second.label) == ("C1", "C3")
+    assert (first.label, second.label) == ("C1", "C2")
     r = Settings().updated(vlm={"model": f"replay:{path}", "samples": 1})
     again = Planner(r, scorer=VLMScorer(r))
-    assert [again.decide(junction_map(), ROBOTS[0], GOAL).label for _ in range(3)] == ["C1", "C3", "C3"]
+    assert [again.decide(junction_map(), ROBOTS[0], GOAL).label for _ in range(3)] == ["C1", "C2", "C2"]
 
 
 def test_unrecorded_prompt_falls_back_with_the_reason(chat_server, fake_keys, tmp_path):

@@ -33,8 +33,8 @@ from vlmnav.settings import Settings
 # fixtures: chat_server, responses_server, anthropic_server, fake_keys
 pytest_plugins = ["conftest_vlm"]
 
-LABELS = ["C1", "C2", "C3"]
-EVEN = {"C1": 0.2, "C2": 0.5, "C3": 0.3}
+LABELS = ["C1", "C2", "P"]
+EVEN = {"C1": 0.2, "P": 0.5, "C2": 0.3}
 
 
 def settings_for(server, spec="openai:gpt-4.1-2025-04-14", render=None, **vlm):
@@ -57,7 +57,8 @@ def check_schema(schema):
 def test_view_has_the_three_corridor_ends():
     view = junction_view()
     assert view.labels == LABELS
-    expected = [(9.95, 15.95), (15.95, 9.95), (9.95, 4.05)]  # north, east, south ends
+    # the north and south ends, and straight on: the east end, toward the goal
+    expected = [(9.95, 15.95), (9.95, 4.05), (15.95, 10.05)]
     assert [c.world for c in view.candidates] == [pytest.approx(w) for w in expected]
 
 
@@ -139,34 +140,34 @@ def test_concurrency_limit_is_respected(chat_server, fake_keys):
 
 
 def test_the_vlm_answer_decides(chat_server, fake_keys):
-    # the server gives all belief to C3 (the south end, farther from the goal than C2)
-    chat_server.script = [answer({"C1": 0.0, "C2": 0.0, "C3": 1.0})]
+    # the server gives all belief to C2 (the south end, farther from the goal than P)
+    chat_server.script = [answer({"C1": 0.0, "P": 0.0, "C2": 1.0})]
     s = settings_for(chat_server)
     planner = Planner(s, scorer=VLMScorer(s), fallback=GreedyFrontierScorer())
     decision = planner.decide(junction_map(), ROBOT, GOAL)
-    assert decision.source == "vlm" and decision.label == "C3"
+    assert decision.source == "vlm" and decision.label == "C2"
     assert decision.subgoal_xy == pytest.approx((9.95, 4.05))
     assert decision.samples_ok == 3 and decision.samples_failed == 0
-    assert [s.belief for s in decision.scores] == [0.0, 0.0, 1.0]
+    assert [s.belief for s in decision.scores] == [0.0, 1.0, 0.0]
     # 3 samples x (1000 in, 200 out) tokens at gpt-4.1's $2 / $8 per million:
     # 3000 * 2e-6 + 600 * 8e-6 = 0.006 + 0.0048
     assert (decision.input_tokens, decision.output_tokens) == (3000, 600)
     assert decision.cost_usd == pytest.approx(0.0108)
     # the greedy choice would have been the east end: the VLM overruled it
-    assert GreedyFrontierScorer().score(junction_view(s)).best_label(junction_view(s)) != "C3"
+    assert GreedyFrontierScorer().score(junction_view(s)).best_label(junction_view(s)) != "C2"
 
 
 def test_aggregation_of_three_different_answers(chat_server, fake_keys):
     chat_server.script = [
-        answer({"C1": 0.6, "C2": 0.3, "C3": 0.1}),
-        answer({"C1": 0.2, "C2": 0.2, "C3": 0.6}),
-        answer({"C1": 0.5, "C2": 0.5, "C3": 0.0}),
+        answer({"C1": 0.6, "P": 0.3, "C2": 0.1}),
+        answer({"C1": 0.2, "P": 0.2, "C2": 0.6}),
+        answer({"C1": 0.5, "P": 0.5, "C2": 0.0}),
     ]
     s = settings_for(chat_server)
     view = junction_view(s)
     result = VLMScorer(s).score(view)
-    # medians .5 .3 .1 (sum .9), MADs .1 .1 .1 whatever order the answers arrived in
-    assert [c.belief for c in result.scores] == pytest.approx([5 / 9, 3 / 9, 1 / 9])
+    # medians C1 .5, C2 .1, P .3 (sum .9), MADs .1 .1 .1 whatever order the answers arrived in
+    assert [c.belief for c in result.scores] == pytest.approx([5 / 9, 1 / 9, 3 / 9])
     assert [c.mad for c in result.scores] == pytest.approx([0.1, 0.1, 0.1])
     assert result.best_label(view) == "C1"
     assert all(len(c.justifications) == 3 for c in result.scores)
@@ -182,11 +183,11 @@ def test_openai_base_url_from_the_environment(chat_server, fake_keys, monkeypatc
 
 
 def test_responses_api_request_on_the_wire(responses_server, fake_keys):
-    responses_server.script = [answer({"C1": 0.1, "C2": 0.1, "C3": 0.8})]
+    responses_server.script = [answer({"C1": 0.1, "P": 0.1, "C2": 0.8})]
     s = settings_for(responses_server, spec="openai-responses:gpt-4.1", samples=2, temperature=0.7)
     view = junction_view(s)
     result = VLMScorer(s).score(view)
-    assert result.samples_ok == 2 and result.best_label(view) == "C3"
+    assert result.samples_ok == 2 and result.best_label(view) == "C2"
     assert len(responses_server.requests) == 2
     body = responses_server.requests[0].body
     prompt = build_prompt(view, "image")
@@ -203,7 +204,7 @@ def test_responses_api_request_on_the_wire(responses_server, fake_keys):
 
 
 def test_anthropic_request_on_the_wire(anthropic_server, fake_keys):
-    anthropic_server.script = [answer({"C1": 0.7, "C2": 0.2, "C3": 0.1})]
+    anthropic_server.script = [answer({"C1": 0.7, "P": 0.2, "C2": 0.1})]
     s = settings_for(anthropic_server, spec="anthropic:claude-sonnet-4-5", samples=3, request_timeout_s=9.0)
     view = junction_view(s)
     scorer = VLMScorer(s)
@@ -258,7 +259,7 @@ def test_transcript_has_everything_but_the_key(chat_server, fake_keys, tmp_path)
     assert len(records) == 2 and all(r["final"] for r in records)
     ok = next(r for r in records if r["event"] == "answer")
     failed = next(r for r in records if r["event"] == "failure")
-    assert ok["beliefs"] == EVEN and json.loads(ok["text"])["C2"]["belief"] == 0.5
+    assert ok["beliefs"] == EVEN and json.loads(ok["text"])["P"]["belief"] == 0.5
     assert ok["parameters"]["temperature"] == 0.5 and ok["model"] == "gpt-4.1-2025-04-14"
     assert ok["input_tokens"] == 1000 and ok["output_tokens"] == 200 and ok["latency_s"] > 0
     assert len(ok["prompt_hash"]) == 64 and len(ok["image_sha256"]) == 64
@@ -266,11 +267,11 @@ def test_transcript_has_everything_but_the_key(chat_server, fake_keys, tmp_path)
 
 
 def test_cache_serves_repeated_prompts(chat_server, fake_keys, tmp_path):
-    chat_server.script = [answer({"C1": 0.1, "C2": 0.6, "C3": 0.3})]
+    chat_server.script = [answer({"C1": 0.1, "P": 0.6, "C2": 0.3})]
     s = settings_for(chat_server, samples=3, cache_dir=str(tmp_path / "cache"))
     view = junction_view(s)
     first = VLMScorer(s).score(view)
-    chat_server.script = [answer({"C1": 1.0, "C2": 0.0, "C3": 0.0})]  # would change the decision
+    chat_server.script = [answer({"C1": 1.0, "P": 0.0, "C2": 0.0})]  # would change the decision
     second = VLMScorer(s).score(view)
     assert len(chat_server.requests) == 3  # nothing sent the second time
     assert second.beliefs == first.beliefs and second.samples_ok == 3

@@ -24,7 +24,7 @@ from vlmnav.settings import Settings
 
 pytest_plugins = ["conftest_vlm"]
 
-LABELS = ["C1", "C2", "C3"]
+LABELS = ["C1", "C2", "P"]
 DEADLINE_S = 2.0
 TIMEOUT_S = 1.0
 # slack for building the view, the fallback scorer and closing connections
@@ -57,23 +57,23 @@ def decide(server, **vlm):
 
 NAN_TEXT = (
     '{"analysis": "", "C1": {"justification": "", "belief": NaN},'
-    ' "C2": {"justification": "", "belief": 0.5}, "C3": {"justification": "", "belief": 0.5}}'
+    ' "P": {"justification": "", "belief": 0.5}, "C2": {"justification": "", "belief": 0.5}}'
 )
 
 FAULTS = {
     # name: (script, substring of every failure)
     "malformed_json": ([raw('{"analysis": "cut off', )], "malformed_json"),
-    "missing_labels": ([answer({"C1": 0.5, "C2": 0.5})], "missing_labels"),
-    "extra_labels": ([answer({"C1": 0.4, "C2": 0.3, "C3": 0.2, "C9": 0.1})], "extra_labels"),
-    "negative": ([answer({"C1": -0.2, "C2": 0.6, "C3": 0.6})], "negative_belief"),
+    "missing_labels": ([answer({"C1": 0.5, "P": 0.5})], "missing_labels"),
+    "extra_labels": ([answer({"C1": 0.4, "P": 0.3, "C2": 0.2, "C9": 0.1})], "extra_labels"),
+    "negative": ([answer({"C1": -0.2, "P": 0.6, "C2": 0.6})], "negative_belief"),
     "nan": ([raw(NAN_TEXT)], "nan_belief"),
-    "all_zero": ([answer({"C1": 0, "C2": 0, "C3": 0})], "zero_sum"),
+    "all_zero": ([answer({"C1": 0, "P": 0, "C2": 0})], "zero_sum"),
     "empty": ([raw("")], "empty"),
     "http_500": ([status(500)], "HTTP 500"),
     "http_429_past_deadline": ([status(429, retry_after="30")], "would pass the deadline"),
     "timeout": ([hang()], "timeout"),
     "reset": ([reset()], "connection error"),
-    "trickle": ([trickle({"C1": 0.1, "C2": 0.8, "C3": 0.1}, trickle_s=0.05)], "timeout"),
+    "trickle": ([trickle({"C1": 0.1, "P": 0.8, "C2": 0.1}, trickle_s=0.05)], "timeout"),
 }
 
 
@@ -101,9 +101,9 @@ def test_http_500_is_retried_then_given_up(chat_server, fake_keys):
 
 
 def test_429_retry_after_is_honoured(chat_server, fake_keys):
-    chat_server.script = [status(429, retry_after="0.4"), answer({"C1": 0.1, "C2": 0.2, "C3": 0.7})]
+    chat_server.script = [status(429, retry_after="0.4"), answer({"C1": 0.1, "P": 0.2, "C2": 0.7})]
     decision, elapsed = decide(chat_server)
-    assert decision.source == "vlm" and decision.label == "C3"
+    assert decision.source == "vlm" and decision.label == "C2"
     assert (decision.samples_ok, decision.samples_failed) == (3, 0)
     assert len(chat_server.requests) == 4  # one sample asked twice
     limited = min(chat_server.requests, key=lambda r: r.t_arrived)  # the first got the 429
@@ -113,7 +113,7 @@ def test_429_retry_after_is_honoured(chat_server, fake_keys):
 
 
 def test_429_retry_after_ms_is_honoured(chat_server, fake_keys):
-    chat_server.script = [status(429, retry_after_ms="300", retry_after="5"), answer({"C1": 1, "C2": 0, "C3": 0})]
+    chat_server.script = [status(429, retry_after_ms="300", retry_after="5"), answer({"C1": 1, "P": 0, "C2": 0})]
     decision, elapsed = decide(chat_server)
     assert decision.source == "vlm" and decision.samples_ok == 3
     first = min(chat_server.requests, key=lambda r: r.t_arrived)
@@ -123,14 +123,14 @@ def test_429_retry_after_ms_is_honoured(chat_server, fake_keys):
 
 
 def test_connection_reset_then_recovery(chat_server, fake_keys):
-    chat_server.script = [reset(), answer({"C1": 0.1, "C2": 0.8, "C3": 0.1})]
+    chat_server.script = [reset(), answer({"C1": 0.1, "P": 0.8, "C2": 0.1})]
     decision, _ = decide(chat_server)
-    assert decision.source == "vlm" and decision.label == "C2" and decision.samples_ok == 3
+    assert decision.source == "vlm" and decision.label == "P" and decision.samples_ok == 3
 
 
 def test_beliefs_not_summing_to_one_are_renormalised(chat_server, fake_keys):
     # every sample says 2 : 1 : 1 -> 0.5, 0.25, 0.25; no failure
-    chat_server.script = [answer({"C1": 2.0, "C2": 1.0, "C3": 1.0})]
+    chat_server.script = [answer({"C1": 2.0, "P": 1.0, "C2": 1.0})]
     decision, _ = decide(chat_server)
     assert decision.source == "vlm" and decision.samples_failed == 0
     assert [s.belief for s in decision.scores] == pytest.approx([0.5, 0.25, 0.25])
@@ -139,22 +139,22 @@ def test_beliefs_not_summing_to_one_are_renormalised(chat_server, fake_keys):
 def test_one_bad_sample_is_excluded_and_counted(chat_server, fake_keys):
     chat_server.script = [
         raw("I think C1 is best."),
-        answer({"C1": 0.2, "C2": 0.7, "C3": 0.1}),
-        answer({"C1": 0.4, "C2": 0.5, "C3": 0.1}),
+        answer({"C1": 0.2, "P": 0.7, "C2": 0.1}),
+        answer({"C1": 0.4, "P": 0.5, "C2": 0.1}),
     ]
     decision, _ = decide(chat_server)
     assert decision.source == "vlm" and (decision.samples_ok, decision.samples_failed) == (2, 1)
     assert decision.failures[0].endswith("malformed_json: the answer is not valid JSON (Expecting value at char 0)")
-    # medians over the two good samples only: C1 .3, C2 .6, C3 .1 (sum 1)
-    assert [s.belief for s in decision.scores] == pytest.approx([0.3, 0.6, 0.1])
+    # medians over the two good samples only: C1 .3, C2 .1, P .6 (sum 1)
+    assert [s.belief for s in decision.scores] == pytest.approx([0.3, 0.1, 0.6])
 
 
 def test_what_arrived_by_the_deadline_is_used(chat_server, fake_keys):
     # two samples answer, the third hangs: at the deadline the two decide
-    chat_server.script = [answer({"C1": 0.0, "C2": 0.1, "C3": 0.9}), answer({"C1": 0.0, "C2": 0.1, "C3": 0.9}), hang()]
+    chat_server.script = [answer({"C1": 0.0, "P": 0.1, "C2": 0.9}), answer({"C1": 0.0, "P": 0.1, "C2": 0.9}), hang()]
     decision, elapsed = decide(chat_server, request_timeout_s=10.0)
     assert DEADLINE_S - 0.1 < elapsed < DEADLINE_S + SLACK_S
-    assert decision.source == "vlm" and decision.label == "C3"
+    assert decision.source == "vlm" and decision.label == "C2"
     assert (decision.samples_ok, decision.samples_failed) == (2, 1)
     assert "deadline: no answer within 2 s" in decision.failures[0]
 
@@ -181,10 +181,10 @@ def test_client_that_cannot_be_built_falls_back(chat_server, fake_keys, monkeypa
 
 def test_anthropic_overloaded_is_retried(anthropic_server, fake_keys):
     # 529 is Anthropic's "overloaded": a 5xx, worth a retry after what it asks
-    anthropic_server.script = [status(529, retry_after="0.2"), answer({"C1": 0.1, "C2": 0.1, "C3": 0.8})]
+    anthropic_server.script = [status(529, retry_after="0.2"), answer({"C1": 0.1, "P": 0.1, "C2": 0.8})]
     s = fault_settings(anthropic_server, model="anthropic:claude-sonnet-4-5")
     decision = Planner(s, scorer=VLMScorer(s)).decide(junction_map(), ROBOT, GOAL)
-    assert decision.source == "vlm" and decision.label == "C3" and decision.samples_ok == 3
+    assert decision.source == "vlm" and decision.label == "C2" and decision.samples_ok == 3
     assert len(anthropic_server.requests) == 4
 
 

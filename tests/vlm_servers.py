@@ -196,7 +196,7 @@ class VLMServer:
     def __init__(self, protocol: str) -> None:
         self.protocol = protocol
         # by default an answer for the junction map's three candidates
-        self.script: list[Behaviour] = [answer({"C1": 0.2, "C2": 0.5, "C3": 0.3})]
+        self.script: list[Behaviour] = [answer({"C1": 0.2, "P": 0.5, "C2": 0.3})]
         self.requests: list[Recorded] = []
         self.in_flight = 0
         self.max_in_flight = 0
@@ -331,10 +331,11 @@ def junction_map():
     """A plus-shaped junction of 2 m corridors (0.1 m cells, 20 x 20 m), walled, whose
     north, east and south ends open onto unknown space; the west end is closed.
 
-    From the robot at (5, 10) the frontier candidates are C1 at the north end
-    (9.95, 15.95), C2 at the east end (15.95, 9.95) and C3 at the south end
-    (9.95, 4.05); the goal (19, 10.5) is beyond the window, so its projection P lies
-    in unknown space and is no candidate.
+    From the robot at (5, 10) the candidates are the frontiers C1 at the north end
+    (9.95, 15.95) and C2 at the south end (9.95, 4.05), and straight on, P, at the east
+    end (15.95, 10.05): the goal (19, 10.5) is beyond the window and its projection on
+    the window border lies in unknown space, so P is where the way toward it enters
+    unknown space.
     """
     import numpy as np
 

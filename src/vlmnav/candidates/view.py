@@ -8,10 +8,11 @@ The goal-like candidate (DESIGN.md 1.3): the goal ``G`` when it lies in the
 window and is reachable through known free space; outside the window its
 projection ``P`` on the window border, or ``K`` where a wall stops the straight
 line first. Where the paper leaves it open -- the goal in the window but not yet
-reachable -- the candidate is where the straight line to the goal leaves the known
-free space: ``P`` where unknown space begins, ``K`` where a wall stops it. Heading
-there is heading straight on, as DYNUS alone does, so "straight on" is among the
-choices whenever there is a frontier at all.
+reachable, or its projection not reachable -- the candidate is "straight on": where
+the shortest way to the goal (or its projection) through space not seen occupied
+leaves the known free space (labelled ``P``, or the projection's letter). That is
+where a local planner that takes unknown space as free heads, as DYNUS alone does,
+so straight on is among the choices whenever there is a frontier at all.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from vlmnav.candidates.model import Candidate
 from vlmnav.errors import MapError
 from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D, VoxelGrid
 from vlmnav.perception.geodesic import GridGraph
-from vlmnav.perception.projection import flatten_band, reachable_map
+from vlmnav.perception.projection import dilate_disk, flatten_band, nearest_true, reachable_map
 from vlmnav.perception.window import MapWindow, fit_window, robot_window
 from vlmnav.settings import Settings
 
@@ -146,7 +147,13 @@ def build_planning_view(
     >>> s = np.full((200, 40), UNKNOWN, np.uint8); s[:100, 5:35] = FREE
     >>> view = build_planning_view(Grid2D(s, 0.1), (2.0, 2.0), (12.0, 2.0))
     >>> [(c.label, c.kind) for c in view.candidates], view.target.label
-    ([('C1', 'frontier')], 'G')
+    ([('C1', 'frontier'), ('C2', 'frontier'), ('P', 'projection')], 'G')
+
+    The frontiers run along the free strip's long sides; ``P``, straight on, is its
+    east end, where the way to the goal enters unknown space:
+
+    >>> [round(v, 2) for v in view.candidate("P").world]
+    [9.95, 2.05]
     """
     settings = settings or Settings()
     grid = to_2d(occupancy, settings)
@@ -202,24 +209,12 @@ def build_planning_view(
         )
 
     special: list[Candidate] = []
-    straight_on: Candidate | None = None
     if goal_in_window:
         target = Target("G", goal_xy, goal_cell, goal_rc)
         if goal_reachable and window.contains_cell(goal_near):
             c = make("G", "goal", goal_near)
             if c is not None:
                 special.append(c)
-        elif not goal_reachable:
-            # the goal is in view but not reachable yet: where the straight line to it
-            # leaves the known free space (P into unknown space, K at a wall) is the way
-            # straight on, where DYNUS alone heads; offered below when there is a
-            # frontier at all (in a sealed place straight on leads nowhere)
-            label, cell = _known_projection(observed, robot_xy, goal_xy)
-            near = rm.reachable_near(cell)
-            if near is not None and window.contains_cell(near):
-                c = make(label, "projection", near)
-                if c is not None and math.dist(c.world, robot_xy) > settings.candidates.min_distance_m:
-                    straight_on = c
     else:
         target = _projection(grid, window, robot_xy, goal_xy)
         near = rm.reachable_near(target.cell)
@@ -227,18 +222,37 @@ def build_planning_view(
             c = make(target.label, "projection", near)
             if c is not None:
                 special.append(c)
+    straight_on_cell: tuple[int, int] | None = None
+    if not goal_reachable and not special:
+        # Neither the goal nor its projection can be reached through known free space:
+        # "straight on" is where the shortest way to it through space not seen occupied
+        # leaves the known free space -- where a local planner that takes unknown space
+        # as free, as DYNUS does, heads. Offered below when there is a frontier at all
+        # (in a sealed place straight on leads nowhere).
+        toward = goal_cell if goal_in_window else target.cell
+        exit_cell = _way_on(
+            observed.states[region], passable[region], local_robot,
+            (toward[0] - off[0], toward[1] - off[1]), settings.robot.radius_m / r,
+        )
+        if exit_cell is not None:
+            cell = (exit_cell[0] + off[0], exit_cell[1] + off[1])
+            if window.contains_cell(cell):
+                straight_on_cell = cell
 
     # Frontier clusters of the window's full-resolution area (plus a one-cell rim so
     # that neighbour tests at the edge see the map beyond).
     wx0, wy0 = max(x0 - 1, 0), max(y0 - 1, 0)
     wx1, wy1 = min(x0 + span + 1, grid.shape[0]), min(y0 + span + 1, grid.shape[1])
     frontiers: list[Candidate] = []
+    straight_on_cluster = (0, 0.0)  # size and length of the frontier straight on leads into
     if wx0 < wx1 and wy0 < wy1:
         sub_states = grid.states[wx0:wx1, wy0:wy1]
         sub_reach = passable[wx0:wx1, wy0:wy1] & np.isfinite(distance[wx0:wx1, wy0:wy1])
         min_len = settings.candidates.min_cluster_length_m / r
         max_len = settings.candidates.max_cluster_length_m / r
         for cl in frontier_clusters(sub_states, sub_reach, min_len, max_len):
+            if straight_on_cell is not None and _touches(cl.cells, straight_on_cell, (wx0, wy0)):
+                straight_on_cluster = (cl.size, cl.length_cells)
             if cl.representative is None:
                 continue
             cell = (cl.representative[0] + wx0, cl.representative[1] + wy0)
@@ -248,8 +262,11 @@ def build_planning_view(
             if c is not None and math.dist(c.world, robot_xy) > settings.candidates.min_distance_m:
                 frontiers.append(c)
 
-    if straight_on is not None and frontiers:
-        special.append(straight_on)
+    if straight_on_cell is not None and frontiers:
+        label = "P" if goal_in_window else target.label
+        straight_on = make(label, "projection", straight_on_cell, *straight_on_cluster)
+        if straight_on is not None:
+            special.append(straight_on)
     excluded = [(float(x), float(y)) for x, y in exclude_xy]
     if excluded:
         radius = settings.candidates.exclude_radius_m
@@ -327,17 +344,38 @@ def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:
     return Target("P", world, last, window.rc_of_cell(last))
 
 
-def _known_projection(grid: Grid2D, robot_xy, goal_xy) -> tuple[str, tuple[int, int]]:
-    """The last known-free cell on the segment robot -> goal (the goal is in the map):
-    ``("K", cell)`` when a wall ends the known free part, ``("P", cell)`` when unknown
-    space does, the goal's cell when the whole segment is known free."""
-    xs, ys, _ = _segment_cells(grid, robot_xy, goal_xy, 1.0)
-    states = grid.states[xs, ys]
-    stop = states != FREE
-    if not stop.any():
-        return "P", (int(xs[-1]), int(ys[-1]))
-    first = int(np.argmax(stop))
-    return ("K" if states[first] == OCCUPIED else "P"), _last_before(xs, ys, first)
+def _way_on(states: np.ndarray, known: np.ndarray, start, target, radius_cells: float):
+    """The last ``known`` cell on the shortest way from ``start`` to ``target`` through
+    cells not within ``radius_cells`` of a seen wall (unknown space counts as free), or
+    ``None`` when no such way exists or it runs through ``known`` cells only.
+
+    A seen room (x < 10) with an unseen doorway (y = 3..6) in its east wall:
+
+    >>> from vlmnav.maps.grid import UNKNOWN
+    >>> s = np.full((30, 10), UNKNOWN, np.uint8); s[:10, :] = FREE
+    >>> s[10, :3] = s[10, 7:] = OCCUPIED
+    >>> _way_on(s, s == FREE, (2, 5), (25, 5), 1.0)     # in front of the doorway
+    (9, 5)
+    """
+    optimistic = ~dilate_disk(states == OCCUPIED, radius_cells) | known
+    end = nearest_true(optimistic, target, radius_cells + 2)
+    if end is None or not known[start]:
+        return None
+    found = GridGraph(optimistic).path(start, end)
+    if found is None:
+        return None
+    cells = found[0]
+    on_known = known[cells[:, 0], cells[:, 1]]
+    if on_known.all():
+        return None
+    first = int(np.argmin(on_known))
+    return int(cells[first - 1][0]), int(cells[first - 1][1])
+
+
+def _touches(cells: np.ndarray, cell, offset) -> bool:
+    """Is ``cell`` (map indices) one of ``cells`` (indices from ``offset``) or next to one?"""
+    d = np.abs(cells + np.asarray(offset) - np.asarray(cell)).max(axis=1)
+    return bool((d <= 1).any())
 
 
 def _deduplicate(special, frontiers, graph: GridGraph, off, r, settings) -> list[Candidate]:

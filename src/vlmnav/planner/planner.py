@@ -7,8 +7,8 @@
 >>> s[30:90, 5:35] = FREE; s[30:90, 4] = s[30:90, 35] = OCCUPIED
 >>> planner = Planner(scorer=GreedyFrontierScorer())
 >>> d = planner.decide(Grid2D(s, 0.1), robot_xy=(6.0, 2.0), goal_xy=(11.5, 2.0))
->>> d.source, d.label, d.subgoal_xy[0] > 6.0
-('greedy', 'C2', True)
+>>> d.source, d.label, d.subgoal_xy[0] > 6.0     # straight on: the corridor's east end
+('greedy', 'P', True)
 """
 
 from __future__ import annotations

@@ -540,7 +540,8 @@ def candidate_features(
         openness = min(1.0, ev.unknown_m2 / p.unknown_reference_m2)
         room = float(ev.walled_sides >= 3)
         door = float(min(ev.opening_m, ev.width_m) < p.door_width_m)
-        pocket = 1.0 - openness if c.kind == "frontier" else 0.0
+        # a frontier's pocket (straight on stands at one too); the goal has none
+        pocket = 1.0 - openness if c.cluster_size > 0 else 0.0
         dx, dy = c.world[0] - rx, c.world[1] - ry
         norm = math.hypot(dx, dy) * to_goal_from_robot
         heading = ((dx * (gx - rx) + dy * (gy - ry)) / norm) if norm > 0 else 1.0

@@ -23,11 +23,15 @@ blocks further, still inside the window.
 
 >>> p = build_prompt(view, "string")
 >>> p.labels, p.image_png is None, p.map_string in p.user_text
-(['C1'], True, True)
+(['C1', 'C2', 'P'], True, True)
+
+C1 and C2 are frontiers along the free strip's long sides; P is straight on, at its
+east end (cell (99, 20), block (49, 30)), where the way to the goal enters unknown space.
+
 >>> print(p.user_text.split("\\n\\n")[-2])
 - **Robot position**: (29, 30)
 - **Goal position** (G): (29, 55)
-- **Candidate moves**: {"C1": (33, 37)}
+- **Candidate moves**: {"C1": (26, 40), "C2": (33, 29), "P": (29, 49)}
 """
 
 from __future__ import annotations
