@@ -262,3 +262,21 @@ def test_fixed_simulated_latency_applies_to_every_decision(office):
     asked = [d for d in r.decision_log if d["source"] != "direct"]
     assert asked and all(d["latency_s"] == 0.2 for d in asked)
     assert r.decision_latency_mean_s == pytest.approx(0.2)
+
+
+def test_a_stalled_subgoal_is_given_up_instead_of_oscillating_until_stuck():
+    # procedural office 2029 (a tuning seed): heading straight on, the DYNUS-like local
+    # planner swings between two ways round a wall near (25.1, 16.5); DYNUS alone and a
+    # high-level planner that never gives up stay there until the stuck detector ends it
+    start, goal, seed = (17.15, 6.85), (33.15, 11.45), 3063525791
+    runs = {}
+    for stall in (None, 12):
+        s = S.updated(sim={"stall_steps": stall})
+        runs[stall] = run_episode(load_world("procedural:2029", s), start, goal, "greedy-frontier", s, seed=seed)
+    assert runs[None].reason.startswith("stuck: the robot stayed within 1 m of (25.10, 16.4")
+    log = runs[12].decision_log
+    stalls = [i for i, d in enumerate(log) if d["trigger"] == "no progress toward the subgoal"]
+    assert runs[12].success and len(stalls) == 1
+    # the decision taken then leaves out the place given up (candidates.exclude_radius_m)
+    given_up = log[stalls[0] - 1]["subgoal"]["world"]
+    assert all(math.dist(c["world"], given_up) > 1.0 for c in log[stalls[0]]["candidates"])

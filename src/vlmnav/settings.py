@@ -239,6 +239,14 @@ class SimSettings(_Section):
         60, ge=2, description="End the episode when the robot stayed within stuck_radius_m this many steps."
     )
     stuck_radius_m: float = Field(1.0, gt=0)
+    stall_steps: int | None = Field(
+        12,
+        ge=2,
+        description="High-level planners: when the robot stayed within stuck_radius_m this many "
+        "steps heading for its subgoal (or straight on), that place counts as unreachable and "
+        "the planner decides again without it. None: never (the robot may oscillate until "
+        "stuck_steps ends the episode, as DYNUS alone can).",
+    )
 
 
 class OfflineScorerSettings(_Section):

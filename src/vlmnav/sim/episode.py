@@ -7,8 +7,9 @@ Each cycle of :func:`run_episode`:
    and the 2D map is the real 3D -> 2D step, :func:`~vlmnav.perception.projection.flatten_band`);
 2. **decide** (high-level planners only) when DESIGN.md "When to decide again" says
    so: no subgoal yet, the subgoal reached, no longer a frontier, no longer
-   reachable (the local search cannot reach it: later decisions leave out candidates
-   near it), or ``planner.redecide_period_s`` elapsed. When the goal is reachable
+   reachable (the local search cannot reach it, or the robot stalls on the way:
+   ``sim.stall_steps`` steps within ``sim.stuck_radius_m``; later decisions leave out
+   candidates near it), or ``planner.redecide_period_s`` elapsed. When the goal is reachable
    through known free space the robot heads straight for it, with no scorer call (a
    ``"direct"`` decision);
 3. **plan** -- the DYNUS-like local planner (:func:`~vlmnav.sim.dynus.plan_local`)
@@ -205,6 +206,7 @@ class EpisodeRun:
         self.latencies: list[float] = []
         # subgoals the local planner found no way to: left out of later decisions
         self.unreachable: list[tuple[float, float]] = []
+        self.stall_from = 0  # the step of the last stall reported
 
     # -- the loop --------------------------------------------------------------
 
@@ -345,8 +347,8 @@ class EpisodeRun:
     def local_target(self) -> tuple[float, float]:
         """Where the local planner heads for the current subgoal."""
         if self.subgoal is None or self.subgoal_kind == "projection":
-            # P / K lie on the straight line to the goal: heading for them is heading for
-            # the goal, as DYNUS alone does (it projects the goal 8 m ahead on that line)
+            # straight on (P / K) is where the way to the goal enters unknown space or
+            # the goal's projection: heading there is heading for the goal, as DYNUS does
             return self.goal
         return self.subgoal
 
@@ -359,6 +361,13 @@ class EpisodeRun:
             return None
         if self.subgoal_done:
             return "subgoal reached or unreachable"
+        if self.stalled():
+            # the local planner oscillates (DYNUS can, between two ways round a wall): the
+            # place counts as unreachable, as when its search fails
+            self.unreachable.append(self.subgoal)
+            self.subgoal_done = True
+            self.stall_from = self.steps
+            return "no progress toward the subgoal"
         if self.subgoal_kind == "projection":
             # the goal's projection moves with the robot: each decision holds for one cycle
             return "heading for the goal's projection"
@@ -370,6 +379,15 @@ class EpisodeRun:
         if p.redecide_period_s is not None and self.clock - self.last_asked_s >= p.redecide_period_s:
             return "period"
         return None
+
+    def stalled(self) -> bool:
+        """Has the robot stayed within ``sim.stuck_radius_m`` for the last
+        ``sim.stall_steps`` steps, all since the last stall it reported?"""
+        s = self.settings.sim
+        n = s.stall_steps
+        if n is None or self.steps - self.stall_from < n or len(self.recent) < n:
+            return False
+        return all(math.dist(p, self.pos) <= s.stuck_radius_m for p in self.recent[-n:])
 
     def _ask(self, trigger: str) -> None:
         decision = self.planner.decide(self.belief.grid, self.pos, self.goal, self.unreachable)
