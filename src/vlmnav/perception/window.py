@@ -13,8 +13,10 @@ corner, so consecutive windows of a moving robot share their blocks.
 >>> from vlmnav.maps.grid import Grid2D, FREE
 >>> g = Grid2D(np.full((100, 100), FREE, np.uint8), resolution=0.1)
 >>> w = robot_window(g, robot_cell=(50, 50), size_cells=10, size_m=4.0)
->>> w.k, w.grid.shape, w.rc_of_cell((50, 50))
-(4, (10, 10), (4, 5))
+>>> w.k, w.grid.shape, w.cell0          # 50 - 20 cells, rounded to the lattice of 4
+(4, (10, 10), (32, 32))
+>>> w.rc_of_cell((50, 50))             # block (4, 4): row 9 - 4, column 4
+(5, 4)
 """
 
 from __future__ import annotations
