@@ -1,7 +1,8 @@
 """Validate offline scorer variants on procedural offices and houses that no evaluation uses.
 
 Each variant is the offline planner with some of its settings replaced (for example
-another fitted model: ``model=PATH``), run beside ``dynus`` and ``oracle`` on
+another fitted model: ``model=PATH``; a key of another section names it:
+``sim.stall_steps=30``), run beside ``dynus`` and ``oracle`` on
 procedural offices (``procedural:SEED``, 40 x 30 m, pairs at least 15 m apart) and
 procedural houses (``procedural-house:SEED:WxH``, 20 x 15, 16 x 12 or 24 x 16 m, pairs
 at least 10 m apart), seeds from ``--first-seed`` on (at least 1000: evaluation uses
@@ -49,6 +50,15 @@ def parse_variant(items: list[str]) -> tuple[str, dict[str, Any]]:
     return label, values
 
 
+def _nested(values: dict[str, Any]) -> dict[str, Any]:
+    """``{"model": x, "sim.stall_steps": 30}`` -> ``{"offline": {"model": x}, "sim": {"stall_steps": 30}}``."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        section, _, name = key.rpartition(".")
+        out.setdefault(section or "offline", {})[name] = value
+    return out
+
+
 def sampled_suite(name: str, worlds: list[dict[str, Any]], min_geodesic_m: float, planners) -> Suite:
     """One sampled start/goal pair per world, at least ``min_geodesic_m`` apart, detour ratio 1.3."""
     return Suite.model_validate({
@@ -78,7 +88,7 @@ def tuning_suites(
     variants: dict[str, dict[str, Any]], offices: int, houses: int, first_seed: int = FIRST_TUNING_SEED
 ) -> dict[str, Suite]:
     planners = [{"name": "dynus"}, {"name": "oracle"}] + [
-        {"name": "offline", "label": label, "settings": {"offline": values} if values else {}}
+        {"name": "offline", "label": label, "settings": _nested(values)}
         for label, values in variants.items()
     ]
     worlds = procedural_worlds(offices, houses, first_seed)
