@@ -100,6 +100,12 @@ class CandidateSettings(_Section):
         description="...but only if their geodesic distance is at most this times their straight-line one.",
     )
     max_candidates: int = Field(8, ge=1, le=26, description="Cap on the number of candidates.")
+    straight_on_cell_m: float = Field(
+        0.1,
+        gt=0,
+        description="Straight on is searched on cells of about this size (finer maps are "
+        "pooled by an integer factor): the search covers the whole window every decision.",
+    )
 
 
 class RenderSettings(_Section):

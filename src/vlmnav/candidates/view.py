@@ -26,7 +26,7 @@ import numpy as np
 from vlmnav.candidates.frontier import frontier_clusters
 from vlmnav.candidates.model import Candidate
 from vlmnav.errors import MapError
-from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D, VoxelGrid
+from vlmnav.maps.grid import OCCUPIED, Grid2D, VoxelGrid
 from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.projection import dilate_disk, flatten_band, nearest_true, reachable_map
 from vlmnav.perception.window import MapWindow, fit_window, robot_window
@@ -233,6 +233,7 @@ def build_planning_view(
         exit_cell = _way_on(
             observed.states[region], passable[region], local_robot,
             (toward[0] - off[0], toward[1] - off[1]), settings.robot.radius_m / r,
+            max(1, round(settings.candidates.straight_on_cell_m / r)),
         )
         if exit_cell is not None:
             cell = (exit_cell[0] + off[0], exit_cell[1] + off[1])
@@ -344,10 +345,13 @@ def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:
     return Target("P", world, last, window.rc_of_cell(last))
 
 
-def _way_on(states: np.ndarray, known: np.ndarray, start, target, radius_cells: float):
+def _way_on(states: np.ndarray, known: np.ndarray, start, target, radius_cells: float, k: int = 1):
     """The last ``known`` cell on the shortest way from ``start`` to ``target`` through
     cells not within ``radius_cells`` of a seen wall (unknown space counts as free), or
     ``None`` when no such way exists or it runs through ``known`` cells only.
+
+    The search runs on blocks of ``k x k`` cells (occupied if any cell is, known if
+    any is); the answer is the block's known cell nearest the next block on the way.
 
     A seen room (x < 10) with an unseen doorway (y = 3..6) in its east wall:
 
@@ -356,20 +360,37 @@ def _way_on(states: np.ndarray, known: np.ndarray, start, target, radius_cells: 
     >>> s[10, :3] = s[10, 7:] = OCCUPIED
     >>> _way_on(s, s == FREE, (2, 5), (25, 5), 1.0)     # in front of the doorway
     (9, 5)
+    >>> _way_on(s, s == FREE, (2, 5), (25, 5), 1.0, k=2)  # block (4, 2), tied with (9, 5)
+    (9, 4)
     """
-    optimistic = ~dilate_disk(states == OCCUPIED, radius_cells) | known
-    end = nearest_true(optimistic, target, radius_cells + 2)
-    if end is None or not known[start]:
+    if not known[start]:
         return None
-    found = GridGraph(optimistic).path(start, end)
+    occupied, known_blocks = _pool(states == OCCUPIED, k), _pool(known, k)
+    optimistic = ~dilate_disk(occupied, radius_cells / k) | known_blocks
+    end = nearest_true(optimistic, (target[0] // k, target[1] // k), radius_cells / k + 2)
+    if end is None:
+        return None
+    found = GridGraph(optimistic).path((start[0] // k, start[1] // k), end)
     if found is None:
         return None
-    cells = found[0]
-    on_known = known[cells[:, 0], cells[:, 1]]
+    blocks = found[0]
+    on_known = known_blocks[blocks[:, 0], blocks[:, 1]]
     if on_known.all():
         return None
     first = int(np.argmin(on_known))
-    return int(cells[first - 1][0]), int(cells[first - 1][1])
+    (bx, by), toward = blocks[first - 1], (blocks[first] + 0.5) * k
+    xs, ys = np.nonzero(known[bx * k : (bx + 1) * k, by * k : (by + 1) * k])
+    i = int(np.argmin((xs + bx * k + 0.5 - toward[0]) ** 2 + (ys + by * k + 0.5 - toward[1]) ** 2))
+    return int(xs[i] + bx * k), int(ys[i] + by * k)
+
+
+def _pool(mask: np.ndarray, k: int) -> np.ndarray:
+    """``True`` for each ``k x k`` block (the last ones cut by the border) with a ``True`` cell."""
+    if k == 1:
+        return mask
+    nx, ny = mask.shape
+    padded = np.pad(mask, ((0, -nx % k), (0, -ny % k)))
+    return padded.reshape(padded.shape[0] // k, k, padded.shape[1] // k, k).any(axis=(1, 3))
 
 
 def _touches(cells: np.ndarray, cell, offset) -> bool:

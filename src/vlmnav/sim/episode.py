@@ -204,7 +204,7 @@ class EpisodeRun:
         self.pending: _Pending | None = None
         self.last_asked_s = -math.inf
         self.latencies: list[float] = []
-        # subgoals the local planner found no way to: left out of later decisions
+        # subgoals the local planner found no way to, or stalled on: left out of later decisions
         self.unreachable: list[tuple[float, float]] = []
         self.stall_from = 0  # the step of the last stall reported
 
