@@ -355,7 +355,7 @@ def _way_on(states: np.ndarray, known: np.ndarray, start, target, radius_cells: 
 
     A seen room (x < 10) with an unseen doorway (y = 3..6) in its east wall:
 
-    >>> from vlmnav.maps.grid import UNKNOWN
+    >>> from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN
     >>> s = np.full((30, 10), UNKNOWN, np.uint8); s[:10, :] = FREE
     >>> s[10, :3] = s[10, 7:] = OCCUPIED
     >>> _way_on(s, s == FREE, (2, 5), (25, 5), 1.0)     # in front of the doorway
