@@ -298,27 +298,6 @@ def build_planning_view(
     )
 
 
-def _segment_cells(grid: Grid2D, robot_xy, goal_xy, t_end: float):
-    """Cells of the segment robot -> robot + ``t_end`` (goal - robot), sampled every
-    quarter cell; the last sample a hair before ``t_end``. Returns ``(xs, ys, ts)``."""
-    (rx, ry), (gx, gy) = robot_xy, goal_xy
-    dx, dy = gx - rx, gy - ry
-    length = t_end * math.hypot(dx, dy)
-    n = max(int(length / (grid.resolution / 4)), 1)
-    ts = np.linspace(0.0, t_end, n + 1)
-    ts[-1] = max(t_end - 1e-6 / max(math.hypot(dx, dy), 1e-12), 0.0)
-    xs = np.floor((rx + ts * dx - grid.origin[0]) / grid.resolution).astype(int)
-    ys = np.floor((ry + ts * dy - grid.origin[1]) / grid.resolution).astype(int)
-    return xs, ys, ts
-
-
-def _last_before(xs, ys, first: int) -> tuple[int, int]:
-    """The last sample before sample ``first`` that lies in another cell than it."""
-    before = np.nonzero((xs[:first] != xs[first]) | (ys[:first] != ys[first]))[0]
-    j = int(before[-1]) if before.size else 0
-    return (int(xs[j]), int(ys[j]))
-
-
 def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:
     """Where the segment robot -> goal leaves the window (P), or the last non-occupied
     cell before the first wall on the way (K)."""
@@ -332,13 +311,22 @@ def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:
         elif d < 0:
             t_exit = min(t_exit, (lo - p) / d)
     t_exit = max(t_exit, 0.0)
-    # stop just inside the window
-    xs, ys, ts = _segment_cells(grid, robot_xy, goal_xy, t_exit)
+    length = t_exit * math.hypot(dx, dy)
+    # walk the segment in steps of a quarter cell; stop just inside the window
+    n = max(int(length / (grid.resolution / 4)), 1)
+    ts = np.linspace(0.0, t_exit, n + 1)
+    ts[-1] = max(t_exit - 1e-6 / max(math.hypot(dx, dy), 1e-12), 0.0)
+    xs = np.floor((rx + ts * dx - grid.origin[0]) / grid.resolution).astype(int)
+    ys = np.floor((ry + ts * dy - grid.origin[1]) / grid.resolution).astype(int)
     inside = (xs >= 0) & (xs < grid.shape[0]) & (ys >= 0) & (ys < grid.shape[1])
     hit = np.zeros(len(xs), bool)
     hit[inside] = grid.states[xs[inside], ys[inside]] == OCCUPIED
     if hit.any():
-        last = _last_before(xs, ys, int(np.argmax(hit)))
+        first = int(np.argmax(hit))
+        # the last sample before the wall that lies in another cell than the wall
+        before = np.nonzero((xs[:first] != xs[first]) | (ys[:first] != ys[first]))[0]
+        j = int(before[-1]) if before.size else 0
+        last = (int(xs[j]), int(ys[j]))
         return Target("K", grid.cell_to_world(last), last, window.rc_of_cell(last))
     last = (int(xs[-1]), int(ys[-1]))
     world = (rx + ts[-1] * dx, ry + ts[-1] * dy)
