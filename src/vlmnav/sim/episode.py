@@ -262,9 +262,7 @@ class EpisodeRun:
             return f"step budget: {s.max_steps} cycles without reaching the goal"
         if self.clock >= s.max_sim_time_s:
             return f"time budget: {s.max_sim_time_s:g} s of simulated time without reaching the goal"
-        if len(self.recent) >= s.stuck_steps and all(
-            math.dist(p, self.pos) <= s.stuck_radius_m for p in self.recent[-s.stuck_steps :]
-        ):
+        if self.stayed(s.stuck_steps):
             return (
                 f"stuck: the robot stayed within {s.stuck_radius_m:g} m of "
                 f"({self.pos[0]:.2f}, {self.pos[1]:.2f}) for {s.stuck_steps} cycles"
@@ -380,14 +378,16 @@ class EpisodeRun:
             return "period"
         return None
 
+    def stayed(self, steps: int) -> bool:
+        """Has the robot stayed within ``sim.stuck_radius_m`` for the last ``steps`` steps?"""
+        r = self.settings.sim.stuck_radius_m
+        return len(self.recent) >= steps and all(math.dist(p, self.pos) <= r for p in self.recent[-steps:])
+
     def stalled(self) -> bool:
-        """Has the robot stayed within ``sim.stuck_radius_m`` for the last
-        ``sim.stall_steps`` steps, all since the last stall it reported?"""
-        s = self.settings.sim
-        n = s.stall_steps
-        if n is None or self.steps - self.stall_from < n or len(self.recent) < n:
-            return False
-        return all(math.dist(p, self.pos) <= s.stuck_radius_m for p in self.recent[-n:])
+        """Has the robot stayed put (:meth:`stayed`) for ``sim.stall_steps`` steps, all
+        since the last stall it reported?"""
+        n = self.settings.sim.stall_steps
+        return n is not None and self.steps - self.stall_from >= n and self.stayed(n)
 
     def _ask(self, trigger: str) -> None:
         decision = self.planner.decide(self.belief.grid, self.pos, self.goal, self.unreachable)
