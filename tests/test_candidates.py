@@ -141,6 +141,30 @@ def test_goal_in_view_but_not_reachable_gets_the_way_straight_on():
     assert sealed.candidates == ()
 
 
+def test_straight_on_follows_a_way_that_leaves_the_window_back_along_a_corridor():
+    # a corridor running north (x = 10 .. 12 m), seen to y = 25 m, closed at its south
+    # end where the robot stands; the goal 9 m east, behind the corridor's seen east
+    # wall; a door in the west wall opens onto unknown space that the map's edge and
+    # the wall close off. Near the window every way to the goal is walled off: the way
+    # on runs north up the corridor, past the window's top (y = 15.2 m), as DYNUS,
+    # which searches its whole map, would go. Straight on is where that way leaves the
+    # window: on the corridor, at its last cells in view, reached in a straight line
+    s = np.full((400, 400), UNKNOWN, np.uint8)
+    s[100:120, 1:250] = FREE
+    s[99, :250] = s[120, :250] = OCCUPIED
+    s[99:121, 0] = OCCUPIED
+    s[99, 50:60] = FREE
+    view = build_planning_view(Grid2D(s, 0.1), (11.0, 3.0), (20.0, 4.0))
+    assert view.target.label == "G" and not view.goal_reachable
+    assert view.window.world_bounds()[3] == pytest.approx(15.2)
+    by_kind = {c.kind: c for c in view.candidates}
+    assert set(by_kind) == {"frontier", "projection"}
+    assert by_kind["frontier"].cell[0] == 99                      # the west door
+    p = by_kind["projection"]
+    assert p.label == "P" and 100 <= p.cell[0] < 120 and p.cell[1] in (150, 151)
+    assert p.geodesic_m == pytest.approx(p.world[1] - 3.0, abs=0.2)
+
+
 def test_labels_follow_reading_order_and_cap():
     g = twin_corridors()
     view = build_planning_view(g, (1.5, 5.5), (18.0, 5.5))

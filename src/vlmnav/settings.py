@@ -106,6 +106,12 @@ class CandidateSettings(_Section):
         description="Straight on is searched on cells of about this size (finer maps are "
         "pooled by an integer factor): the search covers the whole window every decision.",
     )
+    straight_on_far_cell_m: float = Field(
+        0.2,
+        gt=0,
+        description="Cell size of the search over the whole map, when seen walls block "
+        "every way on near the window.",
+    )
 
 
 class RenderSettings(_Section):

@@ -12,7 +12,10 @@ reachable, or its projection not reachable -- the candidate is "straight on": wh
 the shortest way to the goal (or its projection) through space not seen occupied
 leaves the known free space (labelled ``P``, or the projection's letter). That is
 where a local planner that takes unknown space as free heads, as DYNUS alone does,
-so straight on is among the choices whenever there is a frontier at all.
+so straight on is among the choices whenever there is a frontier at all. The way is
+searched near the window; when seen walls block every way there, on the whole map,
+and where it leaves the window still in known space, straight on is its last cell
+in view (back along a corridor, say).
 """
 
 from __future__ import annotations
@@ -230,15 +233,24 @@ def build_planning_view(
         # as free, as DYNUS does, heads. Offered below when there is a frontier at all
         # (in a sealed place straight on leads nowhere).
         toward = goal_cell if goal_in_window else target.cell
+        radius_cells = settings.robot.radius_m / r
+        in_window = np.zeros(grid.shape, bool)
+        in_window[max(x0, 0) : max(x0 + span, 0), max(y0, 0) : max(y0 + span, 0)] = True
         exit_cell = _way_on(
             observed.states[region], passable[region], local_robot,
-            (toward[0] - off[0], toward[1] - off[1]), settings.robot.radius_m / r,
-            max(1, round(settings.candidates.straight_on_cell_m / r)),
+            (toward[0] - off[0], toward[1] - off[1]), radius_cells,
+            max(1, round(settings.candidates.straight_on_cell_m / r)), in_window[region],
         )
         if exit_cell is not None:
-            cell = (exit_cell[0] + off[0], exit_cell[1] + off[1])
-            if window.contains_cell(cell):
-                straight_on_cell = cell
+            straight_on_cell = (exit_cell[0] + off[0], exit_cell[1] + off[1])
+        else:
+            # seen walls block every way in the region: the way on leaves it (back along a
+            # corridor, say), which DYNUS, searching its whole map, follows. Search the whole
+            # map, coarser, and stop where the way leaves the window if it is still known there.
+            straight_on_cell = _way_on(
+                observed.states, passable, robot_cell, goal_cell, radius_cells,
+                max(1, round(settings.candidates.straight_on_far_cell_m / r)), in_window,
+            )
 
     # Frontier clusters of the window's full-resolution area (plus a one-cell rim so
     # that neighbour tests at the edge see the map beyond).
@@ -333,13 +345,18 @@ def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:
     return Target("P", world, last, window.rc_of_cell(last))
 
 
-def _way_on(states: np.ndarray, known: np.ndarray, start, target, radius_cells: float, k: int = 1):
+def _way_on(
+    states: np.ndarray, known: np.ndarray, start, target, radius_cells: float, k: int = 1,
+    inside: np.ndarray | None = None,
+):
     """The last ``known`` cell on the shortest way from ``start`` to ``target`` through
     cells not within ``radius_cells`` of a seen wall (unknown space counts as free), or
     ``None`` when no such way exists or it runs through ``known`` cells only.
 
     The search runs on blocks of ``k x k`` cells (occupied if any cell is, known if
     any is); the answer is the block's known cell nearest the next block on the way.
+    With ``inside`` (a mask), the way also ends where it first leaves it: the answer
+    is then the last known block wholly inside before that.
 
     A seen room (x < 10) with an unseen doorway (y = 3..6) in its east wall:
 
@@ -363,9 +380,13 @@ def _way_on(states: np.ndarray, known: np.ndarray, start, target, radius_cells: 
         return None
     blocks = found[0]
     on_known = known_blocks[blocks[:, 0], blocks[:, 1]]
+    if inside is not None:
+        on_known &= ~_pool(~inside, k)[blocks[:, 0], blocks[:, 1]]
     if on_known.all():
         return None
     first = int(np.argmin(on_known))
+    if first == 0:
+        return None
     (bx, by), toward = blocks[first - 1], (blocks[first] + 0.5) * k
     xs, ys = np.nonzero(known[bx * k : (bx + 1) * k, by * k : (by + 1) * k])
     i = int(np.argmin((xs + bx * k + 0.5 - toward[0]) ** 2 + (ys + by * k + 0.5 - toward[1]) ** 2))
