@@ -1,8 +1,12 @@
 """Time DESIGN.md steps 1-3 (3D -> 2D, window, candidates) on the Willow Garage 3D grid.
 
 Two cases: the fully known building, and only a 10 m disc around the robot observed
-(line of sight ignored: the disc is the worst case for the number of frontiers).
-Prints the median of repeated runs in milliseconds. Run it on one core:
+(line of sight ignored: the disc is the worst case for the number of frontiers). A
+third times the rare case in which seen walls block every way on near the window, so
+that straight on is searched beyond it, on the seen part of the map: a corridor the
+robot has followed to its closed end, on a 2D map as large as the largest bundled one
+(kth_50010535_PLAN1, 207 x 61 m at 0.1 m). Prints the median of repeated runs in
+milliseconds. Run it on one core:
 
     taskset -c 0 python benchmarks/bench_candidates.py
 """
@@ -17,7 +21,7 @@ import time
 import numpy as np
 
 from vlmnav.candidates.view import build_planning_view
-from vlmnav.maps.grid import UNKNOWN, VoxelGrid
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.maps.load import load_map
 from vlmnav.settings import Settings
 
@@ -32,6 +36,17 @@ def median_ms(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return 1000 * statistics.median(times)
+
+
+def walled_in_corridor() -> tuple[Grid2D, tuple[float, float], tuple[float, float]]:
+    """A corridor (x = 10 .. 12 m) seen 25 m north of its closed south end, where the
+    robot stands; the goal 9 m east behind its seen wall; a 2067 x 606 cell map."""
+    s = np.full((2067, 606), UNKNOWN, np.uint8)
+    s[100:120, 1:250] = FREE
+    s[99, :250] = s[120, :250] = OCCUPIED
+    s[99:121, 0] = OCCUPIED
+    s[99, 50:60] = FREE  # a door west, so that a frontier is in view
+    return Grid2D(s, 0.1), (11.0, 3.0), (20.0, 4.0)
 
 
 def main() -> None:
@@ -55,6 +70,12 @@ def main() -> None:
         ms = median_ms(lambda g=grid: build_planning_view(g, ROBOT, GOAL, settings), args.repeats)
         print(f"{name:>20}: median {ms:6.1f} ms  ({len(view.candidates)} candidates; "
               f"{ms / 50:.2f} x the 50 ms budget of DESIGN.md section 6)")
+    grid, robot, goal = walled_in_corridor()
+    view = build_planning_view(grid, robot, goal, settings)
+    assert any(c.kind == "projection" for c in view.candidates), "straight on was not found"
+    ms = median_ms(lambda: build_planning_view(grid, robot, goal, settings), args.repeats)
+    print(f"{'walled-in corridor':>20}: median {ms:6.1f} ms  ({len(view.candidates)} candidates; "
+          f"a 2D map of {grid.shape[0]} x {grid.shape[1]} cells; straight on searched beyond the window)")
 
 
 if __name__ == "__main__":

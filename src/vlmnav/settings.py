@@ -109,8 +109,8 @@ class CandidateSettings(_Section):
     straight_on_far_cell_m: float = Field(
         0.2,
         gt=0,
-        description="Cell size of the search over the whole map, when seen walls block "
-        "every way on near the window.",
+        description="Cell size of the search beyond the window (over the seen part of the "
+        "map), when seen walls block every way on near it.",
     )
 
 

@@ -13,9 +13,9 @@ the shortest way to the goal (or its projection) through space not seen occupied
 leaves the known free space (labelled ``P``, or the projection's letter). That is
 where a local planner that takes unknown space as free heads, as DYNUS alone does,
 so straight on is among the choices whenever there is a frontier at all. The way is
-searched near the window; when seen walls block every way there, on the whole map,
-and where it leaves the window still in known space, straight on is its last cell
-in view (back along a corridor, say).
+searched near the window; when seen walls block every way there, on the seen part
+of the map, and where it leaves the window still in known space, straight on is its
+last cell in view (back along a corridor, say).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import numpy as np
 from vlmnav.candidates.frontier import frontier_clusters
 from vlmnav.candidates.model import Candidate
 from vlmnav.errors import MapError
-from vlmnav.maps.grid import OCCUPIED, Grid2D, VoxelGrid
+from vlmnav.maps.grid import OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.projection import dilate_disk, flatten_band, nearest_true, reachable_map
 from vlmnav.perception.window import MapWindow, fit_window, robot_window
@@ -245,12 +245,21 @@ def build_planning_view(
             straight_on_cell = (exit_cell[0] + off[0], exit_cell[1] + off[1])
         else:
             # seen walls block every way in the region: the way on leaves it (back along a
-            # corridor, say), which DYNUS, searching its whole map, follows. Search the whole
-            # map, coarser, and stop where the way leaves the window if it is still known there.
-            straight_on_cell = _way_on(
-                observed.states, passable, robot_cell, goal_cell, radius_cells,
-                max(1, round(settings.candidates.straight_on_far_cell_m / r)), in_window,
+            # corridor, say), which DYNUS, searching its whole map, follows. Search the seen
+            # part of the map with the goal and a margin (beyond it all is unknown, so the way
+            # can go round), coarser, and stop where the way leaves the window if it is still
+            # known there.
+            seen = np.argwhere(observed.states != UNKNOWN)
+            lo = np.maximum(np.minimum(seen.min(axis=0), goal_cell) - margin, 0)
+            hi = np.minimum(np.maximum(seen.max(axis=0), goal_cell) + margin + 1, grid.shape)
+            part = (slice(lo[0], hi[0]), slice(lo[1], hi[1]))
+            exit_cell = _way_on(
+                observed.states[part], passable[part], (robot_cell[0] - lo[0], robot_cell[1] - lo[1]),
+                (goal_cell[0] - lo[0], goal_cell[1] - lo[1]), radius_cells,
+                max(1, round(settings.candidates.straight_on_far_cell_m / r)), in_window[part],
             )
+            if exit_cell is not None:
+                straight_on_cell = (exit_cell[0] + int(lo[0]), exit_cell[1] + int(lo[1]))
 
     # Frontier clusters of the window's full-resolution area (plus a one-cell rim so
     # that neighbour tests at the edge see the map beyond).
