@@ -232,18 +232,23 @@ def build_planning_view(
         # leaves the known free space -- where a local planner that takes unknown space
         # as free, as DYNUS does, heads. Offered below when there is a frontier at all
         # (in a sealed place straight on leads nowhere).
-        toward = goal_cell if goal_in_window else target.cell
         radius_cells = settings.robot.radius_m / r
-        in_window = np.zeros(grid.shape, bool)
-        in_window[max(x0, 0) : max(x0 + span, 0), max(y0, 0) : max(y0 + span, 0)] = True
-        exit_cell = _way_on(
-            observed.states[region], passable[region], local_robot,
-            (toward[0] - off[0], toward[1] - off[1]), radius_cells,
-            max(1, round(settings.candidates.straight_on_cell_m / r)), in_window[region],
-        )
-        if exit_cell is not None:
-            straight_on_cell = (exit_cell[0] + off[0], exit_cell[1] + off[1])
-        else:
+
+        def way_on(part: tuple[slice, slice], toward, cell_m: float) -> tuple[int, int] | None:
+            """:func:`_way_on` on the map cut to ``part``, ending at the window's edge."""
+            lo = (part[0].start, part[1].start)
+            inside = np.zeros((part[0].stop - lo[0], part[1].stop - lo[1]), bool)
+            inside[max(x0 - lo[0], 0) : max(x0 + span - lo[0], 0),
+                   max(y0 - lo[1], 0) : max(y0 + span - lo[1], 0)] = True
+            cell = _way_on(
+                observed.states[part], passable[part], (robot_cell[0] - lo[0], robot_cell[1] - lo[1]),
+                (toward[0] - lo[0], toward[1] - lo[1]), radius_cells, max(1, round(cell_m / r)), inside,
+            )
+            return None if cell is None else (cell[0] + lo[0], cell[1] + lo[1])
+
+        toward = goal_cell if goal_in_window else target.cell
+        straight_on_cell = way_on(region, toward, settings.candidates.straight_on_cell_m)
+        if straight_on_cell is None:
             # seen walls block every way in the region: the way on leaves it (back along a
             # corridor, say), which DYNUS, searching its whole map, follows. Search the seen
             # part of the map with the goal and a margin (beyond it all is unknown, so the way
@@ -252,14 +257,8 @@ def build_planning_view(
             seen = np.argwhere(observed.states != UNKNOWN)
             lo = np.maximum(np.minimum(seen.min(axis=0), goal_cell) - margin, 0)
             hi = np.minimum(np.maximum(seen.max(axis=0), goal_cell) + margin + 1, grid.shape)
-            part = (slice(lo[0], hi[0]), slice(lo[1], hi[1]))
-            exit_cell = _way_on(
-                observed.states[part], passable[part], (robot_cell[0] - lo[0], robot_cell[1] - lo[1]),
-                (goal_cell[0] - lo[0], goal_cell[1] - lo[1]), radius_cells,
-                max(1, round(settings.candidates.straight_on_far_cell_m / r)), in_window[part],
-            )
-            if exit_cell is not None:
-                straight_on_cell = (exit_cell[0] + int(lo[0]), exit_cell[1] + int(lo[1]))
+            part = (slice(int(lo[0]), int(hi[0])), slice(int(lo[1]), int(hi[1])))
+            straight_on_cell = way_on(part, goal_cell, settings.candidates.straight_on_far_cell_m)
 
     # Frontier clusters of the window's full-resolution area (plus a one-cell rim so
     # that neighbour tests at the edge see the map beyond).
