@@ -66,12 +66,15 @@ from vlmnav.sim.worlds import load_world
 
 
 class RecordingScorer:
-    """Scores with ``behaviour`` and records every view's features and true routes."""
+    """Scores with ``behaviour`` and records every view's features and true routes, and
+    with ``context`` (a function of the view and the settings, one row per candidate)
+    more columns of evidence under ``"context"``."""
 
     name = "recording"
 
-    def __init__(self, behaviour, oracle: OracleScorer, settings: Settings) -> None:
+    def __init__(self, behaviour, oracle: OracleScorer, settings: Settings, context=None) -> None:
         self.behaviour, self.oracle, self.settings = behaviour, oracle, settings
+        self.context = context
         self.records: list[dict[str, Any]] = []
 
     def score(self, view):
@@ -79,10 +82,13 @@ class RecordingScorer:
             p = self.settings.offline
             features = candidate_features(view, candidate_evidence(view, p), p)
             routes = self.oracle.true_route_m(view)
-            self.records.append({
+            record = {
                 "features": features.tolist(),
                 "true_m": [routes[c.label] for c in view.candidates],
-            })
+            }
+            if self.context is not None:
+                record["context"] = np.asarray(self.context(view, self.settings), float).tolist()
+            self.records.append(record)
         return self.behaviour.score(view)
 
 
@@ -97,9 +103,10 @@ def specs(offices: int, houses: int) -> list[dict[str, Any]]:
     return out
 
 
-def collect(job: tuple[dict[str, Any], str, dict]) -> dict[str, Any]:
-    """Run one episode with the behaviour planner; its decisions' records."""
-    spec, behaviour, model = job
+def collect(job: tuple[dict[str, Any], str, dict, Any]) -> dict[str, Any]:
+    """Run one episode with the behaviour planner (``"oracle"``, or the offline scorer
+    with ``model``); its decisions' records, with ``context`` columns when it is given."""
+    spec, behaviour, model, context = job
     settings = Settings()
     world = load_world(spec["world_spec"], settings)
     oracle = OracleScorer(world.truth_2d, settings)
@@ -107,7 +114,7 @@ def collect(job: tuple[dict[str, Any], str, dict]) -> dict[str, Any]:
         scorer = oracle
     else:
         scorer = OfflineScorer(settings, OfflineModel.model_validate(model))
-    recorder = RecordingScorer(scorer, oracle, settings)
+    recorder = RecordingScorer(scorer, oracle, settings, context)
     planner = SubgoalPlanner("fit", Planner(settings, scorer=recorder))
     result = run_episode(world, spec["start"], spec["goal"], planner, settings, seed=spec["seed"])
     return {
@@ -139,10 +146,11 @@ def decisions(episodes: list[dict[str, Any]], unreachable_m: float):
 
 
 def pack(data):
-    """Stack decisions into padded arrays for a vectorised loss."""
+    """Stack decisions into padded arrays for a vectorised loss (features: columns of
+    ``FEATURE_NAMES`` first, any extra columns after them)."""
     n = max(len(t) for _, t, _ in data)
     d = len(data)
-    F = np.zeros((d, n, len(FEATURE_NAMES)))
+    F = np.zeros((d, n, data[0][0].shape[1]))
     base = np.zeros((d, n))
     regret = np.zeros((d, n))
     mask = np.zeros((d, n), bool)
@@ -174,28 +182,40 @@ def expected_regret(params, F, base, regret, mask, l2, scale):
     return loss, np.append(grad_w, grad_log_t)
 
 
-def fit(data, init: OfflineModel, l2: float) -> tuple[OfflineModel, float]:
+def fit_weights(data, weights, temperature_m: float, l2: float) -> tuple[np.ndarray, float, float]:
+    """Weights and temperature that minimise :func:`expected_regret` from a start point,
+    for decisions with any number of feature columns; and the loss."""
     F, base, regret, mask = pack(data)
     scale = np.maximum(np.abs(F).reshape(-1, F.shape[2]).max(axis=0), 1e-6)
     scale = 1.0 / scale  # weights are fitted per unit of each feature's range
-    x0 = np.append(np.asarray(init.weights) / scale, math.log(init.temperature_m))
+    x0 = np.append(np.asarray(weights) / scale, math.log(temperature_m))
     res = minimize(
         expected_regret, x0, args=(F, base, regret, mask, l2, scale), jac=True, method="L-BFGS-B",
-        bounds=[(None, None)] * len(FEATURE_NAMES) + [(math.log(0.05), math.log(20.0))],
+        bounds=[(None, None)] * F.shape[2] + [(math.log(0.05), math.log(20.0))],
     )
-    w = res.x[:-1] * scale
+    return res.x[:-1] * scale, float(math.exp(res.x[-1])), float(res.fun)
+
+
+def fit(data, init: OfflineModel, l2: float) -> tuple[OfflineModel, float]:
+    w, temperature_m, loss = fit_weights(data, init.weights, init.temperature_m, l2)
     model = OfflineModel(features=FEATURE_NAMES, weights=tuple(float(v) for v in w),
-                         temperature_m=float(math.exp(res.x[-1])))
-    return model, float(res.fun)
+                         temperature_m=temperature_m)
+    return model, loss
+
+
+def pick_regret(data, weights) -> float:
+    """Mean regret per decision of the lowest-cost pick (``base + features . weights``)."""
+    F, base, regret, mask = pack(data)
+    cost = np.where(mask, base + F @ np.asarray(weights), np.inf)
+    pick = cost.argmin(axis=1)
+    return float(regret[np.arange(len(pick)), pick].mean())
 
 
 def mean_regret(data, model: OfflineModel | None) -> float:
     """Mean regret per decision: the softmax's expected regret, or the greedy pick's (``None``)."""
-    F, base, regret, mask = pack(data)
     if model is None:
-        cost = np.where(mask, base, np.inf)
-        pick = cost.argmin(axis=1)
-        return float(regret[np.arange(len(pick)), pick].mean())
+        return pick_regret(data, np.zeros(data[0][0].shape[1]))
+    F, base, regret, mask = pack(data)
     scale = np.ones(len(FEATURE_NAMES))
     x = np.append(np.asarray(model.weights), math.log(model.temperature_m))
     return float(expected_regret(x, F, base, regret, mask, 0.0, scale)[0])
@@ -247,7 +267,7 @@ def main() -> None:
         else:
             t0 = time.perf_counter()
             drives = with_projection_weight(model, args.projection_weight)
-            jobs = [(s, behaviour, drives.model_dump()) for s in episodes_spec]
+            jobs = [(s, behaviour, drives.model_dump(), None) for s in episodes_spec]
             with ctx.Pool(args.jobs) as pool, cache.open("w") as f:
                 got = []
                 for ep in pool.imap_unordered(collect, jobs):

@@ -1,0 +1,251 @@
+"""Would more evidence, or a non-linear model, make the offline scorer's choices better?
+
+A probe at the level of single decisions, before anything is built into the scorer.
+Episodes on the fitting worlds (procedural offices and houses, seeds from 1000 on;
+every third driven by the oracle, the others by the bundled model) record at every
+decision each candidate's :func:`~vlmnav.scoring.offline.candidate_features`, more
+evidence from the observed map around it (:data:`CONTEXT_NAMES`: how far walls and
+known free space reach around it and toward the goal, what the straight line to the
+goal crosses, how much of the map is known), and its true route (the oracle's).
+Five-fold cross-validation by world then gives the held-out regret per decision
+(metres: true route of the lowest-cost candidate minus the best one's) of
+
+* the route estimate alone (``geodesic + remaining``);
+* the linear detour model of ``benchmarks/fit_offline.py`` (same loss) on the scorer's
+  features, and on those plus the context;
+* with scikit-learn installed (``pip install scikit-learn``; nothing in vlmnav needs
+  it), gradient-boosted trees on both: a regression of each candidate's true route
+  beyond the estimate, and a classifier of "within 0.5 m of the best".
+
+    python benchmarks/probe_offline_features.py --out runs/probe-offline [--offices 60] \\
+        [--houses 60] [--jobs 2]
+
+The decisions are kept in ``OUT/decisions.jsonl`` (one episode a line; a second run
+only evaluates). A feature set that does not lower the held-out regret here is not
+worth a validation run on whole episodes (``benchmarks/tune_offline.py``); one that
+does must still win there, since one decision's regret misses what a change of
+direction costs later.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import time
+from pathlib import Path
+
+import numpy as np
+from fit_offline import collect, decisions, fit_weights, pick_regret, specs
+
+from vlmnav.candidates.view import PlanningView
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN
+from vlmnav.perception.projection import nearest_true
+from vlmnav.scoring.offline import (
+    FEATURE_NAMES,
+    cast_rays,
+    complete_walls,
+    load_offline_model,
+    ray_offsets,
+    route_region,
+)
+from vlmnav.settings import Settings
+
+#: The extra evidence recorded per candidate (metres, fractions, counts).
+CONTEXT_NAMES: tuple[str, ...] = (
+    "wall_ray_mean_m",
+    "wall_ray_min_m",
+    "wall_ray_max_m",
+    "walled_ray_fraction",
+    "known_ray_mean_m",
+    "known_ray_max_m",
+    "goalward_wall_ray_mean_m",
+    "goalward_wall_ray_min_m",
+    "goalward_known_ray_mean_m",
+    "line_occupied_fraction",
+    "line_unknown_fraction",
+    "line_wall_crossings",
+    "line_inside_fraction",
+    "line_first_wall_fraction",
+    "region_known_fraction",
+    "candidates",
+)
+RAY_REACH_M = 10.0
+RAYS = 32
+
+
+def line_evidence(states: np.ndarray, start, end) -> tuple[float, float, float, float, float]:
+    """What the straight line from block ``start`` to block ``end`` crosses on ``states``:
+    fractions occupied and unknown (of its part inside), seen walls crossed, the fraction
+    of it inside the array, and where the first wall is (fraction of the way, 1: none).
+
+    A line along x through a wall at x = 4 into unknown space from x = 7 on, sampled
+    every half cell (19 samples: 3 on the wall, 5 unknown, the first wall sample 7th):
+
+    >>> s = np.full((10, 3), FREE, np.uint8); s[4, :] = OCCUPIED; s[7:, :] = UNKNOWN
+    >>> [round(v, 2) for v in line_evidence(s, (0, 1), (9, 1))]
+    [0.16, 0.26, 1.0, 1.0, 0.37]
+    """
+    n = 2 * int(max(abs(end[0] - start[0]), abs(end[1] - start[1]))) + 1
+    xs = np.round(np.linspace(start[0], end[0], n)).astype(int)
+    ys = np.round(np.linspace(start[1], end[1], n)).astype(int)
+    inside = (xs >= 0) & (ys >= 0) & (xs < states.shape[0]) & (ys < states.shape[1])
+    if not inside.any():
+        return 0.0, 1.0, 0.0, 0.0, 1.0
+    s = states[xs[inside], ys[inside]]
+    wall = s == OCCUPIED
+    crossings = int(np.count_nonzero(wall[1:] & ~wall[:-1])) + int(wall[0])
+    first = float(np.argmax(wall)) / len(s) if wall.any() else 1.0
+    return float(wall.mean()), float((s == UNKNOWN).mean()), float(crossings), float(inside.mean()), first
+
+
+def context_features(view: PlanningView, settings: Settings) -> np.ndarray:
+    """The :data:`CONTEXT_NAMES` of each candidate of ``view``, on the scorer's route
+    region (NaN for a candidate outside it): an array ``(n_candidates, 16)``."""
+    p = settings.offline
+    region = route_region(view, p.region_m)
+    states = region.grid.states
+    block_m = region.grid.resolution
+    blocked = (states == OCCUPIED) | complete_walls(states, int(round(p.wall_completion_m / block_m)))
+    offsets = ray_offsets(RAYS, int(math.ceil(RAY_REACH_M / block_m)))
+    angles = (np.arange(RAYS) + 0.5) * (2 * math.pi / RAYS)
+    goal_block = region.grid.world_to_cell(view.goal_xy)
+    known = float((states != UNKNOWN).mean())
+    n = region.size_cells
+    rows = []
+    for c in view.candidates:
+        bx, by = region.block_of_cell(c.cell)
+        block = nearest_true(~blocked, (bx, by), 2.0) if 0 <= bx < n and 0 <= by < n else None
+        if block is None:
+            rows.append([math.nan] * len(CONTEXT_NAMES))
+            continue
+        to_wall = cast_rays(blocked, block, offsets) * block_m
+        to_unknown = cast_rays(states != FREE, block, offsets) * block_m
+        heading = math.atan2(view.goal_xy[1] - c.world[1], view.goal_xy[0] - c.world[0])
+        goalward = np.cos(angles - heading) > math.cos(math.pi / 4)
+        rows.append([
+            to_wall.mean(), to_wall.min(), to_wall.max(), float((to_wall < p.enclosure_reach_m).mean()),
+            to_unknown.mean(), to_unknown.max(),
+            to_wall[goalward].mean(), to_wall[goalward].min(), to_unknown[goalward].mean(),
+            *line_evidence(states, block, goal_block), known, float(len(view.candidates)),
+        ])
+    return np.asarray(rows, float).reshape(len(rows), len(CONTEXT_NAMES))
+
+
+def with_context(episodes: list[dict]) -> list[dict]:
+    """The episodes with each record's context appended to its features."""
+    out = []
+    for ep in episodes:
+        records = [
+            {"features": np.hstack([r["features"], r["context"]]).tolist(), "true_m": r["true_m"]}
+            for r in ep["records"]
+        ]
+        out.append({**ep, "records": records})
+    return out
+
+
+def tree_regrets(train, held, unreachable_m: float) -> dict[str, float]:
+    """Held-out pick regret of gradient-boosted trees (scikit-learn) on ``(features, true
+    regret, usable)`` decisions: a regression of the true route beyond the estimate, and
+    a classifier of "within 0.5 m of the best" weighted by what the decision is worth."""
+    from sklearn.ensemble import HistGradientBoostingClassifier, HistGradientBoostingRegressor
+
+    gi, ri = FEATURE_NAMES.index("geodesic_m"), FEATURE_NAMES.index("remaining_m")
+
+    def rows(data):
+        X, base, regret, decision = [], [], [], []
+        for i, (f, t, usable) in enumerate(data):
+            for c in np.flatnonzero(usable):
+                X.append(np.where(np.isfinite(f[c]), f[c], 1e3))
+                base.append(f[c, gi] + f[c, ri])
+                regret.append(t[c])
+                decision.append(i)
+        return np.array(X), np.array(base), np.array(regret), np.array(decision)
+
+    X, base, regret, decision = rows(train)
+    spread = np.array([np.ptp(np.minimum(t[u], unreachable_m)) for _, t, u in train])[decision]
+    # the regression's target: true route minus the estimate, up to each decision's best
+    best_base = np.array([(f[u, gi] + f[u, ri]).min() for f, _, u in train])[decision]
+    target = regret - (base - best_base)
+    regressor = HistGradientBoostingRegressor(
+        max_iter=400, learning_rate=0.05, min_samples_leaf=50, loss="absolute_error", random_state=0
+    ).fit(X, target)
+    classifier = HistGradientBoostingClassifier(
+        max_iter=300, learning_rate=0.05, min_samples_leaf=50, random_state=0
+    ).fit(X, (regret < 0.5).astype(int), sample_weight=spread)
+
+    Xh, base_h, regret_h, decision_h = rows(held)
+    cost = base_h + regressor.predict(Xh)
+    good = classifier.predict_proba(Xh)[:, 1]
+    out = {}
+    for name, score in (("trees, regression", -cost), ("trees, classifier", good)):
+        picks = [regret_h[decision_h == i][np.argmax(score[decision_h == i])] for i in range(len(held))]
+        out[name] = float(np.mean(picks))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("runs/probe-offline"))
+    parser.add_argument("--offices", type=int, default=60)
+    parser.add_argument("--houses", type=int, default=60)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--folds", type=int, default=5)
+    parser.add_argument("--l2", type=float, default=1e-3)
+    parser.add_argument("--unreachable-m", type=float, default=30.0)
+    args = parser.parse_args()
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    cache = args.out / "decisions.jsonl"
+    if not cache.exists():
+        t0 = time.perf_counter()
+        model = load_offline_model().model_dump()
+        jobs = [
+            (spec, "oracle" if i % 3 == 0 else "offline", model, context_features)
+            for i, spec in enumerate(specs(args.offices, args.houses))
+        ]
+        partial = cache.with_suffix(".partial")
+        with multiprocessing.get_context("spawn").Pool(args.jobs) as pool, partial.open("w") as f:
+            for ep in pool.imap_unordered(collect, jobs):
+                f.write(json.dumps(ep) + "\n")
+        partial.rename(cache)
+        print(f"collected {len(jobs)} episodes in {time.perf_counter() - t0:.0f} s")
+    episodes = sorted((json.loads(line) for line in cache.open()), key=lambda e: e["spec"]["world_spec"])
+
+    try:
+        import sklearn  # noqa: F401
+
+        trees = True
+    except ImportError:
+        trees = False
+        print("scikit-learn is not installed (pip install scikit-learn): trees are left out")
+
+    worlds = sorted({e["spec"]["world_spec"] for e in episodes})
+    rng = np.random.default_rng(0)
+    fold_of = dict(zip(rng.permutation(worlds), np.arange(len(worlds)) % args.folds, strict=True))
+    results: dict[str, list[float]] = {}
+    counts = 0
+    for k in range(args.folds):
+        train = [e for e in episodes if fold_of[e["spec"]["world_spec"]] != k]
+        held = [e for e in episodes if fold_of[e["spec"]["world_spec"]] == k]
+        for label, transform in (("", lambda eps: eps), (" + context", with_context)):
+            data_train = decisions(transform(train), args.unreachable_m)
+            data_held = decisions(transform(held), args.unreachable_m)
+            width = data_train[0][0].shape[1]
+            w, _, _ = fit_weights(data_train, np.zeros(width), 2.0, args.l2)
+            got = {f"linear{label}": pick_regret(data_held, w)}
+            if not label:
+                got["route estimate alone"] = pick_regret(data_held, np.zeros(width))
+                counts += len(data_held)
+            if trees:
+                got |= {f"{name}{label}": v for name, v in tree_regrets(data_train, data_held, args.unreachable_m).items()}
+            for name, v in got.items():
+                results.setdefault(name, []).append(v * len(data_held))
+    print(f"{len(episodes)} episodes, {counts} decisions, {args.folds}-fold by world; held-out regret per decision:")
+    for name, v in sorted(results.items(), key=lambda kv: sum(kv[1])):
+        print(f"  {name:32s} {sum(v) / counts:.3f} m")
+
+
+if __name__ == "__main__":
+    main()
