@@ -21,8 +21,9 @@ Results are kept in ``OUT/<group>/results.jsonl``: a second run with the same
 arguments only prints the table (delete the folder to run again). The table gives,
 per planner, success rate, mean +- std path length of successful episodes, ratio to
 the optimum, SPL, the excess-removal ratio against ``dynus``
-``(sum L_dynus - sum L_p) / (sum L_dynus - sum L_opt)`` over the pairs both solve,
-and the reduction of the mean path length over those pairs.
+``(sum L_dynus - sum L_p) / (sum L_dynus - sum L_opt)`` over the pairs both solve
+with its 95 % bootstrap interval over those pairs, and the reduction of the mean path
+length over them.
 """
 
 from __future__ import annotations
@@ -35,7 +36,13 @@ import numpy as np
 
 from vlmnav.bench.runner import finished_rows, run_specs
 from vlmnav.bench.suite import EpisodeSpec, Suite, expand_suite
-from vlmnav.bench.summary import PAPER_OPTIMAL_M, PAPER_TABLE_I, excess_removed
+from vlmnav.bench.summary import (
+    PAPER_OPTIMAL_M,
+    PAPER_TABLE_I,
+    excess_removed,
+    excess_removed_interval,
+    mean_length_reduction,
+)
 from vlmnav.errors import ConfigError
 
 PLANNERS = ["dynus", "greedy-frontier", "offline", "oracle"]
@@ -98,8 +105,8 @@ def table(rows: list[dict[str, Any]], title: str) -> str:
         f"### {title}: {len(base)} episodes per planner",
         "",
         "| planner | success | path length (m) | ratio to optimal | SPL | excess removed | "
-        "mean length reduction | pairs both solve |",
-        "|---|---|---|---|---|---|---|---|",
+        "95 % interval | mean length reduction | pairs both solve |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for planner in PLANNERS:
         mine = planner_rows(rows, planner)
@@ -112,28 +119,15 @@ def table(rows: list[dict[str, Any]], title: str) -> str:
         path = f"{np.mean(lengths):.1f} +- {np.std(lengths, ddof=1) if len(lengths) > 1 else 0.0:.1f}" if ok else "-"
         ratio = f"{np.mean(ratios):.3f}" if ratios else "-"
         removed, both = (None, 0) if planner == "dynus" else excess_removed(base, mine)
-        reduction = _mean_reduction(base, mine) if planner != "dynus" else None
+        interval = None if planner == "dynus" else excess_removed_interval(base, mine)
+        reduction = mean_length_reduction(base, mine) if planner != "dynus" else None
         lines.append(
             f"| {planner} | {len(ok)}/{len(mine)} ({len(ok) / len(mine):.0%}) | {path} | {ratio} | "
             f"{spl:.3f} | {'-' if removed is None else f'{removed:.2f}'} | "
+            f"{'-' if interval is None else f'{interval[0]:.2f} to {interval[1]:.2f}'} | "
             f"{'-' if reduction is None else f'{reduction:.1%}'} | {both if planner != 'dynus' else '-'} |"
         )
     return "\n".join(lines)
-
-
-def _key(r: dict[str, Any]) -> tuple:
-    return (r.get("world"), r.get("pair"), r.get("trial"))
-
-
-def _mean_reduction(base: list[dict[str, Any]], other: list[dict[str, Any]]) -> float | None:
-    """``1 - mean L_other / mean L_dynus`` over the episodes both solve."""
-    solved = {_key(r): r for r in base if r.get("success")}
-    both = [(solved[_key(r)], r) for r in other if r.get("success") and _key(r) in solved]
-    if not both:
-        return None
-    return 1.0 - np.mean([o["path_length_m"] for _, o in both]) / np.mean(
-        [b["path_length_m"] for b, _ in both]
-    )
 
 
 def main() -> None:

@@ -13,7 +13,14 @@ import pytest
 from vlmnav.bench.report import find_episode, write_report
 from vlmnav.bench.runner import finished_rows, run_specs
 from vlmnav.bench.suite import expand_suite, parse_suite
-from vlmnav.bench.summary import csv_text, excess_removed, markdown_table, summarize
+from vlmnav.bench.summary import (
+    csv_text,
+    excess_removed,
+    excess_removed_interval,
+    markdown_table,
+    mean_length_reduction,
+    summarize,
+)
 from vlmnav.errors import VlmnavError
 
 
@@ -61,6 +68,33 @@ def test_excess_removed_matches_episodes_by_world_pair_and_trial():
     assert excess_removed(base, [_row("p", 5, 36.0)]) == (None, 0)
     worse = [_row("p", 0, 45.0)]
     assert excess_removed(base, worse)[0] == pytest.approx((40 - 45) / (40 - 35.5))
+
+
+def test_excess_removed_interval_resamples_the_pairs():
+    # ten trials, each 12 m for the baseline against a 10 m optimum (2 m excess each); the
+    # other planner matches the baseline on nine and is optimal on trial 0, removing 2 of
+    # the 20 m: 0.1. A resample holding trial 0 k times removes k / 10, k ~ Binomial(10, 0.1):
+    # P(k = 0) = 0.35 > 2.5 %, so the low end is 0; P(k <= 2) = 0.93 < 97.5 % <= P(k <= 3)
+    # = 0.987, so the high end is 0.3
+    base = [_row("dynus", t, 12.0, optimal=10.0) for t in range(10)]
+    other = [_row("p", 0, 10.0, optimal=10.0)] + [_row("p", t, 12.0, optimal=10.0) for t in range(1, 10)]
+    assert excess_removed(base, other) == (pytest.approx(0.1), 10)
+    low, high = excess_removed_interval(base, other)
+    assert (low, high) == (pytest.approx(0.0), pytest.approx(0.3))
+    assert excess_removed_interval(base, other) == (low, high)  # seeded: the same rows, the same interval
+    # fewer than ten pairs both solve: no interval
+    assert excess_removed_interval(base[:9], other) is None
+    # mean length: (12 * 10) against (10 + 12 * 9): 1 - 11.8 / 12
+    assert mean_length_reduction(base, other) == pytest.approx(1 - 11.8 / 12)
+
+
+def test_summary_table_shows_the_interval():
+    base = [_row("dynus", t, 12.0, optimal=10.0) for t in range(10)]
+    other = [_row("p", 0, 10.0, optimal=10.0)] + [_row("p", t, 12.0, optimal=10.0) for t in range(1, 10)]
+    dyn, mine = summarize(base + other)
+    assert (mine.excess_removed_low, mine.excess_removed_high) == (pytest.approx(0.0), pytest.approx(0.3))
+    assert dyn.excess_removed_low is None
+    assert markdown_table([dyn, mine]).splitlines()[3].endswith("| 10 % [0, 30] (10) |")
 
 
 def test_markdown_and_csv_tables():

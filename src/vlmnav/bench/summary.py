@@ -12,7 +12,8 @@ The excess removal ratio of a planner ``p`` against the DYNUS-like baseline is
 
 over the episodes both solve, matched by world, pair and trial (the same seed,
 so the same jittered start and sensor noise): 1 when ``p`` is optimal, 0 when it
-does no better than the baseline, negative when it does worse.
+does no better than the baseline, negative when it does worse. Beside it, a 95 %
+bootstrap interval over those episodes (:func:`excess_removed_interval`).
 
 >>> rows = [
 ...     {"suite": "s", "world": "w", "pair": 0, "trial": 0, "planner": p, "planner_name": p,
@@ -68,6 +69,8 @@ class SummaryRow:
     cost_total_usd: float
     excess_removed: float | None
     excess_pairs: int
+    excess_removed_low: float | None = None
+    excess_removed_high: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -96,6 +99,27 @@ def _episode_key(row: dict[str, Any]) -> tuple:
     return (row.get("world"), row.get("pair"), row.get("trial"))
 
 
+def solved_by_both(baseline: list[dict[str, Any]], other: list[dict[str, Any]]) -> np.ndarray:
+    """Path lengths of the episodes both solve, matched by world, pair and trial: an array
+    ``(3, n)`` of the baseline's, the other's and the optimal lengths (metres)."""
+    solved = {_episode_key(r): r for r in baseline if r.get("success") and r.get("optimal_length_m")}
+    both = [(solved[_episode_key(r)], r) for r in other if r.get("success") and _episode_key(r) in solved]
+    return np.array(
+        [[b["path_length_m"] for b, _ in both], [o["path_length_m"] for _, o in both],
+         [b["optimal_length_m"] for b, _ in both]],
+        float,
+    ).reshape(3, len(both))
+
+
+def _removal_ratio(l_base, l_other, l_opt, axis=-1):
+    """``(sum L_base - sum L_other) / (sum L_base - sum L_opt)`` along ``axis`` (NaN where the
+    baseline has no excess)."""
+    excess = np.sum(l_base, axis=axis) - np.sum(l_opt, axis=axis)
+    gain = np.sum(l_base, axis=axis) - np.sum(l_other, axis=axis)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(excess > 1e-9, gain / np.where(excess > 1e-9, excess, 1.0), np.nan)
+
+
 def excess_removed(
     baseline: list[dict[str, Any]], other: list[dict[str, Any]]
 ) -> tuple[float | None, int]:
@@ -108,17 +132,69 @@ def excess_removed(
     >>> excess_removed(b, o)
     (0.25, 1)
     """
-    solved = {_episode_key(r): r for r in baseline if r.get("success") and r.get("optimal_length_m")}
-    both = [(solved[_episode_key(r)], r) for r in other if r.get("success") and _episode_key(r) in solved]
-    if not both:
+    lengths = solved_by_both(baseline, other)
+    n = lengths.shape[1]
+    if n == 0:
         return None, 0
-    l_base = sum(b["path_length_m"] for b, _ in both)
-    l_other = sum(o["path_length_m"] for _, o in both)
-    l_opt = sum(b["optimal_length_m"] for b, _ in both)
-    excess = l_base - l_opt
-    if excess <= 1e-9:
-        return None, len(both)
-    return (l_base - l_other) / excess, len(both)
+    ratio = float(_removal_ratio(*lengths))
+    return (None if math.isnan(ratio) else ratio), n
+
+
+#: Fewest episodes solved by both for which :func:`excess_removed_interval` gives an interval.
+MIN_INTERVAL_EPISODES = 10
+
+
+def excess_removed_interval(
+    baseline: list[dict[str, Any]],
+    other: list[dict[str, Any]],
+    level: float = 0.95,
+    resamples: int = 2000,
+    seed: int = 0,
+) -> tuple[float, float] | None:
+    """Bootstrap confidence interval of :func:`excess_removed`: the episodes both solve
+    are resampled with replacement (``scipy.stats.bootstrap``, percentile method, seeded,
+    so the same rows give the same interval). ``None`` for fewer than
+    :data:`MIN_INTERVAL_EPISODES` episodes, or when the baseline has no excess.
+
+    It says how much of a difference between two planners the choice of pairs alone can
+    make: on a few dozen pairs a handful of long detours dominate both sums.
+
+    >>> rows = lambda planner, lengths: [
+    ...     {"world": "w", "pair": i, "trial": 0, "success": True, "path_length_m": L,
+    ...      "optimal_length_m": 10.0} for i, L in enumerate(lengths)]
+    >>> base = rows("dynus", [12.0] * 12)
+    >>> excess_removed_interval(base, rows("p", [11.0] * 12))       # every pair removes half
+    (0.5, 0.5)
+    >>> low, high = excess_removed_interval(base, rows("p", [10.0] * 6 + [12.0] * 6))
+    >>> bool(low < 0.5 < high), bool(0.0 <= low and high <= 1.0)
+    (True, True)
+    """
+    from scipy.stats import bootstrap
+
+    lengths = solved_by_both(baseline, other)
+    if lengths.shape[1] < MIN_INTERVAL_EPISODES or math.isnan(float(_removal_ratio(*lengths))):
+        return None
+    result = bootstrap(
+        tuple(lengths), _removal_ratio, paired=True, vectorized=True, n_resamples=resamples,
+        confidence_level=level, method="percentile", rng=np.random.default_rng(seed),
+    )
+    low, high = float(result.confidence_interval.low), float(result.confidence_interval.high)
+    # a resample in which the baseline has no excess has no ratio
+    return None if math.isnan(low) or math.isnan(high) else (low, high)
+
+
+def mean_length_reduction(baseline: list[dict[str, Any]], other: list[dict[str, Any]]) -> float | None:
+    """``1 - mean L_other / mean L_baseline`` over the episodes both solve (``None``: none).
+
+    >>> b = [{"world": "w", "pair": 0, "trial": 0, "success": True, "path_length_m": 40.0, "optimal_length_m": 30.0}]
+    >>> o = [{"world": "w", "pair": 0, "trial": 0, "success": True, "path_length_m": 30.0, "optimal_length_m": 30.0}]
+    >>> mean_length_reduction(b, o)
+    0.25
+    """
+    lengths = solved_by_both(baseline, other)
+    if lengths.shape[1] == 0:
+        return None
+    return float(1.0 - lengths[1].mean() / lengths[0].mean())
 
 
 def summarize(rows: list[dict[str, Any]]) -> list[SummaryRow]:
@@ -130,9 +206,10 @@ def summarize(rows: list[dict[str, Any]]) -> list[SummaryRow]:
     for (suite, planner), group in groups.items():
         ok = [r for r in group if r.get("success")]
         baseline = _baseline_rows(groups, suite)
-        removed, n_pairs = (None, 0)
+        removed, n_pairs, interval = None, 0, None
         if baseline is not None and baseline is not group:
             removed, n_pairs = excess_removed(baseline, group)
+            interval = excess_removed_interval(baseline, group)
         latencies = _values(group, "decision_latency_mean_s")
         out.append(
             SummaryRow(
@@ -157,6 +234,8 @@ def summarize(rows: list[dict[str, Any]]) -> list[SummaryRow]:
                 cost_total_usd=float(sum(_values(group, "cost_usd"))),
                 excess_removed=removed,
                 excess_pairs=n_pairs,
+                excess_removed_low=None if interval is None else interval[0],
+                excess_removed_high=None if interval is None else interval[1],
             )
         )
     return out
@@ -177,6 +256,18 @@ def _fmt(value: float | None, digits: int = 1) -> str:
     return "–" if value is None else f"{value:.{digits}f}"
 
 
+def _fmt_excess(r: SummaryRow) -> str:
+    """``"-7 % [-30, 12] (39)"``: the ratio, its 95 % interval when there is one, the episodes."""
+    if r.excess_removed is None:
+        return "–"
+    interval = (
+        f" [{100 * r.excess_removed_low:.0f}, {100 * r.excess_removed_high:.0f}]"
+        if r.excess_removed_low is not None and r.excess_removed_high is not None
+        else ""
+    )
+    return f"{100 * r.excess_removed:.0f} %{interval} ({r.excess_pairs})"
+
+
 #: Columns of the printed tables: header and how to format a SummaryRow.
 TABLE_COLUMNS = (
     ("suite", lambda r: r.suite),
@@ -191,7 +282,7 @@ TABLE_COLUMNS = (
     ("VLM calls", lambda r: _fmt(r.vlm_calls_mean)),
     ("latency (s)", lambda r: _fmt(r.latency_mean_s, 3)),
     ("cost (USD)", lambda r: f"{r.cost_total_usd:.2f}"),
-    ("excess removed", lambda r: "–" if r.excess_removed is None else f"{100 * r.excess_removed:.0f} % ({r.excess_pairs})"),
+    ("excess removed", _fmt_excess),
 )
 
 
