@@ -67,8 +67,9 @@ from vlmnav.sim.worlds import load_world
 
 class RecordingScorer:
     """Scores with ``behaviour`` and records every view's features and true routes, and
-    with ``context`` (a function of the view and the settings, one row per candidate)
-    more columns of evidence under ``"context"``."""
+    with ``context`` (a function of the view, the settings and the true map, one row per
+    candidate) more columns under ``"context"``: evidence a scorer could use, or bounds
+    that only the truth gives (``benchmarks/probe_offline_features.py``)."""
 
     name = "recording"
 
@@ -87,7 +88,8 @@ class RecordingScorer:
                 "true_m": [routes[c.label] for c in view.candidates],
             }
             if self.context is not None:
-                record["context"] = np.asarray(self.context(view, self.settings), float).tolist()
+                rows = self.context(view, self.settings, self.oracle.truth)
+                record["context"] = np.asarray(rows, float).tolist()
             self.records.append(record)
         return self.behaviour.score(view)
 

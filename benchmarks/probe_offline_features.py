@@ -1,4 +1,4 @@
-"""Would more evidence, or a non-linear model, make the offline scorer's choices better?
+"""Would more evidence, a non-linear model, or more of the map make the offline scorer's choices better?
 
 A probe at the level of single decisions, before anything is built into the scorer.
 Episodes on the fitting worlds (procedural offices and houses, seeds from 1000 on;
@@ -6,16 +6,21 @@ every third driven by the oracle, the others by the bundled model) record at eve
 decision each candidate's :func:`~vlmnav.scoring.offline.candidate_features`, more
 evidence from the observed map around it (:data:`CONTEXT_NAMES`: how far walls and
 known free space reach around it and toward the goal, what the straight line to the
-goal crosses, how much of the map is known), and its true route (the oracle's).
-Five-fold cross-validation by world then gives the held-out regret per decision
-(metres: true route of the lowest-cost candidate minus the best one's) of
+goal crosses, how much of the map is known), its route estimate on maps where the
+truth is revealed up to ``R`` metres beyond what the robot has seen (:data:`REVEAL_M`;
+a bound on what predicting unseen layout could give, not evidence a scorer has), and
+its true route (the oracle's). Five-fold cross-validation by world then gives the
+held-out regret per decision (metres: true route of the lowest-cost candidate minus
+the best one's) of
 
 * the route estimate alone (``geodesic + remaining``);
 * the linear detour model of ``benchmarks/fit_offline.py`` (same loss) on the scorer's
   features, and on those plus the context;
 * with scikit-learn installed (``pip install scikit-learn``; nothing in vlmnav needs
   it), gradient-boosted trees on both: a regression of each candidate's true route
-  beyond the estimate, and a classifier of "within 0.5 m of the best".
+  beyond the estimate, and a classifier of "within 0.5 m of the best";
+* the route estimate alone and the linear model when the remaining route is estimated
+  on the map revealed ``R`` metres further.
 
     python benchmarks/probe_offline_features.py --out runs/probe-offline [--offices 60] \\
         [--houses 60] [--jobs 2]
@@ -30,6 +35,7 @@ direction costs later.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import multiprocessing
@@ -38,12 +44,14 @@ from pathlib import Path
 
 import numpy as np
 from fit_offline import collect, decisions, fit_weights, pick_regret, specs
+from scipy import ndimage
 
 from vlmnav.candidates.view import PlanningView
-from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
 from vlmnav.perception.projection import nearest_true
 from vlmnav.scoring.offline import (
     FEATURE_NAMES,
+    candidate_evidence,
     cast_rays,
     complete_walls,
     load_offline_model,
@@ -71,6 +79,8 @@ CONTEXT_NAMES: tuple[str, ...] = (
     "region_known_fraction",
     "candidates",
 )
+#: How far beyond the seen map the truth is revealed for the bounds, metres.
+REVEAL_M: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0)
 RAY_REACH_M = 10.0
 RAYS = 32
 
@@ -133,14 +143,59 @@ def context_features(view: PlanningView, settings: Settings) -> np.ndarray:
     return np.asarray(rows, float).reshape(len(rows), len(CONTEXT_NAMES))
 
 
+def revealed_routes(view: PlanningView, settings: Settings, truth: Grid2D) -> np.ndarray:
+    """Each candidate's remaining route estimated on the map with every unknown cell
+    within ``R`` of a seen one replaced by the truth, for each ``R`` of :data:`REVEAL_M`:
+    an array ``(n_candidates, len(REVEAL_M))``. ``truth`` must share the map's grid."""
+    seen = view.map
+    if truth.states.shape != seen.states.shape or truth.resolution != seen.resolution or not np.allclose(
+        truth.origin, seen.origin
+    ):
+        raise ValueError("the true map and the robot's map are on different grids")
+    unknown = seen.states == UNKNOWN
+    beyond_m = ndimage.distance_transform_edt(unknown) * seen.resolution
+    columns = []
+    for reveal_m in REVEAL_M:
+        states = seen.states.copy()
+        shown = unknown & (beyond_m <= reveal_m)
+        states[shown] = truth.states[shown]
+        revealed = dataclasses.replace(view, map=Grid2D(states, seen.resolution, seen.origin))
+        columns.append([ev.remaining_m for ev in candidate_evidence(revealed, settings.offline)])
+    return np.array(columns, float).T.reshape(len(view.candidates), len(REVEAL_M))
+
+
+def recorded_columns(view: PlanningView, settings: Settings, truth: Grid2D) -> np.ndarray:
+    """What the probe records beside the features: :func:`context_features`, then
+    :func:`revealed_routes`."""
+    return np.hstack([context_features(view, settings), revealed_routes(view, settings, truth)])
+
+
 def with_context(episodes: list[dict]) -> list[dict]:
     """The episodes with each record's context appended to its features."""
+    n = len(CONTEXT_NAMES)
     out = []
     for ep in episodes:
         records = [
-            {"features": np.hstack([r["features"], r["context"]]).tolist(), "true_m": r["true_m"]}
+            {"features": np.hstack([r["features"], np.asarray(r["context"])[:, :n]]).tolist(),
+             "true_m": r["true_m"]}
             for r in ep["records"]
         ]
+        out.append({**ep, "records": records})
+    return out
+
+
+def revealed(episodes: list[dict], j: int) -> list[dict]:
+    """The episodes with each candidate's remaining route the one estimated on the map
+    revealed ``REVEAL_M[j]`` further."""
+    column = len(CONTEXT_NAMES) + j
+    remaining = FEATURE_NAMES.index("remaining_m")
+    out = []
+    for ep in episodes:
+        records = []
+        for r in ep["records"]:
+            f = np.array(r["features"], float)
+            f[:, remaining] = np.asarray(r["context"], float)[:, column]
+            records.append({"features": f.tolist(), "true_m": r["true_m"]})
         out.append({**ep, "records": records})
     return out
 
@@ -202,7 +257,7 @@ def main() -> None:
         t0 = time.perf_counter()
         model = load_offline_model().model_dump()
         jobs = [
-            (spec, "oracle" if i % 3 == 0 else "offline", model, context_features)
+            (spec, "oracle" if i % 3 == 0 else "offline", model, recorded_columns)
             for i, spec in enumerate(specs(args.offices, args.houses))
         ]
         partial = cache.with_suffix(".partial")
@@ -224,27 +279,30 @@ def main() -> None:
     worlds = sorted({e["spec"]["world_spec"] for e in episodes})
     rng = np.random.default_rng(0)
     fold_of = dict(zip(rng.permutation(worlds), np.arange(len(worlds)) % args.folds, strict=True))
-    results: dict[str, list[float]] = {}
-    counts = 0
+    results: dict[str, list[tuple[float, int]]] = {}
     for k in range(args.folds):
         train = [e for e in episodes if fold_of[e["spec"]["world_spec"]] != k]
         held = [e for e in episodes if fold_of[e["spec"]["world_spec"]] == k]
-        for label, transform in (("", lambda eps: eps), (" + context", with_context)):
+        variants = [("", lambda eps: eps, trees), (" + context", with_context, trees)] + [
+            (f", map revealed {r:g} m further", lambda eps, j=j: revealed(eps, j), False)
+            for j, r in enumerate(REVEAL_M)
+        ]
+        for label, transform, with_trees in variants:
             data_train = decisions(transform(train), args.unreachable_m)
             data_held = decisions(transform(held), args.unreachable_m)
             width = data_train[0][0].shape[1]
             w, _, _ = fit_weights(data_train, np.zeros(width), 2.0, args.l2)
             got = {f"linear{label}": pick_regret(data_held, w)}
-            if not label:
-                got["route estimate alone"] = pick_regret(data_held, np.zeros(width))
-                counts += len(data_held)
-            if trees:
+            if transform is not with_context:  # the context does not change the estimate
+                got[f"route estimate alone{label}"] = pick_regret(data_held, np.zeros(width))
+            if with_trees:
                 got |= {f"{name}{label}": v for name, v in tree_regrets(data_train, data_held, args.unreachable_m).items()}
             for name, v in got.items():
-                results.setdefault(name, []).append(v * len(data_held))
-    print(f"{len(episodes)} episodes, {counts} decisions, {args.folds}-fold by world; held-out regret per decision:")
-    for name, v in sorted(results.items(), key=lambda kv: sum(kv[1])):
-        print(f"  {name:32s} {sum(v) / counts:.3f} m")
+                results.setdefault(name, []).append((v * len(data_held), len(data_held)))
+    print(f"{len(episodes)} episodes, {args.folds}-fold by world; held-out regret per decision:")
+    for name, v in results.items():
+        total, n = (sum(x) for x in zip(*v, strict=True))
+        print(f"  {name:48s} {total / n:.3f} m ({n} decisions)")
 
 
 if __name__ == "__main__":
