@@ -159,17 +159,17 @@ def excess_removed_interval(
     It says how much of a difference between two planners the choice of pairs alone can
     make: on a few dozen pairs a handful of long detours dominate both sums.
 
-    >>> rows = lambda planner, lengths: [
+    >>> rows = lambda lengths: [
     ...     {"world": "w", "pair": i, "trial": 0, "success": True, "path_length_m": L,
     ...      "optimal_length_m": 10.0} for i, L in enumerate(lengths)]
-    >>> base = rows("dynus", [12.0] * 12)
-    >>> excess_removed_interval(base, rows("p", [11.0] * 12))       # every pair removes half
+    >>> base = rows([12.0] * 12)
+    >>> excess_removed_interval(base, rows([11.0] * 12))       # every pair removes half
     (0.5, 0.5)
-    >>> low, high = excess_removed_interval(base, rows("p", [10.0] * 6 + [12.0] * 6))
+    >>> low, high = excess_removed_interval(base, rows([10.0] * 6 + [12.0] * 6))
     >>> bool(low < 0.5 < high), bool(0.0 <= low and high <= 1.0)
     (True, True)
     """
-    from scipy.stats import bootstrap
+    from scipy.stats import bootstrap  # here: scipy.stats takes a while to import
 
     lengths = solved_by_both(baseline, other)
     if lengths.shape[1] < MIN_INTERVAL_EPISODES or math.isnan(float(_removal_ratio(*lengths))):
