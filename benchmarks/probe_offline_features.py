@@ -22,8 +22,14 @@ the best one's) of
 * the route estimate alone and the linear model when the remaining route is estimated
   on the map revealed ``R`` metres further.
 
+With ``--episodes``, the same bound on whole episodes: the offline scorer, unchanged,
+given the map revealed ``--episode-reveal-m`` further (:class:`RevealedScorer`), on
+``benchmarks/tune_offline.py``'s validation pairs (``--first-seed``, 30 offices and 30
+houses), beside ``dynus``, the shipped ``offline`` and the ``oracle``: success and the
+excess removed against ``dynus`` with its 95 % interval.
+
     python benchmarks/probe_offline_features.py --out runs/probe-offline [--offices 60] \\
-        [--houses 60] [--jobs 2]
+        [--houses 60] [--jobs 2] [--episodes [--episode-reveal-m 2 4 8]]
 
 The decisions are kept in ``OUT/decisions.jsonl`` (one episode a line; a second run
 only evaluates). A feature set that does not lower the held-out regret here is not
@@ -45,12 +51,18 @@ from pathlib import Path
 import numpy as np
 from fit_offline import collect, decisions, fit_weights, pick_regret, specs
 from scipy import ndimage
+from tune_offline import tuning_suites
 
+from vlmnav.bench.runner import finished_rows, run_specs
+from vlmnav.bench.suite import expand_suite
+from vlmnav.bench.summary import excess_removed, excess_removed_interval
 from vlmnav.candidates.view import PlanningView
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
 from vlmnav.perception.projection import nearest_true
+from vlmnav.planner.planner import Planner
 from vlmnav.scoring.offline import (
     FEATURE_NAMES,
+    OfflineScorer,
     candidate_evidence,
     cast_rays,
     complete_walls,
@@ -59,6 +71,9 @@ from vlmnav.scoring.offline import (
     route_region,
 )
 from vlmnav.settings import Settings
+from vlmnav.sim.episode import run_episode
+from vlmnav.sim.planners import SubgoalPlanner
+from vlmnav.sim.worlds import load_world
 
 #: The extra evidence recorded per candidate (metres, fractions, counts).
 CONTEXT_NAMES: tuple[str, ...] = (
@@ -143,25 +158,97 @@ def context_features(view: PlanningView, settings: Settings) -> np.ndarray:
     return np.asarray(rows, float).reshape(len(rows), len(CONTEXT_NAMES))
 
 
-def revealed_routes(view: PlanningView, settings: Settings, truth: Grid2D) -> np.ndarray:
-    """Each candidate's remaining route estimated on the map with every unknown cell
-    within ``R`` of a seen one replaced by the truth, for each ``R`` of :data:`REVEAL_M`:
-    an array ``(n_candidates, len(REVEAL_M))``. ``truth`` must share the map's grid."""
+def revealed_view(view: PlanningView, truth: Grid2D, reveal_m: float) -> PlanningView:
+    """``view`` with every unknown cell of its map within ``reveal_m`` of a seen one
+    replaced by the truth (the candidates stay as they are). ``truth`` must share the
+    map's grid."""
     seen = view.map
     if truth.states.shape != seen.states.shape or truth.resolution != seen.resolution or not np.allclose(
         truth.origin, seen.origin
     ):
         raise ValueError("the true map and the robot's map are on different grids")
     unknown = seen.states == UNKNOWN
-    beyond_m = ndimage.distance_transform_edt(unknown) * seen.resolution
-    columns = []
-    for reveal_m in REVEAL_M:
-        states = seen.states.copy()
-        shown = unknown & (beyond_m <= reveal_m)
-        states[shown] = truth.states[shown]
-        revealed = dataclasses.replace(view, map=Grid2D(states, seen.resolution, seen.origin))
-        columns.append([ev.remaining_m for ev in candidate_evidence(revealed, settings.offline)])
+    shown = unknown & (ndimage.distance_transform_edt(unknown) * seen.resolution <= reveal_m)
+    states = seen.states.copy()
+    states[shown] = truth.states[shown]
+    return dataclasses.replace(view, map=Grid2D(states, seen.resolution, seen.origin))
+
+
+def revealed_routes(view: PlanningView, settings: Settings, truth: Grid2D) -> np.ndarray:
+    """Each candidate's remaining route estimated on :func:`revealed_view` for each ``R``
+    of :data:`REVEAL_M`: an array ``(n_candidates, len(REVEAL_M))``."""
+    columns = [
+        [ev.remaining_m for ev in candidate_evidence(revealed_view(view, truth, r), settings.offline)]
+        for r in REVEAL_M
+    ]
     return np.array(columns, float).T.reshape(len(view.candidates), len(REVEAL_M))
+
+
+class RevealedScorer:
+    """The offline scorer given :func:`revealed_view` instead of the view: a bound on
+    what a prediction of unseen layout could give, for evaluation only (it reads the
+    truth)."""
+
+    name = "offline"
+
+    def __init__(self, truth: Grid2D, reveal_m: float, settings: Settings) -> None:
+        self.truth, self.reveal_m = truth, reveal_m
+        self.scorer = OfflineScorer(settings)
+
+    def score(self, view: PlanningView):
+        return self.scorer.score(revealed_view(view, self.truth, self.reveal_m))
+
+
+def revealed_episode(job: tuple[dict, float]) -> dict:
+    """One validation episode driven by :class:`RevealedScorer`: its result row."""
+    spec, reveal_m = job
+    settings = Settings()
+    world = load_world(spec["world_spec"], settings)
+    planner = SubgoalPlanner("offline", Planner(settings, scorer=RevealedScorer(world.truth_2d, reveal_m, settings)))
+    result = run_episode(world, tuple(spec["start"]), tuple(spec["goal"]), planner, settings, seed=spec["seed"])
+    return {
+        **{k: spec[k] for k in ("world", "world_spec", "pair", "trial")},
+        "planner": f"offline, map revealed {reveal_m:g} m",
+        "reveal_m": reveal_m,
+        "success": result.success,
+        "path_length_m": result.path_length_m,
+        "optimal_length_m": result.optimal_length_m,
+    }
+
+
+def episode_bounds(out: Path, reveal_m: list[float], first_seed: int, jobs: int) -> None:
+    """Run and print the episode-level bound (see the module docstring)."""
+    rows = []
+    pair_specs = []
+    for group, suite in tuning_suites({"offline": {}}, 30, 30, first_seed).items():
+        if group == "tune-paper":
+            continue
+        expanded = expand_suite(suite)
+        run_specs(expanded, out / group, jobs=jobs, progress=False)
+        rows += finished_rows(out / group)
+        pair_specs += [s.model_dump() for s in expanded if s.planner == "dynus"]
+    cache = out / "revealed_episodes.jsonl"
+    done = [json.loads(line) for line in cache.open()] if cache.exists() else []
+    have = {(r["world"], r["pair"], r["trial"], r["reveal_m"]) for r in done}
+    todo = [(s, r) for r in reveal_m for s in pair_specs if (s["world"], s["pair"], s["trial"], r) not in have]
+    if todo:
+        with multiprocessing.get_context("spawn").Pool(jobs) as pool, cache.open("a") as f:
+            for row in pool.imap_unordered(revealed_episode, todo):
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                done.append(row)
+    base = [r for r in rows if r["planner"] == "dynus"]
+    print(f"validation pairs (seeds {first_seed}.., 30 offices + 30 houses): success, excess removed vs dynus [95 %]")
+    labels = ["dynus", "offline", "oracle"] + [f"offline, map revealed {r:g} m" for r in reveal_m]
+    for label in labels:
+        mine = [r for r in rows + done if r["planner"] == label]
+        ok = sum(bool(r.get("success")) for r in mine)
+        removed, n = excess_removed(base, mine) if label != "dynus" else (None, 0)
+        interval = excess_removed_interval(base, mine) if label != "dynus" else None
+        text = "-" if removed is None else f"{removed:+.2f}"
+        if interval:
+            text += f" [{interval[0]:+.2f}, {interval[1]:+.2f}] over {n} pairs"
+        print(f"  {label:34s} {ok:>3}/{len(mine):<3} {text}")
 
 
 def recorded_columns(view: PlanningView, settings: Settings, truth: Grid2D) -> np.ndarray:
@@ -249,6 +336,9 @@ def main() -> None:
     parser.add_argument("--folds", type=int, default=5)
     parser.add_argument("--l2", type=float, default=1e-3)
     parser.add_argument("--unreachable-m", type=float, default=30.0)
+    parser.add_argument("--episodes", action="store_true", help="also run the bound on whole episodes")
+    parser.add_argument("--episode-reveal-m", type=float, nargs="+", default=[4.0])
+    parser.add_argument("--first-seed", type=int, default=2000, help="validation seeds of --episodes")
     args = parser.parse_args()
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -303,6 +393,8 @@ def main() -> None:
     for name, v in results.items():
         total, n = (sum(x) for x in zip(*v, strict=True))
         print(f"  {name:48s} {total / n:.3f} m ({n} decisions)")
+    if args.episodes:
+        episode_bounds(args.out, args.episode_reveal_m, args.first_seed, args.jobs)
 
 
 if __name__ == "__main__":
