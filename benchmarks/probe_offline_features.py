@@ -58,17 +58,17 @@ from vlmnav.bench.suite import expand_suite
 from vlmnav.bench.summary import excess_removed, excess_removed_interval
 from vlmnav.candidates.view import PlanningView
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
-from vlmnav.perception.projection import nearest_true
 from vlmnav.planner.planner import Planner
 from vlmnav.scoring.offline import (
     FEATURE_NAMES,
     OfflineScorer,
+    candidate_block,
     candidate_evidence,
     cast_rays,
-    complete_walls,
     load_offline_model,
     ray_offsets,
     route_region,
+    route_walls,
 )
 from vlmnav.settings import Settings
 from vlmnav.sim.episode import run_episode
@@ -132,16 +132,14 @@ def context_features(view: PlanningView, settings: Settings) -> np.ndarray:
     region = route_region(view, p.region_m)
     states = region.grid.states
     block_m = region.grid.resolution
-    blocked = (states == OCCUPIED) | complete_walls(states, int(round(p.wall_completion_m / block_m)))
+    blocked = route_walls(region, p)
     offsets = ray_offsets(RAYS, int(math.ceil(RAY_REACH_M / block_m)))
     angles = (np.arange(RAYS) + 0.5) * (2 * math.pi / RAYS)
     goal_block = region.grid.world_to_cell(view.goal_xy)
     known = float((states != UNKNOWN).mean())
-    n = region.size_cells
     rows = []
     for c in view.candidates:
-        bx, by = region.block_of_cell(c.cell)
-        block = nearest_true(~blocked, (bx, by), 2.0) if 0 <= bx < n and 0 <= by < n else None
+        block = candidate_block(region, ~blocked, c.cell)
         if block is None:
             rows.append([math.nan] * len(CONTEXT_NAMES))
             continue
@@ -257,34 +255,34 @@ def recorded_columns(view: PlanningView, settings: Settings, truth: Grid2D) -> n
     return np.hstack([context_features(view, settings), revealed_routes(view, settings, truth)])
 
 
-def with_context(episodes: list[dict]) -> list[dict]:
-    """The episodes with each record's context appended to its features."""
-    n = len(CONTEXT_NAMES)
-    out = []
-    for ep in episodes:
-        records = [
-            {"features": np.hstack([r["features"], np.asarray(r["context"])[:, :n]]).tolist(),
+def _with_features(episodes: list[dict], features_of) -> list[dict]:
+    """The episodes with each record's features replaced by ``features_of(features,
+    recorded columns)`` (both arrays ``(n_candidates, ...)``)."""
+    return [
+        {**ep, "records": [
+            {"features": features_of(np.array(r["features"], float), np.asarray(r["context"], float)).tolist(),
              "true_m": r["true_m"]}
             for r in ep["records"]
-        ]
-        out.append({**ep, "records": records})
-    return out
+        ]}
+        for ep in episodes
+    ]
+
+
+def with_context(episodes: list[dict]) -> list[dict]:
+    """The episodes with each record's context appended to its features."""
+    return _with_features(episodes, lambda f, c: np.hstack([f, c[:, : len(CONTEXT_NAMES)]]))
 
 
 def revealed(episodes: list[dict], j: int) -> list[dict]:
     """The episodes with each candidate's remaining route the one estimated on the map
     revealed ``REVEAL_M[j]`` further."""
-    column = len(CONTEXT_NAMES) + j
     remaining = FEATURE_NAMES.index("remaining_m")
-    out = []
-    for ep in episodes:
-        records = []
-        for r in ep["records"]:
-            f = np.array(r["features"], float)
-            f[:, remaining] = np.asarray(r["context"], float)[:, column]
-            records.append({"features": f.tolist(), "true_m": r["true_m"]})
-        out.append({**ep, "records": records})
-    return out
+
+    def features_of(f, c):
+        f[:, remaining] = c[:, len(CONTEXT_NAMES) + j]
+        return f
+
+    return _with_features(episodes, features_of)
 
 
 def tree_regrets(train, held, unreachable_m: float) -> dict[str, float]:
@@ -369,14 +367,14 @@ def main() -> None:
     worlds = sorted({e["spec"]["world_spec"] for e in episodes})
     rng = np.random.default_rng(0)
     fold_of = dict(zip(rng.permutation(worlds), np.arange(len(worlds)) % args.folds, strict=True))
+    variants = [("", lambda eps: eps, trees), (" + context", with_context, trees)] + [
+        (f", map revealed {r:g} m further", lambda eps, j=j: revealed(eps, j), False)
+        for j, r in enumerate(REVEAL_M)
+    ]
     results: dict[str, list[tuple[float, int]]] = {}
     for k in range(args.folds):
         train = [e for e in episodes if fold_of[e["spec"]["world_spec"]] != k]
         held = [e for e in episodes if fold_of[e["spec"]["world_spec"]] == k]
-        variants = [("", lambda eps: eps, trees), (" + context", with_context, trees)] + [
-            (f", map revealed {r:g} m further", lambda eps, j=j: revealed(eps, j), False)
-            for j, r in enumerate(REVEAL_M)
-        ]
         for label, transform, with_trees in variants:
             data_train = decisions(transform(train), args.unreachable_m)
             data_held = decisions(transform(held), args.unreachable_m)

@@ -405,12 +405,11 @@ def candidate_evidence(view: PlanningView, p: OfflineScorerSettings) -> list[Can
     region = route_region(view, p.region_m)
     states = region.grid.states
     block_m = region.grid.resolution
-    inferred = complete_walls(states, int(round(p.wall_completion_m / block_m)))
-    blocked = (states == OCCUPIED) | inferred
+    blocked = route_walls(region, p)
     traversable = ~blocked
     unknown = (states == UNKNOWN) & traversable
 
-    blocks = [_block(region, traversable, c.cell) for c in view.candidates]
+    blocks = [candidate_block(region, traversable, c.cell) for c in view.candidates]
     placed = [i for i, b in enumerate(blocks) if b is not None]
     remaining = np.full(len(blocks), np.inf)
     remaining[placed] = remaining_routes(
@@ -443,6 +442,14 @@ def candidate_evidence(view: PlanningView, p: OfflineScorerSettings) -> list[Can
             )
         )
     return out
+
+
+def route_walls(region: MapWindow, p: OfflineScorerSettings) -> np.ndarray:
+    """The blocks of ``region`` that routes may not cross: seen walls, and unknown gaps of
+    up to ``p.wall_completion_m`` in straight seen walls (:func:`complete_walls`)."""
+    states = region.grid.states
+    gap_cells = int(round(p.wall_completion_m / region.grid.resolution))
+    return (states == OCCUPIED) | complete_walls(states, gap_cells)
 
 
 def _passages(view: PlanningView, p: OfflineScorerSettings) -> tuple[np.ndarray, np.ndarray]:
@@ -624,9 +631,10 @@ def softmax_beliefs(costs: np.ndarray, temperature: float) -> np.ndarray:
     return w / w.sum()
 
 
-def _block(region: MapWindow, traversable: np.ndarray, cell) -> tuple[int, int] | None:
-    """The candidate's block, or the nearest traversable one (a candidate next to a wall
-    shares its block with the wall)."""
+def candidate_block(region: MapWindow, traversable: np.ndarray, cell) -> tuple[int, int] | None:
+    """The block of ``region`` holding map ``cell`` (a candidate's), or the nearest
+    ``traversable`` one within two blocks (a candidate next to a wall shares its block with
+    the wall); ``None`` outside the region or with none near."""
     bx, by = region.block_of_cell(cell)
     n = region.size_cells
     if not (0 <= bx < n and 0 <= by < n):
