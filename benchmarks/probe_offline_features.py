@@ -42,11 +42,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import math
 import multiprocessing
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from fit_offline import collect, decisions, fit_weights, pick_regret, specs
@@ -197,27 +200,44 @@ class RevealedScorer:
         return self.scorer.score(revealed_view(view, self.truth, self.reveal_m))
 
 
-def revealed_episode(job: tuple[dict, float]) -> dict:
-    """One validation episode driven by :class:`RevealedScorer`: its result row."""
-    spec, reveal_m = job
-    settings = Settings()
+def probe_episode(job: tuple[dict, str, Callable[[Any, Settings], Any]]) -> dict:
+    """One episode of ``spec`` (an expanded suite spec, with its settings) driven by the
+    offline planner with the scorer ``make_scorer(world, settings)``: its result row,
+    under planner ``label``. ``make_scorer`` must pickle (a module-level callable)."""
+    spec, label, make_scorer = job
+    settings = Settings.model_validate(spec["settings"])
     world = load_world(spec["world_spec"], settings)
-    planner = SubgoalPlanner("offline", Planner(settings, scorer=RevealedScorer(world.truth_2d, reveal_m, settings)))
+    planner = SubgoalPlanner("offline", Planner(settings, scorer=make_scorer(world, settings)))
     result = run_episode(world, tuple(spec["start"]), tuple(spec["goal"]), planner, settings, seed=spec["seed"])
     return {
         **{k: spec[k] for k in ("world", "world_spec", "pair", "trial")},
-        "planner": f"offline, map revealed {reveal_m:g} m",
-        "reveal_m": reveal_m,
+        "planner": label,
         "success": result.success,
         "path_length_m": result.path_length_m,
         "optimal_length_m": result.optimal_length_m,
     }
 
 
-def episode_bounds(out: Path, reveal_m: list[float], first_seed: int, jobs: int) -> None:
-    """Run and print the episode-level bound (see the module docstring)."""
-    rows = []
-    pair_specs = []
+def probe_episodes(cache: Path, jobs: list[tuple[dict, str, Any]], workers: int) -> list[dict]:
+    """The rows of :func:`probe_episode` ``jobs``: those in ``cache`` (JSON lines keyed by
+    world, pair, trial and label), and the others run and appended as each finishes."""
+    done = [json.loads(line) for line in cache.open()] if cache.exists() else []
+    have = {(r["world"], r["pair"], r["trial"], r["planner"]) for r in done}
+    todo = [j for j in jobs if (j[0]["world"], j[0]["pair"], j[0]["trial"], j[1]) not in have]
+    if todo:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool, cache.open("a") as f:
+            for row in pool.imap_unordered(probe_episode, todo):
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                done.append(row)
+    return done
+
+
+def validation_rows(out: Path, first_seed: int, jobs: int) -> tuple[list[dict], list[dict]]:
+    """``dynus``, shipped ``offline`` and ``oracle`` rows on the validation pairs of
+    ``benchmarks/tune_offline.py`` (30 offices, 30 houses from ``first_seed``; cached in
+    ``out``), and the pairs' specs."""
+    rows, pair_specs = [], []
     for group, suite in tuning_suites({"offline": {}}, 30, 30, first_seed).items():
         if group == "tune-paper":
             continue
@@ -225,21 +245,15 @@ def episode_bounds(out: Path, reveal_m: list[float], first_seed: int, jobs: int)
         run_specs(expanded, out / group, jobs=jobs, progress=False)
         rows += finished_rows(out / group)
         pair_specs += [s.model_dump() for s in expanded if s.planner == "dynus"]
-    cache = out / "revealed_episodes.jsonl"
-    done = [json.loads(line) for line in cache.open()] if cache.exists() else []
-    have = {(r["world"], r["pair"], r["trial"], r["reveal_m"]) for r in done}
-    todo = [(s, r) for r in reveal_m for s in pair_specs if (s["world"], s["pair"], s["trial"], r) not in have]
-    if todo:
-        with multiprocessing.get_context("spawn").Pool(jobs) as pool, cache.open("a") as f:
-            for row in pool.imap_unordered(revealed_episode, todo):
-                f.write(json.dumps(row) + "\n")
-                f.flush()
-                done.append(row)
+    return rows, pair_specs
+
+
+def print_removal(rows: list[dict], labels: list[str]) -> None:
+    """Per planner label: success and the excess removed against the ``dynus`` rows, with
+    its 95 % interval."""
     base = [r for r in rows if r["planner"] == "dynus"]
-    print(f"validation pairs (seeds {first_seed}.., 30 offices + 30 houses): success, excess removed vs dynus [95 %]")
-    labels = ["dynus", "offline", "oracle"] + [f"offline, map revealed {r:g} m" for r in reveal_m]
     for label in labels:
-        mine = [r for r in rows + done if r["planner"] == label]
+        mine = [r for r in rows if r["planner"] == label]
         ok = sum(bool(r.get("success")) for r in mine)
         removed, n = excess_removed(base, mine) if label != "dynus" else (None, 0)
         interval = excess_removed_interval(base, mine) if label != "dynus" else None
@@ -247,6 +261,24 @@ def episode_bounds(out: Path, reveal_m: list[float], first_seed: int, jobs: int)
         if interval:
             text += f" [{interval[0]:+.2f}, {interval[1]:+.2f}] over {n} pairs"
         print(f"  {label:34s} {ok:>3}/{len(mine):<3} {text}")
+
+
+def revealed_scorer(reveal_m: float, world, settings: Settings) -> RevealedScorer:
+    return RevealedScorer(world.truth_2d, reveal_m, settings)
+
+
+def episode_bounds(out: Path, reveal_m: list[float], first_seed: int, jobs: int) -> None:
+    """Run and print the episode-level bound (see the module docstring)."""
+    rows, pair_specs = validation_rows(out, first_seed, jobs)
+    labels = [f"offline, map revealed {r:g} m" for r in reveal_m]
+    episodes = [
+        (s, label, functools.partial(revealed_scorer, r))
+        for r, label in zip(reveal_m, labels, strict=True)
+        for s in pair_specs
+    ]
+    rows += probe_episodes(out / "revealed_episodes.jsonl", episodes, jobs)
+    print(f"validation pairs (seeds {first_seed}.., 30 offices + 30 houses): success, excess removed vs dynus [95 %]")
+    print_removal(rows, ["dynus", "offline", "oracle", *labels])
 
 
 def recorded_columns(view: PlanningView, settings: Settings, truth: Grid2D) -> np.ndarray:
