@@ -16,7 +16,8 @@ way to guess them, before anything is built into vlmnav, in three stages, each k
    from seen space are printed.
 3. Episodes: the offline scorer, unchanged but for its route estimate, which now
    charges a block of unknown space ``1 + LAMBDA p`` times its length (``p`` the
-   U-Net's wall probability; :class:`CompletionScorer`), on
+   U-Net's wall probability; :class:`CompletionScorer`, through the ``route_costs`` of
+   :func:`~vlmnav.scoring.offline.candidate_evidence`), on
    ``benchmarks/tune_offline.py``'s validation pairs (procedural, seeds 2000 on) and on
    ``benchmarks/eval_offline.py``'s pairs (17 real buildings, procedural offices and
    houses), beside ``dynus`` and the shipped ``offline``; their rows are read from (or
@@ -43,13 +44,11 @@ from fit_offline import specs
 from probe_offline_features import print_removal, probe_episodes, validation_rows
 from scipy import ndimage
 
-import vlmnav.scoring.offline as offline_module
 from vlmnav.bench.runner import finished_rows, run_specs
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN
-from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.window import downsample
 from vlmnav.planner.planner import Planner
-from vlmnav.scoring.offline import OfflineScorer, route_region
+from vlmnav.scoring.offline import OfflineScorer, candidate_evidence, route_region
 from vlmnav.scoring.oracle import OracleScorer
 from vlmnav.settings import Settings
 from vlmnav.sim.episode import run_episode
@@ -209,21 +208,6 @@ def train(snapshots: Path, model_path: Path) -> None:
     torch.save(net.state_dict(), model_path)
 
 
-class CostedGraph(GridGraph):
-    """:class:`GridGraph` whose steps cost their length times the mean of their two
-    cells' ``CostedGraph.costs`` (set per call by :class:`CompletionScorer`)."""
-
-    costs: np.ndarray | None = None
-
-    def __init__(self, passable: np.ndarray) -> None:
-        super().__init__(passable)
-        c = CostedGraph.costs
-        if c is not None and c.shape == self.shape:
-            m = self._matrix
-            rows = np.repeat(np.arange(m.shape[0]), np.diff(m.indptr))
-            m.data = m.data * 0.5 * (c.ravel()[rows] + c.ravel()[m.indices])
-
-
 class CompletionScorer(OfflineScorer):
     """The offline scorer whose route estimate charges unknown blocks by the U-Net's
     wall probability (``1 + LAMBDA p``)."""
@@ -243,22 +227,17 @@ class CompletionScorer(OfflineScorer):
             self._nets[self.model_path] = net.eval()
         return self._nets[self.model_path]
 
-    def costs(self, view):
+    def evidence(self, view):
         torch = torch_or_exit()
         states = route_region(view, self.settings.offline.region_m).grid.states
         with torch.no_grad():
             p = torch.sigmoid(self.net()(torch.tensor(planes(states)[None])))[0].numpy().astype(float)
         near, _ = near_unknown(states)
-        CostedGraph.costs = 1.0 + LAMBDA * np.where(near, p, 0.0)
-        try:
-            return super().costs(view)
-        finally:
-            CostedGraph.costs = None
+        costs = 1.0 + LAMBDA * np.where(near, p, 0.0)
+        return candidate_evidence(view, self.settings.offline, route_costs=costs)
 
 
 def completion_scorer(model_path: str, world, settings: Settings) -> CompletionScorer:
-    # the route estimate's graph, in this worker process only
-    offline_module.GridGraph = CostedGraph
     return CompletionScorer(model_path, settings)
 
 

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from vlmnav.errors import MapError
+from vlmnav.maps.grid import FREE
+from vlmnav.maps.load import load_map
 from vlmnav.perception.geodesic import GridGraph, distance_field, polyline_length, shortest_path
 
 
@@ -66,3 +68,36 @@ def test_bad_inputs():
         GridGraph(np.ones((2, 2, 2), bool))
     with pytest.raises(MapError, match="outside"):
         distance_field(np.ones((3, 3), bool), [(5, 0)])
+
+
+def test_cell_costs_make_steps_dearer():
+    # by hand, on a 2 x 2 square with one dear cell (cost 3) at (0, 1): a step costs its
+    # length times the mean of its two cells' costs
+    free = np.ones((2, 2), bool)
+    costs = np.array([[1.0, 3.0], [1.0, 1.0]])
+    d = GridGraph(free, costs).distances([(0, 0)])
+    assert d[1, 1] == pytest.approx(math.sqrt(2))  # the diagonal, both ends cost 1
+    assert d[0, 1] == pytest.approx(2.0)  # straight in: 1 x (1 + 3) / 2
+    assert d[1, 0] == pytest.approx(1.0)
+
+
+def test_unit_cell_costs_change_nothing_on_a_real_map():
+    office = load_map("willow-2d")
+    passable = office.states == FREE
+    start = tuple(int(v) for v in np.argwhere(passable)[len(np.argwhere(passable)) // 2])
+    plain = GridGraph(passable).distances([start])
+    ones = GridGraph(passable, np.ones(passable.shape)).distances([start])
+    np.testing.assert_array_equal(plain, ones)
+    doubled = GridGraph(passable, np.full(passable.shape, 2.0)).distances([start])
+    reached = np.isfinite(plain)
+    np.testing.assert_allclose(doubled[reached], 2 * plain[reached])
+
+
+def test_bad_cell_costs():
+    free = np.ones((3, 3), bool)
+    with pytest.raises(MapError, match="shape"):
+        GridGraph(free, np.ones((2, 3)))
+    with pytest.raises(MapError, match=">= 1"):
+        GridGraph(free, np.full((3, 3), 0.5))
+    with pytest.raises(MapError, match=">= 1"):
+        GridGraph(free, np.full((3, 3), np.nan))

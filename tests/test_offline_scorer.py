@@ -23,6 +23,7 @@ from vlmnav.scoring.offline import (
     doors_only,
     load_offline_model,
     opening_widths,
+    route_region,
     unknown_beyond,
     walled_sides,
 )
@@ -347,3 +348,23 @@ def test_opening_widths_find_the_door():
     free[90:130, 42:100] = True  # the room behind it
     widths = opening_widths(free, ~free, (20, 20), [(180, 20), (110, 70)], (0.6, 0.9, 1.2, 1.8), 0.05)
     assert widths.tolist() == [1.8, 0.9]
+
+
+def test_route_costs_make_unknown_space_dearer():
+    # Unknown blocks charged three times their length. The corridor's end leads on through
+    # unknown space only (by hand, the straight 11 m north): its remaining route triples. The
+    # room's goes back out through known space to the same place, then the same way on, so it
+    # grows by the same twice-11 m. Unit costs change nothing.
+    view = build_planning_view(seen_room_and_corridor(), ROBOT, GOAL)
+    room, east = by_position(view)
+    p = Settings().offline
+    unknown = route_region(view, p.region_m).grid.states == UNKNOWN
+    plain = dict(zip(view.labels, candidate_evidence(view, p), strict=True))
+    ones = dict(zip(view.labels, candidate_evidence(view, p, np.ones(unknown.shape)), strict=True))
+    dear = dict(zip(view.labels, candidate_evidence(view, p, np.where(unknown, 3.0, 1.0)), strict=True))
+    assert ones == plain
+    e, r = east[0].label, room[0].label
+    assert plain[e].remaining_m == pytest.approx(11.0, abs=1.0)
+    assert dear[e].remaining_m == pytest.approx(3 * plain[e].remaining_m, rel=0.05)
+    growth = dear[e].remaining_m - plain[e].remaining_m
+    assert dear[r].remaining_m - plain[r].remaining_m == pytest.approx(growth, abs=1.5)

@@ -36,13 +36,28 @@ SQRT2 = math.sqrt(2.0)
 class GridGraph:
     """The 8-connected, corner-safe graph of the ``True`` cells of a 2D mask.
 
-    Distances are in cells; multiply by the resolution for metres.
+    Distances are in cells; multiply by the resolution for metres. With ``cell_costs``
+    (an array of the mask's shape, every value >= 1), a step costs its length times the
+    mean of its two cells' costs: a costmap, e.g. to make space believed risky dearer.
+
+    >>> free = np.ones((1, 5), bool)
+    >>> costs = np.array([[1.0, 1.0, 3.0, 1.0, 1.0]])     # one dear cell in a corridor
+    >>> GridGraph(free, costs).distances([(0, 0)])[0].tolist()
+    [0.0, 1.0, 3.0, 5.0, 6.0]
     """
 
-    def __init__(self, passable: np.ndarray) -> None:
+    def __init__(self, passable: np.ndarray, cell_costs: np.ndarray | None = None) -> None:
         passable = np.asarray(passable)
         if passable.ndim != 2:
             raise MapError(f"passable mask must be 2D, got shape {passable.shape}")
+        if cell_costs is not None:
+            cell_costs = np.asarray(cell_costs, float)
+            if cell_costs.shape != passable.shape:
+                raise MapError(
+                    f"cell costs of shape {cell_costs.shape} for a mask of shape {passable.shape}"
+                )
+            if not (cell_costs >= 1.0).all():  # also refuses NaN
+                raise MapError("cell costs must all be >= 1 (a step never costs less than its length)")
         self.passable = passable.astype(bool, copy=False)
         self.shape = self.passable.shape
         nx, ny = self.shape
@@ -63,6 +78,10 @@ class GridGraph:
         weights = np.array([SQRT2 if dx and dy else 1.0 for dx, dy in steps])
         indices = (flat + offsets)[allowed]
         data = np.broadcast_to(weights, allowed.shape)[allowed]
+        if cell_costs is not None:
+            rows = np.broadcast_to(flat, allowed.shape)[allowed]
+            costs = cell_costs.ravel()
+            data = data * 0.5 * (costs[rows] + costs[indices])
         indptr = np.zeros(nx * ny + 1, np.int32)
         np.cumsum(np.count_nonzero(allowed, axis=1), out=indptr[1:])
         self._matrix = csr_matrix((data, indices, indptr), shape=(nx * ny, nx * ny))

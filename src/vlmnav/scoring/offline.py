@@ -400,8 +400,15 @@ class CandidateEvidence:
         return d
 
 
-def candidate_evidence(view: PlanningView, p: OfflineScorerSettings) -> list[CandidateEvidence]:
-    """Measure every candidate of ``view`` (see the module docstring)."""
+def candidate_evidence(
+    view: PlanningView, p: OfflineScorerSettings, route_costs: np.ndarray | None = None
+) -> list[CandidateEvidence]:
+    """Measure every candidate of ``view`` (see the module docstring).
+
+    ``route_costs``, an array over the blocks of :func:`route_region` (every value >= 1),
+    makes routes through a block that many times dearer (a :class:`GridGraph` costmap);
+    by default every block costs its length.
+    """
     region = route_region(view, p.region_m)
     states = region.grid.states
     block_m = region.grid.resolution
@@ -413,7 +420,8 @@ def candidate_evidence(view: PlanningView, p: OfflineScorerSettings) -> list[Can
     placed = [i for i, b in enumerate(blocks) if b is not None]
     remaining = np.full(len(blocks), np.inf)
     remaining[placed] = remaining_routes(
-        GridGraph(traversable), region, view.goal_xy, [blocks[i] for i in placed], p.exit_band_m
+        GridGraph(traversable, route_costs), region, view.goal_xy, [blocks[i] for i in placed],
+        p.exit_band_m,
     )
     openings, gaps = _passages(view, p)
 
@@ -744,10 +752,14 @@ class OfflineScorer:
         self.settings = settings or Settings()
         self.model = model or load_offline_model(self.settings.offline.model)
 
+    def evidence(self, view: PlanningView) -> list[CandidateEvidence]:
+        """What the scorer measures around each candidate (:func:`candidate_evidence`)."""
+        return candidate_evidence(view, self.settings.offline)
+
     def costs(self, view: PlanningView) -> tuple[np.ndarray, np.ndarray, list[CandidateEvidence]]:
         """Per candidate: estimated cost and expected detour (metres), and the evidence."""
         p = self.settings.offline
-        evidence = candidate_evidence(view, p)
+        evidence = self.evidence(view)
         features = candidate_features(view, evidence, p)
         detours = self.model.detours(features)
         geodesic = np.array([c.geodesic_m for c in view.candidates])
