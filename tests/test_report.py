@@ -8,6 +8,7 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from vlmnav.bench.report import find_episode, write_report
@@ -86,6 +87,17 @@ def test_excess_removed_interval_resamples_the_pairs():
     assert excess_removed_interval(base[:9], other) is None
     # mean length: (12 * 10) against (10 + 12 * 9): 1 - 11.8 / 12
     assert mean_length_reduction(base, other) == pytest.approx(1 - 11.8 / 12)
+
+
+def test_excess_removed_interval_does_not_depend_on_the_order_of_the_rows():
+    # results arrive as episodes finish: the same rows in another order, the same interval
+    lengths = [14.0, 11.0, 12.5, 10.5, 13.0, 11.5, 12.0, 15.0, 10.0, 11.0, 12.0, 16.0]
+    base = [_row("dynus", t, 13.0, optimal=10.0) for t in range(12)]
+    other = [_row("p", t, length, optimal=10.0) for t, length in enumerate(lengths)]
+    interval = excess_removed_interval(base, other)
+    assert interval is not None and interval[0] < interval[1]
+    shuffled = [other[i] for i in np.random.default_rng(1).permutation(len(other))]
+    assert excess_removed_interval(base[::-1], shuffled) == interval
 
 
 def test_summary_table_shows_the_interval():

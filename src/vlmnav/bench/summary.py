@@ -101,9 +101,12 @@ def _episode_key(row: dict[str, Any]) -> tuple:
 
 def solved_by_both(baseline: list[dict[str, Any]], other: list[dict[str, Any]]) -> np.ndarray:
     """Path lengths of the episodes both solve, matched by world, pair and trial: an array
-    ``(3, n)`` of the baseline's, the other's and the optimal lengths (metres)."""
+    ``(3, n)`` of the baseline's, the other's and the optimal lengths (metres), in the
+    order of the episodes' keys, whatever the order of the rows (results arrive as
+    episodes finish), so that a seeded resampling of them does not depend on it."""
     solved = {_episode_key(r): r for r in baseline if r.get("success") and r.get("optimal_length_m")}
     both = [(solved[_episode_key(r)], r) for r in other if r.get("success") and _episode_key(r) in solved]
+    both.sort(key=lambda pair: tuple(str(v) for v in _episode_key(pair[1])))
     return np.array(
         [[b["path_length_m"] for b, _ in both], [o["path_length_m"] for _, o in both],
          [b["optimal_length_m"] for b, _ in both]],
@@ -153,7 +156,7 @@ def excess_removed_interval(
 ) -> tuple[float, float] | None:
     """Bootstrap confidence interval of :func:`excess_removed`: the episodes both solve
     are resampled with replacement (``scipy.stats.bootstrap``, percentile method, seeded,
-    so the same rows give the same interval). ``None`` for fewer than
+    so the same rows give the same interval, in any order). ``None`` for fewer than
     :data:`MIN_INTERVAL_EPISODES` episodes, or when the baseline has no excess.
 
     It says how much of a difference between two planners the choice of pairs alone can
