@@ -22,7 +22,8 @@ way to guess them, before anything is built into vlmnav, in three stages, each k
    ``benchmarks/eval_offline.py``'s pairs (17 real buildings, procedural offices and
    houses), beside ``dynus`` and the shipped ``offline``; their rows are read from (or
    run into) ``--validation-out`` and ``--eval-out``, so that the runs of those scripts
-   are reused.
+   are reused. Beside them, the U-Net's precision and recall on snapshots of the real
+   buildings (the shipped scorer's episodes on the eval's dev-map pairs, a measurement).
 
     python benchmarks/probe_map_completion.py --out runs/probe-completion [--jobs 2] \\
         [--validation-out runs/probe-offline] [--eval-out runs/eval-offline]
@@ -125,7 +126,7 @@ class SnapshotScorer:
 
 def snapshot_episode(job: tuple[dict, str]) -> list[tuple[np.ndarray, np.ndarray]]:
     spec, behaviour = job
-    settings = Settings()
+    settings = Settings.model_validate(spec.get("settings") or {})
     world = load_world(spec["world_spec"], settings)
     inner = OracleScorer(world.truth_2d, settings) if behaviour == "oracle" else OfflineScorer(settings)
     scorer = SnapshotScorer(inner, world.truth_2d, settings)
@@ -154,18 +155,40 @@ def near_unknown(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return unknown & (distance <= REACH_BLOCKS), distance
 
 
+def wall_quality(title: str, probabilities, observed, truth) -> None:
+    """Print, for thresholds of the wall probability, the precision and recall of the
+    unknown blocks said to be walls, by distance from seen space (maps of any sizes)."""
+    counts: dict[tuple[float, int], np.ndarray] = {}
+    for p, o, t in zip(probabilities, observed, truth, strict=True):
+        near, distance = near_unknown(o)
+        walls, cared = t == OCCUPIED, near & (t != UNKNOWN)  # truth unknown: outside
+        for threshold in (0.5, 0.7, 0.9):
+            said = p >= threshold
+            for lo in (0, REACH_BLOCKS // 2):
+                s = cared & (distance > lo) & (distance <= lo + REACH_BLOCKS // 2)
+                c = counts.setdefault((threshold, lo), np.zeros(4))
+                c += (np.count_nonzero(walls[s] & said[s]), np.count_nonzero(said[s]),
+                      np.count_nonzero(walls[s]), np.count_nonzero(s))
+    print(f"{title}: walls among unknown blocks, by distance from seen space")
+    for (threshold, lo), (hits, said, walls, n) in counts.items():
+        hi = lo + REACH_BLOCKS // 2
+        print(
+            f"  p >= {threshold}: {lo * 0.4:.0f}-{hi * 0.4:.0f} m precision {hits / max(said, 1):.2f} "
+            f"recall {hits / max(walls, 1):.2f} (walls {walls / max(n, 1):.2f})"
+        )
+
+
 def train(snapshots: Path, model_path: Path) -> None:
     """Fit the U-Net on four worlds in five (masked cross-entropy on the near unknown
-    blocks, flips and transposes), print precision and recall on the fifth, save it."""
+    blocks, flips and transposes) and save it."""
     torch = torch_or_exit()
     torch.manual_seed(0)
     data = np.load(snapshots)
     observed, truth, world = data["observed"], data["truth"], data["world"]
     x = np.stack([planes(o) for o in observed])
     y = (truth == OCCUPIED).astype(np.float32)
-    near, distance = zip(*(near_unknown(o) for o in observed), strict=True)
-    mask = (np.array(near) & (truth != UNKNOWN)).astype(np.float32)  # truth unknown: outside
-    distance = np.array(distance)
+    near = np.array([near_unknown(o)[0] for o in observed])
+    mask = (near & (truth != UNKNOWN)).astype(np.float32)  # truth unknown: outside
     held = world % 5 == 0
     net = make_net(torch)
     optimiser = torch.optim.Adam(net.parameters(), 1e-3)
@@ -190,22 +213,49 @@ def train(snapshots: Path, model_path: Path) -> None:
             optimiser.step()
             total += loss.item()
         print(f"  epoch {epoch}: loss {total:.2f} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    net.eval()
-    with torch.no_grad():
-        p = torch.sigmoid(net(torch.tensor(x[held]))).numpy()
-    walls, cared, dist = y[held].astype(bool), mask[held].astype(bool), distance[held]
-    print(f"held-out worlds ({held.sum()} snapshots): walls among unknown blocks, by distance from seen space")
-    for threshold in (0.5, 0.7, 0.9):
-        said = p >= threshold
-        for lo, hi in ((0, REACH_BLOCKS // 2), (REACH_BLOCKS // 2, REACH_BLOCKS)):
-            s = cared & (dist > lo) & (dist <= hi)
-            hits = np.count_nonzero(walls[s] & said[s])
-            print(
-                f"  p >= {threshold}: {lo * 0.4:.0f}-{hi * 0.4:.0f} m precision "
-                f"{hits / max(np.count_nonzero(said[s]), 1):.2f} recall {hits / max(np.count_nonzero(walls[s]), 1):.2f}"
-                f" (walls {walls[s].mean():.2f})"
-            )
     torch.save(net.state_dict(), model_path)
+
+
+def held_out_quality(snapshots: Path, model_path: Path) -> None:
+    """:func:`wall_quality` on the fitting worlds :func:`train` held out."""
+    data = np.load(snapshots)
+    held = data["world"] % 5 == 0
+    observed, truth = data["observed"][held], data["truth"][held]
+    net = load_net(model_path)
+    probabilities = [wall_probability(net, o) for o in observed]
+    wall_quality(f"held-out fitting worlds ({held.sum()} snapshots)", probabilities, observed, truth)
+
+
+def wall_probability(net, states: np.ndarray) -> np.ndarray:
+    """The U-Net's wall probability for every block of ``states`` (a route region)."""
+    torch = torch_or_exit()
+    with torch.no_grad():
+        return torch.sigmoid(net(torch.tensor(planes(states)[None])))[0].numpy().astype(float)
+
+
+def load_net(model_path: str | Path):
+    torch = torch_or_exit()
+    net = make_net(torch)
+    net.load_state_dict(torch.load(model_path))
+    return net.eval()
+
+
+def real_wall_quality(path: Path, dev_pairs: list[dict], model_path: Path, jobs: int) -> None:
+    """The same precision and recall on snapshots of the real buildings: the shipped
+    scorer's episodes on the eval's dev-map pairs (a measurement; nothing is fitted on them)."""
+    if not path.exists():
+        observed, truth = [], []
+        with multiprocessing.get_context("spawn").Pool(jobs) as pool:
+            for kept in pool.imap(snapshot_episode, [(s, "offline") for s in dev_pairs]):
+                observed += [o for o, _ in kept]
+                truth += [t for _, t in kept]
+        # regions differ in size with the maps' resolutions: object arrays
+        np.savez_compressed(path, observed=np.array(observed, dtype=object), truth=np.array(truth, dtype=object))
+    data = np.load(path, allow_pickle=True)
+    net = load_net(model_path)
+    observed, truth = list(data["observed"]), list(data["truth"])
+    probabilities = [wall_probability(net, o) for o in observed]
+    wall_quality(f"the 17 real buildings ({len(observed)} snapshots)", probabilities, observed, truth)
 
 
 class CompletionScorer(OfflineScorer):
@@ -220,18 +270,13 @@ class CompletionScorer(OfflineScorer):
 
     def net(self):
         if self.model_path not in self._nets:
-            torch = torch_or_exit()
-            torch.set_num_threads(1)
-            net = make_net(torch)
-            net.load_state_dict(torch.load(self.model_path))
-            self._nets[self.model_path] = net.eval()
+            torch_or_exit().set_num_threads(1)
+            self._nets[self.model_path] = load_net(self.model_path)
         return self._nets[self.model_path]
 
     def evidence(self, view):
-        torch = torch_or_exit()
         states = route_region(view, self.settings.offline.region_m).grid.states
-        with torch.no_grad():
-            p = torch.sigmoid(self.net()(torch.tensor(planes(states)[None])))[0].numpy().astype(float)
+        p = wall_probability(self.net(), states)
         near, _ = near_unknown(states)
         costs = 1.0 + LAMBDA * np.where(near, p, 0.0)
         return candidate_evidence(view, self.settings.offline, route_costs=costs)
@@ -277,6 +322,7 @@ def main() -> None:
         collect_snapshots(snapshots, args.offices, args.houses, args.jobs)
     if not model_path.exists():
         train(snapshots, model_path)
+    held_out_quality(snapshots, model_path)
     label = f"offline, completion costs 1 + {LAMBDA:g} p"
     scorer = functools.partial(completion_scorer, str(model_path))
 
@@ -286,6 +332,7 @@ def main() -> None:
     print_removal(rows, ["offline", label])
 
     by_group, eval_pairs = eval_rows(args.eval_out, args.jobs)
+    real_wall_quality(args.out / "real_snapshots.npz", eval_pairs["dev"], model_path, args.jobs)
     work = [(s, label, scorer) for ss in eval_pairs.values() for s in ss]
     done = probe_episodes(args.out / "eval_episodes.jsonl", work, args.jobs)
     keys = {g: {(s["world"], s["pair"], s["trial"]) for s in ss} for g, ss in eval_pairs.items()}
