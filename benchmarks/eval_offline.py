@@ -94,6 +94,21 @@ def sampled_specs(
     return specs
 
 
+def sampled_groups(pairs: int = 2, offices: int = 10, houses: int = 10) -> dict[str, list[EpisodeSpec]]:
+    """The sampled groups' episodes: ``dev`` (``pairs`` per real building), ``procedural``
+    (offices, seeds 1..``offices``) and ``house`` (seeds 1..``houses``), one pair each."""
+    return {
+        "dev": sampled_specs("dev", [{"map": m} for m in DEV_MAPS], pairs),
+        "procedural": sampled_specs(
+            "procedural", [{"procedural": {"seed": s}} for s in range(1, offices + 1)], 1
+        ),
+        "house": sampled_specs(
+            "house", [{"map": f"procedural-house:{s}"} for s in range(1, houses + 1)], 1,
+            distances_m=(10.0, 6.0),
+        ),
+    }
+
+
 def planner_rows(rows: list[dict[str, Any]], planner: str) -> list[dict[str, Any]]:
     return [r for r in rows if r.get("planner") == planner]
 
@@ -143,17 +158,8 @@ def main() -> None:
 
     out = Path(args.out)
     rows: dict[str, list[dict[str, Any]]] = {}
-    groups = {
-        "paper": expand_suite(paper_suite(args.paper_trials)),
-        "dev": sampled_specs("dev", [{"map": m} for m in DEV_MAPS], args.pairs),
-        "procedural": sampled_specs(
-            "procedural", [{"procedural": {"seed": s}} for s in range(1, args.offices + 1)], 1
-        ),
-        "house": sampled_specs(
-            "house", [{"map": f"procedural-house:{s}"} for s in range(1, args.houses + 1)], 1,
-            distances_m=(10.0, 6.0),
-        ),
-    }
+    groups = {"paper": expand_suite(paper_suite(args.paper_trials))}
+    groups |= sampled_groups(args.pairs, args.offices, args.houses)
     for group, specs in groups.items():
         summary = run_specs(specs, out / group, jobs=args.jobs, progress=args.progress)
         if summary.errors:

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from eval_offline import DEV_MAPS, sampled_specs
+from eval_offline import sampled_groups
 from fit_offline import specs
 from probe_offline_features import print_removal, probe_episodes, validation_rows
 from scipy import ndimage
@@ -289,13 +289,7 @@ def completion_scorer(model_path: str, world, settings: Settings) -> CompletionS
 def eval_rows(out: Path, jobs: int) -> tuple[dict[str, list[dict]], dict[str, list[dict]]]:
     """``dynus`` and shipped ``offline`` rows on ``benchmarks/eval_offline.py``'s pairs, by
     group, and the pairs' specs (its defaults: 2 pairs per dev map, 10 offices, 10 houses)."""
-    groups = {
-        "dev": sampled_specs("dev", [{"map": m} for m in DEV_MAPS], 2),
-        "procedural": sampled_specs("procedural", [{"procedural": {"seed": s}} for s in range(1, 11)], 1),
-        "house": sampled_specs(
-            "house", [{"map": f"procedural-house:{s}"} for s in range(1, 11)], 1, distances_m=(10.0, 6.0)
-        ),
-    }
+    groups = sampled_groups()
     rows, pairs = {}, {}
     for group, expanded in groups.items():
         mine = [s for s in expanded if s.planner in ("dynus", "offline")]
