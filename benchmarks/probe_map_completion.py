@@ -37,7 +37,6 @@ import multiprocessing
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from eval_offline import sampled_groups
@@ -155,11 +154,13 @@ def near_unknown(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return unknown & (distance <= REACH_BLOCKS), distance
 
 
-def wall_quality(title: str, probabilities, observed, truth) -> None:
-    """Print, for thresholds of the wall probability, the precision and recall of the
-    unknown blocks said to be walls, by distance from seen space (maps of any sizes)."""
+def wall_quality(title: str, model_path: Path, observed, truth) -> None:
+    """Print, for thresholds of the net's wall probability, the precision and recall of
+    the unknown blocks said to be walls, by distance from seen space (maps of any sizes)."""
+    net = load_net(model_path)
     counts: dict[tuple[float, int], np.ndarray] = {}
-    for p, o, t in zip(probabilities, observed, truth, strict=True):
+    for o, t in zip(observed, truth, strict=True):
+        p = wall_probability(net, o)
         near, distance = near_unknown(o)
         walls, cared = t == OCCUPIED, near & (t != UNKNOWN)  # truth unknown: outside
         for threshold in (0.5, 0.7, 0.9):
@@ -221,9 +222,7 @@ def held_out_quality(snapshots: Path, model_path: Path) -> None:
     data = np.load(snapshots)
     held = data["world"] % 5 == 0
     observed, truth = data["observed"][held], data["truth"][held]
-    net = load_net(model_path)
-    probabilities = [wall_probability(net, o) for o in observed]
-    wall_quality(f"held-out fitting worlds ({held.sum()} snapshots)", probabilities, observed, truth)
+    wall_quality(f"held-out fitting worlds ({held.sum()} snapshots)", model_path, observed, truth)
 
 
 def wall_probability(net, states: np.ndarray) -> np.ndarray:
@@ -252,31 +251,29 @@ def real_wall_quality(path: Path, dev_pairs: list[dict], model_path: Path, jobs:
         # regions differ in size with the maps' resolutions: object arrays
         np.savez_compressed(path, observed=np.array(observed, dtype=object), truth=np.array(truth, dtype=object))
     data = np.load(path, allow_pickle=True)
-    net = load_net(model_path)
     observed, truth = list(data["observed"]), list(data["truth"])
-    probabilities = [wall_probability(net, o) for o in observed]
-    wall_quality(f"the 17 real buildings ({len(observed)} snapshots)", probabilities, observed, truth)
+    wall_quality(f"the 17 real buildings ({len(observed)} snapshots)", model_path, observed, truth)
+
+
+@functools.cache
+def worker_net(model_path: str):
+    """The net, loaded once per episode worker process, on one thread (the workers fill
+    the cores)."""
+    torch_or_exit().set_num_threads(1)
+    return load_net(model_path)
 
 
 class CompletionScorer(OfflineScorer):
     """The offline scorer whose route estimate charges unknown blocks by the U-Net's
     wall probability (``1 + LAMBDA p``)."""
 
-    _nets: dict[str, Any] = {}
-
     def __init__(self, model_path: str, settings: Settings) -> None:
         super().__init__(settings)
         self.model_path = model_path
 
-    def net(self):
-        if self.model_path not in self._nets:
-            torch_or_exit().set_num_threads(1)
-            self._nets[self.model_path] = load_net(self.model_path)
-        return self._nets[self.model_path]
-
     def evidence(self, view):
         states = route_region(view, self.settings.offline.region_m).grid.states
-        p = wall_probability(self.net(), states)
+        p = wall_probability(worker_net(self.model_path), states)
         near, _ = near_unknown(states)
         costs = 1.0 + LAMBDA * np.where(near, p, 0.0)
         return candidate_evidence(view, self.settings.offline, route_costs=costs)
