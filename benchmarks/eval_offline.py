@@ -109,6 +109,28 @@ def sampled_groups(pairs: int = 2, offices: int = 10, houses: int = 10) -> dict[
     }
 
 
+def eval_rows(out: Path, jobs: int) -> tuple[dict[str, list[dict]], dict[str, list[dict]]]:
+    """``dynus`` and shipped ``offline`` rows on this script's sampled pairs (its defaults:
+    2 pairs per dev map, 10 offices, 10 houses; run and kept in ``out`` as :func:`main`
+    does), by group, and the pairs' specs: what a probe compares a scorer variant with."""
+    rows, pairs = {}, {}
+    for group, expanded in sampled_groups().items():
+        mine = [s for s in expanded if s.planner in ("dynus", "offline")]
+        run_specs(mine, out / group, jobs=jobs, progress=False)
+        rows[group] = [r for r in finished_rows(out / group) if r["planner"] in ("dynus", "offline")]
+        pairs[group] = [s.model_dump() for s in mine if s.planner == "dynus"]
+    return rows, pairs
+
+
+#: The groups the tables report: title and the sampled groups it pools.
+REPORTED_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("dev maps + procedural offices (the issue's suite)", ("dev", "procedural")),
+    ("dev maps (17 real buildings)", ("dev",)),
+    ("procedural offices", ("procedural",)),
+    ("procedural houses (outside the suite)", ("house",)),
+)
+
+
 def planner_rows(rows: list[dict[str, Any]], planner: str) -> list[dict[str, Any]]:
     return [r for r in rows if r.get("planner") == planner]
 
@@ -166,17 +188,11 @@ def main() -> None:
             print(f"{group}: {summary.errors} episodes raised:", *summary.error_reasons[:5], sep="\n  ")
         rows[group] = finished_rows(out / group)
 
-    suite_rows = [dict(r, world=f"{g}/{r['world']}") for g in ("dev", "procedural") for r in rows[g]]
-    n_pairs = len(planner_rows(suite_rows, "dynus"))
-    print(table(suite_rows, f"dev maps + procedural offices ({n_pairs} pairs)"))
-    print()
-    for group, title in (
-        ("dev", "dev maps (17 real buildings)"),
-        ("procedural", "procedural offices"),
-        ("house", "procedural houses (outside the suite)"),
-    ):
-        if rows[group]:
-            print(table(rows[group], title))
+    for title, pooled in REPORTED_GROUPS:
+        # the world named with its group, so that pairs never collide across groups
+        mine = [dict(r, world=f"{g}/{r['world']}") for g in pooled for r in rows[g]]
+        if mine:
+            print(table(mine, title))
             print()
     print(table(rows["paper"], f"paper route, Willow Garage 3D (30, 10) -> (36, 42), optimum ~{PAPER_OPTIMAL_M} m"))
     paper = {p: planner_rows(rows["paper"], p) for p in PLANNERS}

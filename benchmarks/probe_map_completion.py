@@ -39,12 +39,16 @@ import time
 from pathlib import Path
 
 import numpy as np
-from eval_offline import sampled_groups
+from eval_offline import eval_rows
 from fit_offline import specs
-from probe_offline_features import print_removal, probe_episodes, validation_rows
+from probe_offline_features import (
+    print_eval_removal,
+    print_removal,
+    probe_episodes,
+    validation_rows,
+)
 from scipy import ndimage
 
-from vlmnav.bench.runner import finished_rows, run_specs
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN
 from vlmnav.perception.window import downsample
 from vlmnav.planner.planner import Planner
@@ -283,19 +287,6 @@ def completion_scorer(model_path: str, world, settings: Settings) -> CompletionS
     return CompletionScorer(model_path, settings)
 
 
-def eval_rows(out: Path, jobs: int) -> tuple[dict[str, list[dict]], dict[str, list[dict]]]:
-    """``dynus`` and shipped ``offline`` rows on ``benchmarks/eval_offline.py``'s pairs, by
-    group, and the pairs' specs (its defaults: 2 pairs per dev map, 10 offices, 10 houses)."""
-    groups = sampled_groups()
-    rows, pairs = {}, {}
-    for group, expanded in groups.items():
-        mine = [s for s in expanded if s.planner in ("dynus", "offline")]
-        run_specs(mine, out / group, jobs=jobs, progress=False)
-        rows[group] = [r for r in finished_rows(out / group) if r["planner"] in ("dynus", "offline")]
-        pairs[group] = [s.model_dump() for s in mine if s.planner == "dynus"]
-    return rows, pairs
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/probe-completion"))
@@ -326,17 +317,7 @@ def main() -> None:
     real_wall_quality(args.out / "real_snapshots.npz", eval_pairs["dev"], model_path, args.jobs)
     work = [(s, label, scorer) for ss in eval_pairs.values() for s in ss]
     done = probe_episodes(args.out / "eval_episodes.jsonl", work, args.jobs)
-    keys = {g: {(s["world"], s["pair"], s["trial"]) for s in ss} for g, ss in eval_pairs.items()}
-    for title, groups in (
-        ("dev maps + procedural offices (the issue's suite)", ("dev", "procedural")),
-        ("dev maps (17 real buildings)", ("dev",)),
-        ("procedural offices", ("procedural",)),
-        ("procedural houses", ("house",)),
-    ):
-        mine = [r for g in groups for r in by_group[g]]
-        mine += [r for r in done if any((r["world"], r["pair"], r["trial"]) in keys[g] for g in groups)]
-        print(f"{title}: success, excess removed vs dynus [95 %]")
-        print_removal(mine, ["offline", label])
+    print_eval_removal(by_group, eval_pairs, done, ["offline", label])
 
 
 if __name__ == "__main__":

@@ -26,10 +26,12 @@ With ``--episodes``, the same bound on whole episodes: the offline scorer, uncha
 given the map revealed ``--episode-reveal-m`` further (:class:`RevealedScorer`), on
 ``benchmarks/tune_offline.py``'s validation pairs (``--first-seed``, 30 offices and 30
 houses), beside ``dynus``, the shipped ``offline`` and the ``oracle``: success and the
-excess removed against ``dynus`` with its 95 % interval.
+excess removed against ``dynus`` with its 95 % interval; with ``--eval-out`` (the
+results folder of ``benchmarks/eval_offline.py``) also on the evaluation's pairs, by
+its groups: a measurement after the fact, which chooses nothing.
 
     python benchmarks/probe_offline_features.py --out runs/probe-offline [--offices 60] \\
-        [--houses 60] [--jobs 2] [--episodes [--episode-reveal-m 2 4 8]]
+        [--houses 60] [--jobs 2] [--episodes [--episode-reveal-m 2 4 8] [--eval-out runs/eval-offline]]
 
 The decisions are kept in ``OUT/decisions.jsonl`` (one episode a line; a second run
 only evaluates). A feature set that does not lower the held-out regret here is not
@@ -52,6 +54,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from eval_offline import REPORTED_GROUPS, eval_rows
 from fit_offline import collect, decisions, fit_weights, pick_regret, specs
 from scipy import ndimage
 from tune_offline import tuning_suites
@@ -263,22 +266,42 @@ def print_removal(rows: list[dict], labels: list[str]) -> None:
         print(f"  {label:34s} {ok:>3}/{len(mine):<3} {text}")
 
 
+def print_eval_removal(
+    by_group: dict[str, list[dict]], pairs: dict[str, list[dict]], done: list[dict], labels: list[str]
+) -> None:
+    """:func:`print_removal` per reported group of ``benchmarks/eval_offline.py``: its
+    rows ``by_group`` (:func:`eval_offline.eval_rows`) with the rows ``done`` of its
+    ``pairs``."""
+    keys = {g: {(s["world"], s["pair"], s["trial"]) for s in ss} for g, ss in pairs.items()}
+    for title, groups in REPORTED_GROUPS:
+        mine = [r for g in groups for r in by_group[g]]
+        mine += [r for r in done if any((r["world"], r["pair"], r["trial"]) in keys[g] for g in groups)]
+        print(f"{title}: success, excess removed vs dynus [95 %]")
+        print_removal(mine, labels)
+
+
 def revealed_scorer(reveal_m: float, world, settings: Settings) -> RevealedScorer:
     return RevealedScorer(world.truth_2d, reveal_m, settings)
 
 
-def episode_bounds(out: Path, reveal_m: list[float], first_seed: int, jobs: int) -> None:
+def episode_bounds(out: Path, reveal_m: list[float], first_seed: int, jobs: int, eval_out: Path | None) -> None:
     """Run and print the episode-level bound (see the module docstring)."""
     rows, pair_specs = validation_rows(out, first_seed, jobs)
     labels = [f"offline, map revealed {r:g} m" for r in reveal_m]
-    episodes = [
-        (s, label, functools.partial(revealed_scorer, r))
-        for r, label in zip(reveal_m, labels, strict=True)
-        for s in pair_specs
-    ]
+    scorers = [functools.partial(revealed_scorer, r) for r in reveal_m]
+    episodes = [(s, label, f) for label, f in zip(labels, scorers, strict=True) for s in pair_specs]
     rows += probe_episodes(out / "revealed_episodes.jsonl", episodes, jobs)
     print(f"validation pairs (seeds {first_seed}.., 30 offices + 30 houses): success, excess removed vs dynus [95 %]")
     print_removal(rows, ["dynus", "offline", "oracle", *labels])
+    if eval_out is None:
+        return
+    # a measurement on the evaluation pairs, after the fact: nothing is chosen by it
+    by_group, eval_pairs = eval_rows(eval_out, jobs)
+    episodes = [
+        (s, label, f) for label, f in zip(labels, scorers, strict=True) for ss in eval_pairs.values() for s in ss
+    ]
+    done = probe_episodes(out / "eval_revealed_episodes.jsonl", episodes, jobs)
+    print_eval_removal(by_group, eval_pairs, done, ["offline", *labels])
 
 
 def recorded_columns(view: PlanningView, settings: Settings, truth: Grid2D) -> np.ndarray:
@@ -369,6 +392,10 @@ def main() -> None:
     parser.add_argument("--episodes", action="store_true", help="also run the bound on whole episodes")
     parser.add_argument("--episode-reveal-m", type=float, nargs="+", default=[4.0])
     parser.add_argument("--first-seed", type=int, default=2000, help="validation seeds of --episodes")
+    parser.add_argument(
+        "--eval-out", type=Path, default=None,
+        help="with --episodes, also run the bound on benchmarks/eval_offline.py's pairs (its results folder)",
+    )
     args = parser.parse_args()
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -424,7 +451,7 @@ def main() -> None:
         total, n = (sum(x) for x in zip(*v, strict=True))
         print(f"  {name:48s} {total / n:.3f} m ({n} decisions)")
     if args.episodes:
-        episode_bounds(args.out, args.episode_reveal_m, args.first_seed, args.jobs)
+        episode_bounds(args.out, args.episode_reveal_m, args.first_seed, args.jobs, args.eval_out)
 
 
 if __name__ == "__main__":

@@ -368,3 +368,38 @@ def test_route_costs_make_unknown_space_dearer():
     assert dear[e].remaining_m == pytest.approx(3 * plain[e].remaining_m, rel=0.05)
     growth = dear[e].remaining_m - plain[e].remaining_m
     assert dear[r].remaining_m - plain[r].remaining_m == pytest.approx(growth, abs=1.5)
+
+
+
+def test_a_goal_walled_off_inside_the_region_is_reached_the_way_round():
+    # The goal (12, 35) lies 7 m east of the robot (5, 40), behind a seen wall (x = 7.1 m)
+    # that runs from y = 5 to 75 m, past both ends of the square the routes are estimated
+    # on (y 16.8..52.8 m): no way to the goal inside it. The robot's corridor (x 3..7 m,
+    # seen y 32..50 m) goes on north into unknown space; a door in its west wall at
+    # y = 40 m leads into a room seen walled all round. Both ways leave the region.
+    s = np.full((400, 800), UNKNOWN, np.uint8)
+    s[30:70, 320:500] = FREE  # the corridor
+    s[29, 319:500] = OCCUPIED  # its west wall
+    s[71, 50:750] = OCCUPIED  # the east wall, y 5..75 m
+    s[29:72, 319] = OCCUPIED  # the corridor's south end
+    s[4:29, 379] = s[4:29, 421] = OCCUPIED  # the room's walls (x 0.4..2.9, y 37.9..42.1)
+    s[4, 379:422] = OCCUPIED
+    s[5:29, 380:421] = UNKNOWN
+    s[20:29, 385:415] = FREE  # the part of its floor seen through the door
+    s[29, 395:405] = FREE  # the door
+    view = build_planning_view(Grid2D(s, 0.1), (5.0, 40.0), (12.0, 35.0))
+    p = Settings().offline
+    assert route_region(view, p.region_m).world_bounds()[2:] == pytest.approx([16.8, 52.8])
+    evidence = dict(zip(view.labels, candidate_evidence(view, p), strict=True))
+    end = next(c.label for c in view.candidates if c.world[1] > 49.0)
+    room = next(c.label for c in view.candidates if c.world[0] < 3.0)
+    # By hand: from the corridor's end (5, 50) up to the top row of blocks (centres at
+    # y = 52.6 m), 2.6 m, then straight to the goal, hypot(7, 17.6) = 18.9 m: 21.5 m, at
+    # most exit_band_m (2 m) less for the bands.
+    assert 21.5 - p.exit_band_m - 0.1 <= evidence[end].remaining_m <= 21.6
+    # The room's way round goes back out of its door to the corridor's end, about
+    # hypot(3, 10) = 10.4 m further.
+    assert evidence[room].remaining_m - evidence[end].remaining_m == pytest.approx(10.4, abs=1.5)
+    result = OfflineScorer().score(view)
+    assert result.beliefs[end] > 0.99
+    assert "estimated route" in next(s for s in result.scores if s.label == room).justifications[0]

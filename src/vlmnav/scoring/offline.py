@@ -308,14 +308,15 @@ def remaining_routes(
     """Estimated metres from each source block to the goal over ``graph`` (the region).
 
     When the goal's block is in the region and reachable, the route ends there.
-    Otherwise it leaves the region through a border block ``b`` on a side that faces
-    the goal (so that the straight line does not cross the region again) and goes on
-    in a straight line: ``min_b d(source, b) + |b - goal|``. Border blocks are grouped in
-    ``bands`` bands of ``band_m`` by their straight line to the goal, one
-    multi-source search per band, each band counted at its nearest block, so the
-    estimate is at most ``band_m`` too short. Sources that reach no border block
-    of these bands (the side facing the goal is walled off) try the rest of the
-    border as one more band.
+    Otherwise it leaves the region through a border block ``b`` and goes on in a
+    straight line: ``min_b d(source, b) + |b - goal|``; ``b`` lies on a side that faces
+    the goal when the goal is outside (so that the straight line does not cross the
+    region again), on any side when the goal is inside but walled off from the source
+    there (the way round leaves the region: the estimate is short, not infinite). Border
+    blocks are grouped in ``bands`` bands of ``band_m`` by their straight line to the
+    goal, one multi-source search per band, each band counted at its nearest block, so
+    the estimate is at most ``band_m`` too short. Sources that reach no border block
+    of these bands try the rest of the border as one more band. ``inf``: no way out.
 
     >>> from vlmnav.maps.grid import Grid2D
     >>> g = Grid2D(np.full((10, 10), FREE, np.uint8), 1.0)
@@ -326,6 +327,16 @@ def remaining_routes(
     >>> # (9, 1), 11.24 from the source, counted at 11.0: 22.24 (within 1 m below)
     >>> round(float(routes[0]), 2)
     22.24
+
+    The same wall without its gap walls the goal (7.5, 5.5) off inside the region:
+    the way round leaves it. By hand: the band nearest the goal (straight 4 to 5 m) is
+    beyond the wall; the next (5 to 6 m) holds border blocks (4, 9) (5.0 m), (3, 9)
+    (5.66 m) and (4, 0) (5.83 m); the nearest of them to the source is (3, 9),
+    3 + sqrt 2 = 4.41 m away, counted at 5.0: 9.41 m.
+
+    >>> free[5, 0] = False
+    >>> round(float(remaining_routes(GridGraph(free), region, (7.5, 5.5), [(2, 5)], 1.0)[0]), 2)
+    9.41
     """
     sources = [tuple(int(v) for v in b) for b in sources]
     n = region.size_cells
@@ -341,7 +352,10 @@ def remaining_routes(
             out = graph.distances([snapped])[src] * b
             if np.isfinite(out).all():
                 return out
-    ix, iy = np.nonzero(_facing_border(n, goal) & graph.passable)
+        exits = _facing_border(n, (-1, -1)) | _facing_border(n, (n, n))  # every side
+    else:
+        exits = _facing_border(n, goal)
+    ix, iy = np.nonzero(exits & graph.passable)
     if ix.size == 0:
         return out
     straight = np.hypot(
@@ -349,13 +363,15 @@ def remaining_routes(
         goal_xy[1] - (region.grid.origin[1] + (iy + 0.5) * b),
     )
     band = np.minimum(((straight - straight.min()) / band_m).astype(int), bands)
+    around = np.full(len(sources), np.inf)
     for j in np.unique(band):
-        if j == bands and np.isfinite(out).all():
+        if j == bands and np.isfinite(around).all():
             break
         members = band == j
         d = graph.distances(list(zip(ix[members], iy[members], strict=True)))[src]
-        out = np.minimum(out, d * b + straight[members].min())
-    return out
+        around = np.minimum(around, d * b + straight[members].min())
+    # a route inside the region, where there is one, is not replaced by a way round
+    return np.where(np.isfinite(out), out, around)
 
 
 def _facing_border(n: int, goal_cell) -> np.ndarray:
