@@ -311,8 +311,9 @@ def remaining_routes(
     Otherwise it leaves the region through a border block ``b`` and goes on in a
     straight line: ``min_b d(source, b) + |b - goal|``; ``b`` lies on a side that faces
     the goal when the goal is outside (so that the straight line does not cross the
-    region again), on any side when the goal is inside but walled off from the source
-    there (the way round leaves the region: the estimate is short, not infinite). Border
+    region again), on any side when the goal is inside but walled off there from every
+    source (the way round leaves the region: the estimate is short, not infinite;
+    when some sources reach the goal inside, the others get ``inf``). Border
     blocks are grouped in ``bands`` bands of ``band_m`` by their straight line to the
     goal, one multi-source search per band, each band counted at its nearest block, so
     the estimate is at most ``band_m`` too short. Sources that reach no border block
@@ -350,7 +351,9 @@ def remaining_routes(
         snapped = nearest_true(graph.passable, goal, 2.0)
         if snapped is not None:
             out = graph.distances([snapped])[src] * b
-            if np.isfinite(out).all():
+            if np.isfinite(out).any():
+                # a source walled off from a goal that others reach inside the region
+                # is behind seen walls: a way round would be a bound far too short
                 return out
         exits = _facing_border(n, (-1, -1)) | _facing_border(n, (n, n))  # every side
     else:
@@ -363,15 +366,13 @@ def remaining_routes(
         goal_xy[1] - (region.grid.origin[1] + (iy + 0.5) * b),
     )
     band = np.minimum(((straight - straight.min()) / band_m).astype(int), bands)
-    around = np.full(len(sources), np.inf)
     for j in np.unique(band):
-        if j == bands and np.isfinite(around).all():
+        if j == bands and np.isfinite(out).all():
             break
         members = band == j
         d = graph.distances(list(zip(ix[members], iy[members], strict=True)))[src]
-        around = np.minimum(around, d * b + straight[members].min())
-    # a route inside the region, where there is one, is not replaced by a way round
-    return np.where(np.isfinite(out), out, around)
+        out = np.minimum(out, d * b + straight[members].min())
+    return out
 
 
 def _facing_border(n: int, goal_cell) -> np.ndarray:
