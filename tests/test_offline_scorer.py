@@ -393,10 +393,12 @@ def test_a_goal_walled_off_inside_the_region_is_reached_the_way_round():
     evidence = dict(zip(view.labels, candidate_evidence(view, p), strict=True))
     end = next(c.label for c in view.candidates if c.world[1] > 49.0)
     room = next(c.label for c in view.candidates if c.world[0] < 3.0)
-    # By hand: from the corridor's end (5, 50) up to the top row of blocks (centres at
-    # y = 52.6 m), 2.6 m, then straight to the goal, hypot(7, 17.6) = 18.9 m: 21.5 m, at
-    # most exit_band_m (2 m) less for the bands.
-    assert 21.5 - p.exit_band_m - 0.1 <= evidence[end].remaining_m <= 21.6
+    # By hand, on the region's 0.4 m blocks (8-connected steps): from the corridor's end
+    # (block (29, 82)) out through the top row at (33, 89), 7 + 4 (sqrt 2 - 1) blocks =
+    # 3.46 m; across the wall's end to (35, 89), 0.8 m; back in and down through the
+    # unknown space east of the wall to the goal's block (47, 45), 44 + 12 (sqrt 2 - 1)
+    # blocks = 19.59 m: 23.85 m, at most exit_band_m (2 m) less for the bands.
+    assert 23.85 - p.exit_band_m - 0.05 <= evidence[end].remaining_m <= 23.86
     # The room's way round goes back out of its door to the corridor's end, about
     # hypot(3, 10) = 10.4 m further.
     assert evidence[room].remaining_m - evidence[end].remaining_m == pytest.approx(10.4, abs=1.5)

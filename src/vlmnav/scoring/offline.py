@@ -8,7 +8,8 @@ view alone (what the robot has observed), in milliseconds:
   coarse map where unknown space is passable, known walls are not, and gaps
   between seen walls that no sensor ray has crossed are taken as wall
   (:func:`complete_walls`: walls continue behind shadows). Beyond the region
-  searched, the straight line.
+  searched, the straight line; when seen walls close the goal off inside the region,
+  the way round leaves it (:func:`remaining_routes`).
 * **enclosure** -- rays cast from the candidate (:func:`cast_rays`): how many
   sides are walled (:func:`walled_sides`: "room-like" when three or more), the
   narrowest cross-section (:func:`cross_section`: corridor vs room vs open).
@@ -307,17 +308,19 @@ def remaining_routes(
 ) -> np.ndarray:
     """Estimated metres from each source block to the goal over ``graph`` (the region).
 
-    When the goal's block is in the region and reachable, the route ends there.
-    Otherwise it leaves the region through a border block ``b`` and goes on in a
-    straight line: ``min_b d(source, b) + |b - goal|``; ``b`` lies on a side that faces
-    the goal when the goal is outside (so that the straight line does not cross the
-    region again), on any side when the goal is inside but walled off there from every
-    source (the way round leaves the region: the estimate is short, not infinite;
-    when some sources reach the goal inside, the others get ``inf``). Border
-    blocks are grouped in ``bands`` bands of ``band_m`` by their straight line to the
-    goal, one multi-source search per band, each band counted at its nearest block, so
-    the estimate is at most ``band_m`` too short. Sources that reach no border block
-    of these bands try the rest of the border as one more band. ``inf``: no way out.
+    When the goal's block is in the region and reachable, the route ends there. When
+    the goal is outside, the route leaves the region through a border block ``b`` on a
+    side that faces the goal (so that the straight line does not cross the region
+    again) and goes on in a straight line: ``min_b d(source, b) + |b - goal|``. When the
+    goal is inside but walled off there from every source, the way round leaves the
+    region through a border block ``b`` that the sources reach and comes back in through
+    a border block ``b'`` from which the goal is reachable: ``min_b d(source, b) +
+    min_b' (|b - b'| + d(b', goal))`` (when some sources reach the goal inside, the
+    others are behind seen walls: ``inf``). Border blocks are grouped in ``bands`` bands of ``band_m`` by
+    their onward metres, one multi-source search per band, each band counted at its
+    smallest, so the estimate is at most ``band_m`` too short. Sources that reach no
+    border block of these bands try the rest of the border as one more band. ``inf``:
+    no way found.
 
     >>> from vlmnav.maps.grid import Grid2D
     >>> g = Grid2D(np.full((10, 10), FREE, np.uint8), 1.0)
@@ -329,15 +332,15 @@ def remaining_routes(
     >>> round(float(routes[0]), 2)
     22.24
 
-    The same wall without its gap walls the goal (7.5, 5.5) off inside the region:
-    the way round leaves it. By hand: the band nearest the goal (straight 4 to 5 m) is
-    beyond the wall; the next (5 to 6 m) holds border blocks (4, 9) (5.0 m), (3, 9)
-    (5.66 m) and (4, 0) (5.83 m); the nearest of them to the source is (3, 9),
-    3 + sqrt 2 = 4.41 m away, counted at 5.0: 9.41 m.
+    The same wall without its gap walls the goal (7.5, 5.5) off inside the region. By
+    hand: of the border blocks the source (2, 5) reaches, (4, 9) is the nearest on: 2 m
+    across the wall's end to (6, 9), then 3 + sqrt 2 to the goal, 6.41 m; it is alone in
+    the first band (6.41 to 7.41 m) and 2 + 2 sqrt 2 from the source: 11.24 m (the next
+    band, counted at 7.41 m, gives 11.83 m through (3, 9)).
 
     >>> free[5, 0] = False
     >>> round(float(remaining_routes(GridGraph(free), region, (7.5, 5.5), [(2, 5)], 1.0)[0]), 2)
-    9.41
+    11.24
     """
     sources = [tuple(int(v) for v in b) for b in sources]
     n = region.size_cells
@@ -349,29 +352,36 @@ def remaining_routes(
     goal = region.grid.world_to_cell(goal_xy)
     if 0 <= goal[0] < n and 0 <= goal[1] < n:
         snapped = nearest_true(graph.passable, goal, 2.0)
-        if snapped is not None:
-            out = graph.distances([snapped])[src] * b
-            if np.isfinite(out).any():
-                # a source walled off from a goal that others reach inside the region
-                # is behind seen walls: a way round would be a bound far too short
-                return out
-        exits = _facing_border(n, (-1, -1)) | _facing_border(n, (n, n))  # every side
+        if snapped is None:
+            return out
+        from_goal = graph.distances([snapped]) * b
+        out = from_goal[src]
+        if np.isfinite(out).any():
+            return out
+        # out through the border blocks the sources reach, back in through those the goal does
+        border = _facing_border(n, (-1, -1)) | _facing_border(n, (n, n))
+        from_sources = graph.distances(sources)
+        ix, iy = np.nonzero(border & np.isfinite(from_sources))
+        jx, jy = np.nonzero(border & np.isfinite(from_goal))
+        if ix.size == 0 or jx.size == 0:
+            return out
+        across = np.hypot(ix[:, None] - jx, iy[:, None] - jy) * b
+        onward = (across + from_goal[jx, jy]).min(axis=1)
     else:
-        exits = _facing_border(n, goal)
-    ix, iy = np.nonzero(exits & graph.passable)
+        ix, iy = np.nonzero(_facing_border(n, goal) & graph.passable)
+        onward = np.hypot(
+            goal_xy[0] - (region.grid.origin[0] + (ix + 0.5) * b),
+            goal_xy[1] - (region.grid.origin[1] + (iy + 0.5) * b),
+        )
     if ix.size == 0:
         return out
-    straight = np.hypot(
-        goal_xy[0] - (region.grid.origin[0] + (ix + 0.5) * b),
-        goal_xy[1] - (region.grid.origin[1] + (iy + 0.5) * b),
-    )
-    band = np.minimum(((straight - straight.min()) / band_m).astype(int), bands)
+    band = np.minimum(((onward - onward.min()) / band_m).astype(int), bands)
     for j in np.unique(band):
         if j == bands and np.isfinite(out).all():
             break
         members = band == j
         d = graph.distances(list(zip(ix[members], iy[members], strict=True)))[src]
-        out = np.minimum(out, d * b + straight[members].min())
+        out = np.minimum(out, d * b + onward[members].min())
     return out
 
 
