@@ -23,7 +23,8 @@ the best one's) of
   on the map revealed ``R`` metres further.
 
 With ``--episodes``, the same bound on whole episodes: the offline scorer, unchanged,
-given the map revealed ``--episode-reveal-m`` further (:class:`RevealedScorer`), on
+given the map revealed ``--episode-reveal-m`` further (:class:`RevealedScorer`; and the
+same with its detour model's weights 0, the route estimate alone), on
 ``benchmarks/tune_offline.py``'s validation pairs (``--first-seed``, 30 offices and 30
 houses), beside ``dynus``, the shipped ``offline`` and the ``oracle``: success and the
 excess removed against ``dynus`` with its 95 % interval; with ``--eval-out`` (the
@@ -191,13 +192,17 @@ def revealed_routes(view: PlanningView, settings: Settings, truth: Grid2D) -> np
 class RevealedScorer:
     """The offline scorer given :func:`revealed_view` instead of the view: a bound on
     what a prediction of unseen layout could give, for evaluation only (it reads the
-    truth)."""
+    truth). ``route_alone``: with every weight of its detour model 0 (the straight-on
+    preference too), so that it picks the lowest ``geodesic + remaining`` route."""
 
     name = "offline"
 
-    def __init__(self, truth: Grid2D, reveal_m: float, settings: Settings) -> None:
+    def __init__(self, truth: Grid2D, reveal_m: float, settings: Settings, route_alone: bool = False) -> None:
         self.truth, self.reveal_m = truth, reveal_m
-        self.scorer = OfflineScorer(settings)
+        model = load_offline_model(settings.offline.model)
+        if route_alone:
+            model = model.model_copy(update={"weights": (0.0,) * len(model.weights)})
+        self.scorer = OfflineScorer(settings, model)
 
     def score(self, view: PlanningView):
         return self.scorer.score(revealed_view(view, self.truth, self.reveal_m))
@@ -280,15 +285,16 @@ def print_eval_removal(
         print_removal(mine, labels)
 
 
-def revealed_scorer(reveal_m: float, world, settings: Settings) -> RevealedScorer:
-    return RevealedScorer(world.truth_2d, reveal_m, settings)
+def revealed_scorer(reveal_m: float, route_alone: bool, world, settings: Settings) -> RevealedScorer:
+    return RevealedScorer(world.truth_2d, reveal_m, settings, route_alone)
 
 
 def episode_bounds(out: Path, reveal_m: list[float], first_seed: int, jobs: int, eval_out: Path | None) -> None:
     """Run and print the episode-level bound (see the module docstring)."""
     rows, pair_specs = validation_rows(out, first_seed, jobs)
-    labels = [f"offline, map revealed {r:g} m" for r in reveal_m]
-    scorers = [functools.partial(revealed_scorer, r) for r in reveal_m]
+    variants = [(r, alone) for alone in (False, True) for r in reveal_m]
+    labels = [f"{'route estimate alone' if alone else 'offline'}, map revealed {r:g} m" for r, alone in variants]
+    scorers = [functools.partial(revealed_scorer, r, alone) for r, alone in variants]
     episodes = [(s, label, f) for label, f in zip(labels, scorers, strict=True) for s in pair_specs]
     rows += probe_episodes(out / "revealed_episodes.jsonl", episodes, jobs)
     print(f"validation pairs (seeds {first_seed}.., 30 offices + 30 houses): success, excess removed vs dynus [95 %]")
