@@ -268,7 +268,7 @@ def print_removal(rows: list[dict], labels: list[str]) -> None:
         text = "-" if removed is None else f"{removed:+.2f}"
         if interval:
             text += f" [{interval[0]:+.2f}, {interval[1]:+.2f}] over {n} pairs"
-        print(f"  {label:34s} {ok:>3}/{len(mine):<3} {text}")
+        print(f"  {label:40s} {ok:>3}/{len(mine):<3} {text}")
 
 
 def print_eval_removal(
