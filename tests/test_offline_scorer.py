@@ -370,7 +370,6 @@ def test_route_costs_make_unknown_space_dearer():
     assert dear[r].remaining_m - plain[r].remaining_m == pytest.approx(growth, abs=1.5)
 
 
-
 def test_a_goal_walled_off_inside_the_region_is_reached_the_way_round():
     # The goal (12, 35) lies 7 m east of the robot (5, 40), behind a seen wall (x = 7.1 m)
     # that runs from y = 5 to 75 m, past both ends of the square the routes are estimated

@@ -316,11 +316,11 @@ def remaining_routes(
     region through a border block ``b`` that the sources reach and comes back in through
     a border block ``b'`` from which the goal is reachable: ``min_b d(source, b) +
     min_b' (|b - b'| + d(b', goal))`` (when some sources reach the goal inside, the
-    others are behind seen walls: ``inf``). Border blocks are grouped in ``bands`` bands of ``band_m`` by
-    their onward metres, one multi-source search per band, each band counted at its
-    smallest, so the estimate is at most ``band_m`` too short. Sources that reach no
-    border block of these bands try the rest of the border as one more band. ``inf``:
-    no way found.
+    others are behind seen walls: ``inf``). Border blocks are grouped in ``bands``
+    bands of ``band_m`` by their onward metres, one multi-source search per band, each
+    band counted at its smallest, so the estimate is at most ``band_m`` too short.
+    Sources that reach no border block of these bands try the rest of the border as
+    one more band. ``inf``: no way found.
 
     >>> from vlmnav.maps.grid import Grid2D
     >>> g = Grid2D(np.full((10, 10), FREE, np.uint8), 1.0)
