@@ -359,7 +359,8 @@ def remaining_routes(
         if np.isfinite(out).any():
             return out
         # out through the border blocks the sources reach, back in through those the goal does
-        border = _facing_border(n, (-1, -1)) | _facing_border(n, (n, n))
+        border = np.ones((n, n), bool)
+        border[1:-1, 1:-1] = False
         from_sources = graph.distances(sources)
         ix, iy = np.nonzero(border & np.isfinite(from_sources))
         jx, jy = np.nonzero(border & np.isfinite(from_goal))
