@@ -1,8 +1,9 @@
 """Does a map completion learned on procedural buildings make the offline scorer better on real ones?
 
-``benchmarks/probe_offline_features.py`` found that the scorer would meet its target if
-it knew the walls 2-4 m beyond what the robot has seen. This probe tries the obvious
-way to guess them, before anything is built into vlmnav, in three stages, each kept in
+``benchmarks/probe_offline_features.py`` found that, on the procedural validation pairs,
+the scorer would meet its target if it knew the walls 2-4 m beyond what the robot has
+seen. This probe tries the obvious way to guess them, before anything is built into
+vlmnav, in three stages, each kept in
 ``OUT`` (a second run goes on from what is there):
 
 1. ``snapshots.npz``: at every fourth decision of the fitting episodes (procedural
