@@ -257,3 +257,28 @@ def test_candidates_near_a_place_the_robot_could_not_reach_are_left_out():
     none = Settings().updated(candidates={"exclude_radius_m": 0.0})
     assert len(build_planning_view(g, robot, goal, none, exclude_xy=[near]).candidates) == len(view.candidates)
     assert len(build_planning_view(g, robot, goal, exclude_xy=[(50.0, 50.0)]).candidates) == len(view.candidates)
+
+
+def test_with_no_frontier_in_view_straight_on_is_the_known_way_out():
+    # an explored room (x, y = 2 .. 10 m) with a door in its north wall onto a corridor
+    # (x = 5 .. 6.5 m) seen up to y = 30 m, far beyond the window's top (y = 18 m); the
+    # goal is 8 m east of the robot, behind the room's east wall. No frontier lies in
+    # the window, but the way on does: out of the door and up the corridor, past the
+    # window's edge, where straight on is offered as a place to drive to
+    s = np.full((400, 400), UNKNOWN, np.uint8)
+    s[19:102, 19:102] = OCCUPIED
+    s[20:101, 20:101] = FREE                         # the room
+    s[49:66, 100:301] = OCCUPIED
+    s[50:65, 100:301] = FREE                         # the door and the corridor
+    view = build_planning_view(Grid2D(s, 0.1), (6.0, 6.0), (14.0, 6.0))
+    assert view.window.world_bounds()[3] == pytest.approx(18.0)
+    (p,) = view.candidates
+    assert (p.label, p.kind, p.known_way_out) == ("P", "projection", True)
+    assert 5.0 <= p.world[0] <= 6.5 and 17.0 <= p.world[1] < 18.0
+    # with a frontier in view, straight on is a direction again: the corridor seen only
+    # up to y = 15 m
+    s[50:65, 150:301] = UNKNOWN
+    s[49, 150:301] = s[65, 150:301] = UNKNOWN
+    view = build_planning_view(Grid2D(s, 0.1), (6.0, 6.0), (14.0, 6.0))
+    assert [c.known_way_out for c in view.candidates] == [False] * len(view.candidates)
+    assert any(c.kind == "projection" for c in view.candidates)

@@ -5,13 +5,15 @@ import math
 import numpy as np
 import pytest
 
+from vlmnav.candidates.model import Candidate
 from vlmnav.errors import PoseError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.maps.load import list_bundled_maps
+from vlmnav.planner.decision import Decision
 from vlmnav.planner.planner import Planner
 from vlmnav.scoring.greedy import GreedyFrontierScorer
 from vlmnav.settings import Settings
-from vlmnav.sim.episode import run_episode
+from vlmnav.sim.episode import EpisodeRun, run_episode
 from vlmnav.sim.planners import SubgoalPlanner, make_sim_planner
 from vlmnav.sim.procedural import sample_start_goal
 from vlmnav.sim.results import EpisodeResult, load_episode_log, save_episode_log
@@ -280,3 +282,69 @@ def test_a_stalled_subgoal_is_given_up_instead_of_oscillating_until_stuck():
     # the decision taken then leaves out the place given up (candidates.exclude_radius_m)
     given_up = log[stalls[0] - 1]["subgoal"]["world"]
     assert all(math.dist(c["world"], given_up) > 1.0 for c in log[stalls[0]]["candidates"])
+
+
+class Scripted(SubgoalPlanner):
+    """The greedy frontier planner, but its first decisions are given."""
+
+    def __init__(self, first: list):
+        super().__init__("scripted", Planner(S, scorer=GreedyFrontierScorer()))
+        self.first, self.calls = list(first), 0
+
+    def decide(self, belief, robot_xy, goal_xy, exclude_xy=()):
+        self.calls += 1
+        return self.first.pop(0) if self.first else super().decide(belief, robot_xy, goal_xy, exclude_xy)
+
+
+def test_heading_for_the_goal_without_a_candidate_asks_again_each_cycle(office):
+    # a planner that offers no candidate hands the local planner the goal (what DYNUS
+    # alone does), but the map grows: it is asked again each cycle, not never again
+    none = Decision(subgoal_xy=(18.0, 8.0), label="", source="fallback", fallback_reason="no candidate")
+    planner = Scripted([none] * 3)
+    r = run_episode(office, (3.0, 2.0), (18.0, 8.0), planner, S)
+    triggers = [d["trigger"] for d in r.decision_log]
+    assert triggers[:4] == ["start"] + ["heading for the goal without a candidate"] * 3
+    assert planner.calls >= 4 and r.success
+
+
+def test_a_known_way_out_is_driven_to_not_headed_past(office):
+    # straight on out of a window without frontiers is a place on a known way: the
+    # local planner is sent there, and the planner asked again once it is reached;
+    # straight on at a frontier is a direction: the local planner heads for the goal and
+    # the planner is asked again each cycle
+    def straight_on(way_out: bool) -> Decision:
+        c = Candidate("P", "projection", (100, 20), (10.05, 2.05), (0, 0), 7.0, 16.0, known_way_out=way_out)
+        return Decision(subgoal_xy=c.world, label="P", source="offline", subgoal=c, candidates=[c])
+
+    out = run_episode(office, (3.0, 2.0), (18.0, 8.0), Scripted([straight_on(True)]), S)
+    reached = out.decision_log[1]
+    assert reached["trigger"] == "subgoal reached"
+    assert math.dist(reached["robot_xy"], (10.05, 2.05)) <= S.planner.subgoal_reached_m
+    assert out.success
+    on = run_episode(office, (3.0, 2.0), (18.0, 8.0), Scripted([straight_on(False)]), S)
+    assert on.decision_log[1]["trigger"] == "heading for the goal's projection"
+    assert math.dist(on.decision_log[1]["robot_xy"], (3.0, 2.0)) < 1.0
+
+
+def test_a_new_subgoal_is_not_given_up_for_where_the_robot_stalled_before(office):
+    # the robot stayed put for 20 steps heading straight on; a frontier then chosen gets
+    # its own sim.stall_steps (12) before it counts as stalled on; straight on chosen
+    # again is the same way on, whose stall goes on counting
+    def decision(kind: str, label: str) -> Decision:
+        c = Candidate(label, kind, (100, 20), (10.05, 2.05), (0, 0), 7.0, 16.0)
+        return Decision(subgoal_xy=c.world, label=label, source="offline", subgoal=c, candidates=[c])
+
+    result = EpisodeResult(planner="scripted", world="office", start=(3.0, 2.0), goal=(18.0, 8.0), seed=0,
+                    success=False, reason="", start_actual=(3.0, 2.0))
+    run = EpisodeRun(office, (18.0, 8.0), Scripted([]), S, None, (3.0, 2.0), result)
+    run.apply(run.submit(decision("projection", "P"), "start", 0.0))
+    run.steps, run.recent = 20, [(3.0, 2.0)] * 20
+    assert run.stalled()
+    run.apply(run.submit(decision("projection", "P"), "heading for the goal's projection", 0.0))
+    assert run.stalled()
+    run.apply(run.submit(decision("frontier", "C1"), "heading for the goal's projection", 0.0))
+    assert not run.stalled()
+    run.steps += S.sim.stall_steps - 1
+    assert not run.stalled()
+    run.steps += 1
+    assert run.stalled()

@@ -18,7 +18,9 @@ class Candidate:
     2D map, ``map_rc`` is ``(row, col)`` on the VLM map (row 0 at the top).
     ``geodesic_m`` is the length of the shortest known-free path from the robot
     and ``goal_cost_m`` an optimistic cost to the goal (``geodesic_m`` plus the
-    straight line from the candidate to the goal).
+    straight line from the candidate to the goal). ``known_way_out`` marks straight on
+    where no frontier is in view: where a known way leaves the window (out of an
+    explored room, say), a place to drive to, not a direction to head in.
     """
 
     label: str
@@ -30,6 +32,7 @@ class Candidate:
     goal_cost_m: float
     cluster_size: int = 0
     cluster_length_m: float = 0.0
+    known_way_out: bool = False
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -230,8 +230,7 @@ def build_planning_view(
         # Neither the goal nor its projection can be reached through known free space:
         # "straight on" is where the shortest way to it through space not seen occupied
         # leaves the known free space -- where a local planner that takes unknown space
-        # as free, as DYNUS does, heads. Offered below when there is a frontier at all
-        # (in a sealed place straight on leads nowhere).
+        # as free, as DYNUS does, heads. In a sealed place there is no such way.
         radius_cells = settings.robot.radius_m / r
 
         def way_on(part: tuple[slice, slice], toward, cell_m: float) -> tuple[int, int] | None:
@@ -283,9 +282,16 @@ def build_planning_view(
             if c is not None and math.dist(c.world, robot_xy) > settings.candidates.min_distance_m:
                 frontiers.append(c)
 
-    if straight_on_cell is not None and frontiers:
+    if straight_on_cell is not None:
         label = "P" if goal_in_window else target.label
         straight_on = make(label, "projection", straight_on_cell, *straight_on_cluster)
+        # With no frontier in the window, straight on is where a known way leaves it (out
+        # of an explored room, say): a place to drive to, so, like a frontier, not where
+        # the robot already stands.
+        if straight_on is not None and not frontiers:
+            straight_on = replace(straight_on, known_way_out=True)
+            if math.dist(straight_on.world, robot_xy) <= settings.candidates.min_distance_m:
+                straight_on = None
         if straight_on is not None:
             special.append(straight_on)
     excluded = [(float(x), float(y)) for x, y in exclude_xy]

@@ -206,7 +206,7 @@ class EpisodeRun:
         self.latencies: list[float] = []
         # subgoals the local planner found no way to, or stalled on: left out of later decisions
         self.unreachable: list[tuple[float, float]] = []
-        self.stall_from = 0  # the step of the last stall reported
+        self.stall_from = 0  # the step of the last stall reported or new subgoal applied
 
     # -- the loop --------------------------------------------------------------
 
@@ -329,7 +329,7 @@ class EpisodeRun:
         """The subgoal to drive to now; asks for, waits for and applies decisions."""
         if self.pending is not None and self.clock >= self.pending.arrives_s:
             self.apply(self.pending)
-        if self.subgoal != self.goal and self.goal_known_reachable(grid):
+        if self.subgoal_kind != "goal" and self.goal_known_reachable(grid):
             self.head_for_goal()
             return self.goal
         trigger = self.trigger(grid)
@@ -355,8 +355,12 @@ class EpisodeRun:
         p = self.settings.planner
         if self.subgoal is None:
             return "start"
-        if self.subgoal == self.goal:
+        if self.subgoal_kind == "goal":
             return None
+        if self.subgoal_kind is None:
+            # no candidate was offered (or no view could be built): heading for the goal as
+            # DYNUS does, asking again each cycle, for the map grows as the robot moves
+            return "heading for the goal without a candidate"
         if self.subgoal_done:
             return "subgoal reached or unreachable"
         if self.stalled():
@@ -385,7 +389,7 @@ class EpisodeRun:
 
     def stalled(self) -> bool:
         """Has the robot stayed put (:meth:`stayed`) for ``sim.stall_steps`` steps, all
-        since the last stall it reported?"""
+        since the last stall it reported and since its subgoal was set?"""
         n = self.settings.sim.stall_steps
         return n is not None and self.steps - self.stall_from >= n and self.stayed(n)
 
@@ -420,8 +424,16 @@ class EpisodeRun:
     def apply(self, pending: _Pending) -> None:
         """Make an arrived decision's subgoal the current one."""
         d = pending.decision
+        was_straight_on = self.subgoal_kind == "projection"
         self.subgoal = (float(d.subgoal_xy[0]), float(d.subgoal_xy[1]))
         self.subgoal_kind = d.subgoal.kind if d.subgoal is not None else None
+        if d.subgoal is not None and d.subgoal.known_way_out:
+            # straight on out of a window without frontiers: a place to drive to
+            self.subgoal_kind = "way out"
+        if not (was_straight_on and self.subgoal_kind == "projection"):
+            # a new subgoal (straight on again is the same way on): the robot has not
+            # stalled on it yet, whatever it did before
+            self.stall_from = self.steps
         self.subgoal_done = False
         pending.record["applied_at_s"] = self.clock
         self.pending = None

@@ -210,7 +210,7 @@ class SubgoalNavEnv(gymnasium.Env):
             reason = run.ended(grid)
             if reason is not None:
                 return reason
-            if run.subgoal != run.goal and run.goal_known_reachable(grid):
+            if run.subgoal_kind != "goal" and run.goal_known_reachable(grid):
                 run.head_for_goal()
             else:
                 trigger = run.trigger(grid)
