@@ -284,6 +284,12 @@ def test_a_stalled_subgoal_is_given_up_instead_of_oscillating_until_stuck():
     assert all(math.dist(c["world"], given_up) > 1.0 for c in log[stalls[0]]["candidates"])
 
 
+def chosen(kind: str, label: str, known_way_out: bool = False) -> Decision:
+    """A decision for one candidate at (10.05, 2.05), in the office's first corridor."""
+    c = Candidate(label, kind, (100, 20), (10.05, 2.05), (0, 0), 7.0, 16.0, known_way_out=known_way_out)
+    return Decision(subgoal_xy=c.world, label=label, source="offline", subgoal=c, candidates=[c])
+
+
 class Scripted(SubgoalPlanner):
     """The greedy frontier planner, but its first decisions are given."""
 
@@ -312,16 +318,12 @@ def test_a_known_way_out_is_driven_to_not_headed_past(office):
     # local planner is sent there, and the planner asked again once it is reached;
     # straight on at a frontier is a direction: the local planner heads for the goal and
     # the planner is asked again each cycle
-    def straight_on(way_out: bool) -> Decision:
-        c = Candidate("P", "projection", (100, 20), (10.05, 2.05), (0, 0), 7.0, 16.0, known_way_out=way_out)
-        return Decision(subgoal_xy=c.world, label="P", source="offline", subgoal=c, candidates=[c])
-
-    out = run_episode(office, (3.0, 2.0), (18.0, 8.0), Scripted([straight_on(True)]), S)
+    out = run_episode(office, (3.0, 2.0), (18.0, 8.0), Scripted([chosen("projection", "P", True)]), S)
     reached = out.decision_log[1]
     assert reached["trigger"] == "subgoal reached"
     assert math.dist(reached["robot_xy"], (10.05, 2.05)) <= S.planner.subgoal_reached_m
     assert out.success
-    on = run_episode(office, (3.0, 2.0), (18.0, 8.0), Scripted([straight_on(False)]), S)
+    on = run_episode(office, (3.0, 2.0), (18.0, 8.0), Scripted([chosen("projection", "P")]), S)
     assert on.decision_log[1]["trigger"] == "heading for the goal's projection"
     assert math.dist(on.decision_log[1]["robot_xy"], (3.0, 2.0)) < 1.0
 
@@ -330,19 +332,15 @@ def test_a_new_subgoal_is_not_given_up_for_where_the_robot_stalled_before(office
     # the robot stayed put for 20 steps heading straight on; a frontier then chosen gets
     # its own sim.stall_steps (12) before it counts as stalled on; straight on chosen
     # again is the same way on, whose stall goes on counting
-    def decision(kind: str, label: str) -> Decision:
-        c = Candidate(label, kind, (100, 20), (10.05, 2.05), (0, 0), 7.0, 16.0)
-        return Decision(subgoal_xy=c.world, label=label, source="offline", subgoal=c, candidates=[c])
-
     result = EpisodeResult(planner="scripted", world="office", start=(3.0, 2.0), goal=(18.0, 8.0), seed=0,
-                    success=False, reason="", start_actual=(3.0, 2.0))
+                           success=False, reason="", start_actual=(3.0, 2.0))
     run = EpisodeRun(office, (18.0, 8.0), Scripted([]), S, None, (3.0, 2.0), result)
-    run.apply(run.submit(decision("projection", "P"), "start", 0.0))
+    run.apply(run.submit(chosen("projection", "P"), "start", 0.0))
     run.steps, run.recent = 20, [(3.0, 2.0)] * 20
     assert run.stalled()
-    run.apply(run.submit(decision("projection", "P"), "heading for the goal's projection", 0.0))
+    run.apply(run.submit(chosen("projection", "P"), "heading for the goal's projection", 0.0))
     assert run.stalled()
-    run.apply(run.submit(decision("frontier", "C1"), "heading for the goal's projection", 0.0))
+    run.apply(run.submit(chosen("frontier", "C1"), "heading for the goal's projection", 0.0))
     assert not run.stalled()
     run.steps += S.sim.stall_steps - 1
     assert not run.stalled()
