@@ -309,7 +309,7 @@ def test_heading_for_the_goal_without_a_candidate_asks_again_each_cycle(office):
     planner = Scripted([none] * 3)
     r = run_episode(office, (3.0, 2.0), (18.0, 8.0), planner, S)
     triggers = [d["trigger"] for d in r.decision_log]
-    assert triggers[:4] == ["start"] + ["heading for the goal without a candidate"] * 3
+    assert triggers[:4] == ["start"] + ["no candidate in view"] * 3
     assert planner.calls >= 4 and r.success
 
 

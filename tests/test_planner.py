@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from maps_handmade import corridor, twin_corridors
 
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
 from vlmnav.planner.planner import Planner
 from vlmnav.scoring.base import CandidateScore, ScoreResult
 from vlmnav.scoring.greedy import GreedyFrontierScorer
@@ -82,13 +83,30 @@ def test_bad_map_or_pose_still_gives_a_decision():
     assert d.source == "fallback" and "Grid2D" in d.fallback_reason
 
 
-def test_no_candidate_heads_for_the_goal():
+def test_no_frontier_at_all_heads_for_the_goal():
     s = corridor(east_open=False).states.copy()
     s[80:90, 40:60] = 2  # wall the corridor off between robot and goal
-    from vlmnav.maps.grid import Grid2D
-
     d = Planner(scorer=FixedScorer("C1")).decide(Grid2D(s, 0.1), (3.0, 5.0), (12.0, 5.0))
-    assert d.source == "fallback" and d.label == "" and "no reachable candidate" in d.fallback_reason
+    assert d.source == "fallback" and d.label == "" and "no reachable frontier" in d.fallback_reason
+    assert d.subgoal_xy == (12.0, 5.0)
+
+
+def test_no_candidate_in_view_heads_for_the_frontier_beyond_it():
+    # a walled corridor (y = 0.5 .. 3.5 m) seen from x = 0 to 50 m; the robot at its west
+    # end, the goal 5 m past its seen east end. The window (24 m) holds the west end's
+    # frontier and straight on; with both given up, the way on is the east end, 48 m off
+    s = np.full((600, 40), UNKNOWN, np.uint8)
+    s[:500, 5:35] = FREE
+    s[:500, 4] = s[:500, 35] = OCCUPIED
+    g, robot, goal = Grid2D(s, 0.1), (2.0, 2.0), (55.0, 2.0)
+    planner = Planner(scorer=FixedScorer("C1"))
+    first = planner.decide(g, robot, goal)
+    given_up = [c.world for c in first.candidates]
+    assert len(given_up) == 2
+    d = planner.decide(g, robot, goal, exclude_xy=given_up)
+    assert d.source == "fallback" and d.label == "" and "frontier beyond" in d.fallback_reason
+    # the east end's cell on the robot's line: 47.95 m of corridor + 5.05 m on to the goal
+    assert d.subgoal_xy == pytest.approx((49.95, 2.05))
 
 
 def test_async_decide_matches_sync():

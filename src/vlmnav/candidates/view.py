@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vlmnav.candidates.frontier import frontier_clusters
+from vlmnav.candidates.frontier import frontier_clusters, frontier_mask
 from vlmnav.candidates.model import Candidate
 from vlmnav.errors import MapError
 from vlmnav.maps.grid import OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
@@ -70,6 +70,7 @@ class PlanningView:
     candidates: tuple[Candidate, ...]
     distance_from_robot: np.ndarray
     settings: Settings
+    excluded_xy: tuple[tuple[float, float], ...] = ()
 
     def candidate(self, label: str) -> Candidate:
         for c in self.candidates:
@@ -321,7 +322,53 @@ def build_planning_view(
         candidates=tuple(candidates),
         distance_from_robot=distance,
         settings=settings,
+        excluded_xy=tuple(excluded),
     )
+
+
+def frontier_beyond_view(view: PlanningView) -> tuple[float, float] | None:
+    """Where to go when the window offers no candidate: the frontier cell of the whole
+    map, reachable through known free space and not near a place left out
+    (``view.excluded_xy``) nor where the robot stands, with the lowest geodesic from the
+    robot plus straight line on to the goal (the greedy frontier rule). ``None`` when
+    there is none.
+
+    A walled corridor seen from x = 0 to 50 m, the robot at its west end and the goal
+    beyond its east end: with the window's candidates (the west end, straight on) left
+    out, the way on is the east end, 48 m off.
+
+    >>> from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
+    >>> s = np.full((600, 40), UNKNOWN, np.uint8)         # a corridor seen to x = 50 m
+    >>> s[:500, 5:35] = FREE; s[:500, 4] = s[:500, 35] = OCCUPIED
+    >>> view = build_planning_view(Grid2D(s, 0.1), (2.0, 2.0), (55.0, 2.0))
+    >>> view = build_planning_view(Grid2D(s, 0.1), (2.0, 2.0), (55.0, 2.0),
+    ...                            exclude_xy=[c.world for c in view.candidates])
+    >>> view.candidates, [round(v, 2) for v in frontier_beyond_view(view)]
+    ((), [49.95, 2.05])
+    """
+    grid, r = view.map, view.map.resolution
+    seen = np.argwhere(grid.states != UNKNOWN)
+    # beyond the seen part of the map nothing is reachable; one cell of margin keeps its
+    # edge from looking like the map's
+    lo = np.maximum(seen.min(axis=0) - 1, 0)
+    hi = np.minimum(seen.max(axis=0) + 2, grid.shape)
+    part = (slice(int(lo[0]), int(hi[0])), slice(int(lo[1]), int(hi[1])))
+    robot = (view.robot_cell[0] - int(lo[0]), view.robot_cell[1] - int(lo[1]))
+    distance = GridGraph(view.passable[part]).distances([robot]) * r
+    frontier = frontier_mask(grid.states[part]) & view.passable[part] & np.isfinite(distance)
+    frontier &= distance > view.settings.candidates.min_distance_m
+    cells = np.argwhere(frontier)
+    if not len(cells):
+        return None
+    xy = (cells + lo + 0.5) * r + np.asarray(grid.origin)
+    keep = np.ones(len(cells), bool)
+    for ex in view.excluded_xy:
+        keep &= np.hypot(xy[:, 0] - ex[0], xy[:, 1] - ex[1]) > view.settings.candidates.exclude_radius_m
+    if not keep.any():
+        return None
+    cost = distance[frontier] + np.hypot(xy[:, 0] - view.goal_xy[0], xy[:, 1] - view.goal_xy[1])
+    best = int(np.argmin(np.where(keep, cost, np.inf)))
+    return (float(xy[best, 0]), float(xy[best, 1]))
 
 
 def _projection(grid: Grid2D, window: MapWindow, robot_xy, goal_xy) -> Target:

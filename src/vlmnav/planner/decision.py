@@ -20,8 +20,10 @@ class Decision:
     through known free space: no scorer asked), the name of the scorer whose beliefs
     chose it (``"vlm"``, ``"offline"``, ``"greedy"``, ``"oracle"``), or ``"fallback"``
     when the configured scorer produced nothing usable and another one (``scorer``)
-    decided; ``fallback_reason`` then says why. With no candidate at all the subgoal
-    is the goal itself (what DYNUS alone would do) and ``label`` is empty.
+    decided; ``fallback_reason`` then says why. With no candidate in the window,
+    ``label`` is empty and the subgoal is the reachable frontier beyond it nearest the
+    goal (:func:`~vlmnav.candidates.view.frontier_beyond_view`), or, with none, the goal
+    itself (what DYNUS alone would do).
     ``model_latency_s`` is the model's share of the latency as a simulated clock counts
     it (see :class:`~vlmnav.scoring.base.ScoreResult`); ``timings`` the wall times.
     """

@@ -16,7 +16,7 @@ from __future__ import annotations
 import asyncio
 import time
 
-from vlmnav.candidates.view import PlanningView, build_planning_view
+from vlmnav.candidates.view import PlanningView, build_planning_view, frontier_beyond_view
 from vlmnav.errors import VlmnavError
 from vlmnav.maps.grid import Grid2D, VoxelGrid
 from vlmnav.planner.decision import Decision
@@ -149,11 +149,20 @@ class Planner:
                 view=view,
             )
         if not view.candidates:
+            beyond = frontier_beyond_view(view)
+            if beyond is not None:
+                return Decision(
+                    subgoal_xy=beyond,
+                    label="",
+                    source="fallback",
+                    fallback_reason="no candidate in view: the frontier beyond it nearest the goal",
+                    view=view,
+                )
             return Decision(
                 subgoal_xy=view.goal_xy,
                 label="",
                 source="fallback",
-                fallback_reason="no reachable candidate: heading for the goal",
+                fallback_reason="no reachable frontier: heading for the goal",
                 view=view,
             )
         return None

@@ -358,9 +358,9 @@ class EpisodeRun:
         if self.subgoal_kind == "goal":
             return None
         if self.subgoal_kind is None:
-            # no candidate was offered (or no view could be built): heading for the goal as
-            # DYNUS does, asking again each cycle, for the map grows as the robot moves
-            return "heading for the goal without a candidate"
+            # no candidate was offered (or no view could be built): heading for a frontier
+            # beyond the window or for the goal, asking again each cycle, for the map grows
+            return "no candidate in view"
         if self.subgoal_done:
             return "subgoal reached or unreachable"
         if self.stalled():
