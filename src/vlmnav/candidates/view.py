@@ -348,6 +348,8 @@ def frontier_beyond_view(view: PlanningView) -> tuple[float, float] | None:
     """
     grid, r = view.map, view.map.resolution
     seen = np.argwhere(grid.states != UNKNOWN)
+    if not len(seen):
+        return None
     # beyond the seen part of the map nothing is reachable; one cell of margin keeps its
     # edge from looking like the map's
     lo = np.maximum(seen.min(axis=0) - 1, 0)
