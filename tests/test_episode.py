@@ -346,3 +346,32 @@ def test_a_new_subgoal_is_not_given_up_for_where_the_robot_stalled_before(office
     assert not run.stalled()
     run.steps += 1
     assert run.stalled()
+
+
+def test_the_frontier_beyond_the_window_is_driven_to_and_given_up_like_any_frontier(office):
+    # with no candidate in its window the planner names the reachable frontier beyond it
+    # (label ""). Asked again each cycle on the way there, it would hand the robot back to
+    # straight on whenever straight on swung back into view: on kth_50010535_PLAN1
+    # (dev-maps, first pair) the robot swung in place until the stuck detector ended it.
+    result = EpisodeResult(planner="scripted", world="office", start=(3.0, 2.0), goal=(18.0, 8.0), seed=0,
+                           success=False, reason="", start_actual=(3.0, 2.0))
+    run = EpisodeRun(office, (18.0, 8.0), Scripted([]), S, None, (3.0, 2.0), result)
+    seen = office.truth_2d.states.copy()
+    seen[120:, :] = UNKNOWN  # corridor A known up to x = 12 m: its frontier cells at x = 11.95
+    grid = Grid2D(seen, 0.1)
+    beyond = Decision(subgoal_xy=(11.95, 2.05), label="", source="fallback",
+                      fallback_reason="no candidate in view: the frontier beyond it nearest the goal")
+    run.apply(run.submit(beyond, "start", 0.0))
+    assert run.trigger(grid) is None and run.local_target() == (11.95, 2.05)
+    run.steps, run.recent = S.sim.stall_steps, [(3.0, 2.0)] * S.sim.stall_steps
+    assert run.trigger(grid) == "no progress toward the subgoal"
+    assert run.unreachable == [(11.95, 2.05)]
+    # with no frontier beyond the window either, it heads for the goal, which is asked
+    # about again each cycle and never given up
+    to_goal = Decision(subgoal_xy=(18.0, 8.0), label="", source="fallback",
+                       fallback_reason="no reachable frontier: heading for the goal")
+    run.apply(run.submit(to_goal, "no progress toward the subgoal", 0.0))
+    run.steps += S.sim.stall_steps
+    run.recent += [(3.0, 2.0)] * S.sim.stall_steps
+    assert run.trigger(grid) == "no candidate in view" and run.local_target() == (18.0, 8.0)
+    assert run.unreachable == [(11.95, 2.05)]

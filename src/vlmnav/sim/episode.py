@@ -358,8 +358,8 @@ class EpisodeRun:
         if self.subgoal_kind == "goal":
             return None
         if self.subgoal_kind is None:
-            # no candidate was offered (or no view could be built): heading for a frontier
-            # beyond the window or for the goal, asking again each cycle, for the map grows
+            # no candidate and no frontier beyond the window (or no view could be built):
+            # heading for the goal, asking again each cycle, for the map grows
             return "no candidate in view"
         if self.subgoal_done:
             return "subgoal reached or unreachable"
@@ -430,6 +430,11 @@ class EpisodeRun:
         if d.subgoal is not None and d.subgoal.known_way_out:
             # straight on out of a window without frontiers: a place to drive to
             self.subgoal_kind = "way out"
+        elif d.subgoal is None and self.subgoal != self.goal:
+            # no candidate in the window: the frontier beyond it, driven to like any
+            # frontier. Asking again each cycle on the way would let straight on, back in
+            # view as the robot swings, pull it back to where it stalled.
+            self.subgoal_kind = "frontier"
         if not (was_straight_on and self.subgoal_kind == "projection"):
             # a new subgoal (straight on again is the same way on): the robot has not
             # stalled on it yet, whatever it did before
