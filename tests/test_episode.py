@@ -242,6 +242,20 @@ def test_bad_poses_raise_and_unreachable_goal_fails_with_reason(office):
     assert r.steps == 0 and r.path_length_m == 0.0 and r.optimal_length_m is None
 
 
+def test_a_goal_only_the_fine_optimum_reaches_fails_at_once_with_its_reason():
+    # willow_garage (2D, 5 cm): this pair's only way passes a gap a robot of radius
+    # 0.3 m fits through on the fine map (the optimum, 31 m) but the local planner's
+    # 0.2 m map closes. Driven, every planner, the oracle too, stopped after 7-13 m
+    # with "the target is walled off in the robot's map", which blamed the wrong map.
+    world = load_world("willow_garage", S)
+    start, goal = (45.575, 29.375), (42.575, 11.625)
+    for planner in ("dynus", "offline"):
+        r = run_episode(world, start, goal, planner, S, seed=0)
+        assert not r.success and r.reason.startswith("goal unreachable for the local planner")
+        assert r.steps == 0 and r.path_length_m == 0.0
+        assert r.optimal_length_m == pytest.approx(31.0, abs=0.5)
+
+
 # -- results and logs ---------------------------------------------------------------
 
 

@@ -7,7 +7,7 @@ import pytest
 from scipy import ndimage
 
 from vlmnav.errors import ConfigError
-from vlmnav.maps.grid import FREE, OCCUPIED
+from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
 from vlmnav.perception.geodesic import distance_field
 from vlmnav.perception.projection import passable_cells
 from vlmnav.settings import Settings
@@ -24,7 +24,7 @@ from vlmnav.sim.procedural import (
     procedural_office,
     sample_start_goal,
 )
-from vlmnav.sim.worlds import load_world
+from vlmnav.sim.worlds import load_world, world_from_map
 
 SEEDS = range(6)
 FOUR = ndimage.generate_binary_structure(2, 1)
@@ -128,6 +128,28 @@ def test_sample_start_goal_gives_pairs_that_need_a_detour():
     assert geodesic >= 15.0 and geodesic >= 1.4 * straight
     again = sample_start_goal(world, np.random.default_rng(0), 15.0, 1.4)
     assert again == (start, goal)
+
+
+def two_rooms_through_a_narrow_gap() -> Grid2D:
+    """20 x 8 m at 5 cm: two rooms side by side, the wall between them (x = 10 m) open
+    only by a 0.65 m gap at y = 4 m, where a robot of radius 0.3 m fits on this map but
+    the local planner's 0.2 m map, walls grown by 0.4 m, is closed; in each room a wall
+    stub from the south wall up to y = 5 m, so that pairs inside one room need a detour."""
+    s = np.full((400, 160), OCCUPIED, np.uint8)
+    s[4:396, 4:156] = FREE
+    s[198:202, :] = OCCUPIED
+    s[198:202, 74:87] = FREE  # 13 cells: 0.65 m
+    s[98:102, :100] = OCCUPIED
+    s[298:302, :100] = OCCUPIED
+    return Grid2D(s, 0.05)
+
+
+def test_sample_start_goal_gives_no_pair_the_local_planner_cannot_reach():
+    world = world_from_map("two rooms", two_rooms_through_a_narrow_gap(), Settings())
+    for seed in range(8):
+        start, goal = sample_start_goal(world, np.random.default_rng(seed), min_geodesic_m=6.0)
+        # the gap is the only way between the rooms: every pair stays in one of them
+        assert (start[0] < 10.0) == (goal[0] < 10.0), (seed, start, goal)
 
 
 @pytest.fixture(scope="module", params=SEEDS)

@@ -512,7 +512,7 @@ def sampled_pairs(suite: Suite, world: WorldEntry, rule: SampleRule) -> list[Pai
     for _ in range(rule.count):
         try:
             start, goal = sample_start_goal(
-                loaded, rng, rule.min_geodesic_m, rule.min_detour_ratio, settings.robot.radius_m
+                loaded, rng, rule.min_geodesic_m, rule.min_detour_ratio, settings.robot.radius_m, settings=settings
             )
         except MapError as exc:
             raise ConfigError(f"suite {suite.name!r}, world {world.label!r}: {exc}; relax its 'sample' rule") from None

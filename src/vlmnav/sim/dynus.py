@@ -357,6 +357,36 @@ def plan_local(
     return plan
 
 
+def local_planner_reaches(grid: Grid2D, start_xy: Sequence[float], goal_xy: Sequence[float], settings: Settings) -> bool:
+    """Can :func:`plan_local`, searching the whole of ``grid`` as its last resort does,
+    find a way from ``start_xy`` to ``goal_xy``?
+
+    On the ground truth this says whether a start/goal pair is feasible for the
+    simulated robot at all: the optimum (:func:`~vlmnav.sim.worlds.optimal_path`) is
+    searched on the fine map with the robot's radius, the local planner on its
+    coarser, inflated map, which closes gaps a little wider than the robot.
+
+    A corridor 1 m wide passes; one 0.65 m wide, where a robot of radius 0.3 m fits on
+    the 5 cm map, does not:
+
+    >>> from vlmnav.maps.grid import OCCUPIED
+    >>> s = np.full((200, 40), OCCUPIED, np.uint8)
+    >>> s[10:190, 10:30] = FREE                       # 9 x 1 m
+    >>> local_planner_reaches(Grid2D(s, 0.05), (1.0, 1.0), (9.0, 1.0), Settings())
+    True
+    >>> s[100:102, 10:30] = OCCUPIED; s[100:102, 14:27] = FREE  # a 0.65 m gap across it
+    >>> local_planner_reaches(Grid2D(s, 0.05), (1.0, 1.0), (9.0, 1.0), Settings())
+    False
+    """
+    a = (float(start_xy[0]), float(start_xy[1]))
+    g = (float(goal_xy[0]), float(goal_xy[1]))
+    whole = downsample(grid, coarse_factor(grid.resolution, settings.motion.local_resolution_m))
+    return any(
+        _search(grid, whole, a, g, g, settings, whole_map=True, escape=escape) is not None
+        for escape in (False, True)
+    )
+
+
 def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=False, escape=False):
     """Search ``a -> subgoal`` on ``coarse``; ``None`` when the subgoal cannot be reached."""
     passable = ~dilate_disk(coarse.occupied, inflation_cells(settings, coarse.resolution))

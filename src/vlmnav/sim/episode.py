@@ -55,7 +55,7 @@ from vlmnav.perception.geodesic import polyline_length
 from vlmnav.perception.projection import flatten_band, nearest_true, reachable_map
 from vlmnav.planner.decision import Decision
 from vlmnav.settings import Settings
-from vlmnav.sim.dynus import LocalPlan, known_free_prefix, plan_local
+from vlmnav.sim.dynus import LocalPlan, known_free_prefix, local_planner_reaches, plan_local
 from vlmnav.sim.planners import DynusPlanner, SubgoalPlanner, make_sim_planner
 from vlmnav.sim.results import EpisodeResult
 from vlmnav.sim.sensor import BeliefMap, RangeSensor
@@ -96,7 +96,10 @@ def run_episode(
     EpisodeResult
         ``success`` and ``reason`` say how it ended: ``"goal reached"``, ``"goal
         unreachable: ..."`` (no path in the ground truth; nothing is driven), or the
-        budget or failure that stopped it.
+        budget or failure that stopped it. Nothing is driven either when the pair is
+        beyond the local planner on the ground truth itself (``"goal unreachable for
+        the local planner: ..."``, :func:`~vlmnav.sim.dynus.local_planner_reaches`): no
+        planner could reach that goal, so the episode would measure nothing.
 
     Raises
     ------
@@ -128,6 +131,16 @@ def run_episode(
         result.wall_time_s = time.perf_counter() - wall0
         return result
     result.optimal_length_m = best[1]
+    if not local_planner_reaches(world.truth_2d, start_actual, goal, settings):
+        m = settings.motion
+        result.reason = (
+            f"goal unreachable for the local planner: every way from ({start_actual[0]:g}, "
+            f"{start_actual[1]:g}) to ({goal[0]:g}, {goal[1]:g}) passes a gap that its "
+            f"{m.local_resolution_m:g} m map, walls grown by {settings.robot.radius_m + m.local_inflation_m:g} m, "
+            f"closes, though the optimum ({best[1]:.1f} m) fits a robot of radius {world.radius_m:g} m"
+        )
+        result.wall_time_s = time.perf_counter() - wall0
+        return result
     EpisodeRun(world, goal, planner, settings, sensor, start_actual, result).run()
     result.wall_time_s = time.perf_counter() - wall0
     return result

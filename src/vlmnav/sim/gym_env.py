@@ -132,7 +132,7 @@ class SubgoalNavEnv(gymnasium.Env):
         start = options.get("start", self._fixed[0])
         goal = options.get("goal", self._fixed[1])
         if start is None or goal is None:
-            sampled = sample_start_goal(self.world, self.np_random)
+            sampled = sample_start_goal(self.world, self.np_random, settings=self.settings)
             start = sampled[0] if start is None else start
             goal = sampled[1] if goal is None else goal
         start = tuple(float(v) for v in start)

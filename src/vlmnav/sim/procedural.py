@@ -45,6 +45,8 @@ from vlmnav.errors import ConfigError, MapError
 from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
 from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.projection import passable_cells
+from vlmnav.settings import Settings
+from vlmnav.sim.dynus import local_planner_reaches
 
 if TYPE_CHECKING:
     from vlmnav.sim.worlds import World
@@ -608,19 +610,24 @@ def sample_start_goal(
     min_detour_ratio: float = 1.3,
     radius_m: float | None = None,
     attempts: int = 20,
+    settings: Settings | None = None,
 ) -> tuple[tuple[float, float], tuple[float, float]]:
     """A start and a goal whose straight line crosses walls, for benchmark suites.
 
     Both are cell centres where the robot fits (true 2D map inflated by ``radius_m``,
     default the world's robot radius) in one connected region; the geodesic between
     them is at least ``min_geodesic_m`` and at least ``min_detour_ratio`` times the
-    straight line, and the straight line passes through an occupied cell.
+    straight line, and the straight line passes through an occupied cell. The local
+    planner (with ``settings``, default the paper's) can reach the goal on the true map:
+    a pair only the fine map's optimum passes would measure nothing
+    (:func:`~vlmnav.sim.dynus.local_planner_reaches`).
 
     Raises
     ------
     MapError
         If no such pair is found in ``attempts`` starts.
     """
+    settings = settings or Settings()
     grid = world.truth_2d
     radius = world.radius_m if radius_m is None else float(radius_m)
     same_body = math.isclose(radius, world.radius_m)
@@ -640,10 +647,11 @@ def sample_start_goal(
         ok = (geo >= min_geodesic_m) & (geo >= min_detour_ratio * np.maximum(straight, 1e-9))
         for k in rng.permutation(np.flatnonzero(ok))[:20]:
             goal = cells[k]
-            if _line_blocked(occupied, start, goal):
-                return grid.cell_to_world(tuple(int(v) for v in start)), grid.cell_to_world(
-                    tuple(int(v) for v in goal)
-                )
+            if not _line_blocked(occupied, start, goal):
+                continue
+            pair = grid.cell_to_world(tuple(int(v) for v in start)), grid.cell_to_world(tuple(int(v) for v in goal))
+            if local_planner_reaches(grid, *pair, settings):
+                return pair
     raise MapError(
         f"no start/goal pair in world {world.name!r} with geodesic >= {min_geodesic_m:g} m and "
         f"detour ratio >= {min_detour_ratio:g} in {attempts} attempts"
