@@ -176,6 +176,8 @@ planners:
          "map file of world 'nowhere' not found"),
         ("name: x\nworlds: [{map: willow, procedural: {seed: 1}, pairs: []}]\nplanners: [dynus]",
          "exactly one of 'map' and 'procedural'"),
+        ("name: x\nworlds: [procedural-house:three]\nsample: {count: 1}\nplanners: [dynus]",
+         "world 'procedural-house:three': bad procedural world 'procedural-house:three': expected"),
         ("name: x\nworlds: [willow]\nsample: {count: 1}\nplanners: [dynus, dynus]", "repeated: \\['dynus'\\]"),
         ("name: x\nworlds: [willow]\nsample: {count: 1}\nplanners: [{name: dynus, settings: {sim: {max_steps: 0}}}]",
          "settings of planner 'dynus'.*max_steps"),
@@ -228,6 +230,12 @@ planners: [dynus]
     # the names vlmnav.sim.worlds.load_world takes
     assert (a.world_spec, b.world_spec) == ("procedural:4", "procedural:4:30x30")
     assert a.seed != b.seed
+    # a procedural house is named as load_world names it
+    (house,) = expand_suite(parse_suite(
+        "name: h\nworlds: [{map: 'procedural-house:3:24x16', pairs: [{start: [1, 1], goal: [5, 5]}]}]\n"
+        "planners: [dynus]"
+    ))
+    assert house.world_spec == "procedural-house:3:24x16"
     with pytest.raises(ConfigError, match="width_m: Input should be greater than or equal to 12"):
         parse_suite("name: p\nworlds: [{procedural: {seed: 1, width_m: 5}}]\nsample: {count: 1}\nplanners: [dynus]")
 

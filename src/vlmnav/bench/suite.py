@@ -91,8 +91,9 @@ class ProceduralWorld(_Model):
 class WorldEntry(_Model):
     """One world of a suite and its pairs.
 
-    Exactly one of ``map`` (a bundled map name, or a ``.yaml``/``.yml``/``.npz``
-    file relative to the suite file) and ``procedural``. Pairs come from ``pairs``,
+    Exactly one of ``map`` (a bundled map name, a ``.yaml``/``.yml``/``.npz`` file
+    relative to the suite file, or a generated world as :func:`~vlmnav.sim.worlds.load_world`
+    names it, ``procedural-house:SEED[:WxH]`` say) and ``procedural`` (an office). Pairs come from ``pairs``,
     ``sample``, both, or, when the world gives neither, the suite's ``sample``.
     """
 
@@ -310,6 +311,15 @@ def _problems(exc: ValidationError) -> str:
 
 def _check_map(world: WorldEntry, base_dir: Path | None, source: str) -> None:
     if world.map is None:
+        return
+    if world.map.startswith("procedural"):
+        # a generated world by its load_world spec: how a suite names a procedural house
+        from vlmnav.sim.worlds import parse_procedural
+
+        try:
+            parse_procedural(world.map)
+        except MapError as exc:
+            raise ConfigError(f"{source}: world {world.label!r}: {exc}") from None
         return
     if Path(world.map).suffix.lower() in MAP_SUFFIXES:
         path = _map_path(world.map, base_dir)

@@ -43,11 +43,32 @@ from vlmnav.sim.procedural import procedural_house, procedural_office
 _PROCEDURAL = re.compile(
     r"^procedural(-house)?:(-?\d+)(?::(\d+(?:\.\d+)?)x(\d+(?:\.\d+)?))?$"
 )
-# generator, default size and what a source line calls it, by spec prefix
-_GENERATORS = {
-    None: (procedural_office, (40.0, 30.0), "office"),
-    "-house": (procedural_house, (20.0, 15.0), "house"),
-}
+_GENERATORS = {"office": procedural_office, "house": procedural_house}
+_DEFAULT_SIZES_M = {"office": (40.0, 30.0), "house": (20.0, 15.0)}
+
+
+def parse_procedural(text: str) -> tuple[str, int, tuple[float, float]]:
+    """``procedural:SEED[:WxH]`` (an office) or ``procedural-house:SEED[:WxH]``: the kind,
+    the seed and the size in metres (default 40 x 30 m for an office, 20 x 15 m for a house).
+
+    >>> parse_procedural("procedural-house:3:24x16"), parse_procedural("procedural:7")
+    (('house', 3, (24.0, 16.0)), ('office', 7, (40.0, 30.0)))
+
+    Raises
+    ------
+    MapError
+        If ``text`` is not such a spec.
+    """
+    m = _PROCEDURAL.match(text)
+    if not m:
+        raise MapError(
+            f"bad procedural world {text!r}: expected 'procedural:SEED', 'procedural:SEED:WxH', "
+            "'procedural-house:SEED' or 'procedural-house:SEED:WxH' "
+            "(W and H in metres, e.g. 'procedural:7:40x30')"
+        )
+    kind = "house" if m.group(1) else "office"
+    size = (float(m.group(3)), float(m.group(4))) if m.group(3) else _DEFAULT_SIZES_M[kind]
+    return kind, int(m.group(2)), size
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,16 +139,8 @@ def load_world(spec: str | Path, settings: Settings | None = None) -> World:
     settings = settings or Settings()
     text = str(spec)
     if text.startswith("procedural"):
-        m = _PROCEDURAL.match(text)
-        if not m:
-            raise MapError(
-                f"bad procedural world {text!r}: expected 'procedural:SEED', 'procedural:SEED:WxH', "
-                "'procedural-house:SEED' or 'procedural-house:SEED:WxH' "
-                "(W and H in metres, e.g. 'procedural:7:40x30')"
-            )
-        generate, default_size, kind = _GENERATORS[m.group(1)]
-        seed = int(m.group(2))
-        size = (float(m.group(3)), float(m.group(4))) if m.group(3) else default_size
+        kind, seed, size = parse_procedural(text)
+        generate = _GENERATORS[kind]
         try:
             grid = generate(seed, *size)
         except ConfigError as exc:
