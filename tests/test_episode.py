@@ -242,6 +242,19 @@ def test_bad_poses_raise_and_unreachable_goal_fails_with_reason(office):
     assert r.steps == 0 and r.path_length_m == 0.0 and r.optimal_length_m is None
 
 
+def test_a_5_cm_map_extruded_to_3d_takes_off_seeing_its_own_column():
+    # houseexpo_5c4be780 (5 cm) with 2.5 m walls and the 3D LiDAR: take-off scans every
+    # 20 cm left every other pair of voxel layers near the robot unseen, so its own column
+    # stayed unknown in the 2D map and no planner moved at all (stuck after 0 m)
+    s3 = S.updated(sim={"extrude_height_m": 2.5})
+    world = load_world("houseexpo_5c4be780", s3)
+    assert world.is_3d and world.truth.resolution == 0.05
+    r = run_episode(world, (18.275, 10.825), (8.025, 5.775), "dynus", s3, seed=901914641)
+    assert r.success, r.reason
+    assert 0.98 * r.optimal_length_m < r.path_length_m < 1.5 * r.optimal_length_m
+    assert crossed_occupied(world.truth_2d, r.path_xy) == 0
+
+
 def test_a_goal_only_the_fine_optimum_reaches_fails_at_once_with_its_reason():
     # willow_garage (2D, 5 cm): this pair's only way passes a gap a robot of radius
     # 0.3 m fits through on the fine map (the optimum, 31 m) but the local planner's

@@ -64,8 +64,6 @@ from vlmnav.sim.worlds import World, optimal_path, validate_pose
 
 #: Attempts at drawing a jittered start where the robot fits before keeping the given one.
 _JITTER_ATTEMPTS = 20
-#: Height step of the take-off scans (m).
-_TAKEOFF_STEP_M = 0.2
 
 
 def run_episode(
@@ -300,13 +298,16 @@ class EpisodeRun:
             self._map_2d = belief
 
     def takeoff(self) -> None:
-        """The first scans (a 3D world: while climbing to the LiDAR's height)."""
+        """The first scans (a 3D world: while climbing to the LiDAR's height, one scan per
+        voxel layer, as a 10 Hz LiDAR on a drone climbing at 0.5 m/s scans every 5 cm).
+        Coarser steps leave layers near the robot unseen, and on a 5 cm grid its own column
+        then stays unknown in the 2D map, where it cannot drive."""
         if isinstance(self.world.truth, VoxelGrid):
             z_top = self.settings.sensor.height_m
             z = self.settings.robot.z_min_m
             while z < z_top - 1e-9:
                 self.sense((*self.pos, z))
-                z += _TAKEOFF_STEP_M
+                z += self.world.truth.resolution
         self.sense(self.pos)
 
     def _drive(self, plan: LocalPlan, distance: float) -> None:
