@@ -386,7 +386,7 @@ def test_the_frontier_beyond_the_window_is_driven_to_and_given_up_like_any_front
     seen = office.truth_2d.states.copy()
     seen[120:, :] = UNKNOWN  # corridor A known up to x = 12 m: its frontier cells at x = 11.95
     grid = Grid2D(seen, 0.1)
-    beyond = Decision(subgoal_xy=(11.95, 2.05), label="", source="fallback",
+    beyond = Decision(subgoal_xy=(11.95, 2.05), label="", source="fallback", beyond_view=True,
                       fallback_reason="no candidate in view: the frontier beyond it nearest the goal")
     run.apply(run.submit(beyond, "start", 0.0))
     assert run.trigger(grid) is None and run.local_target() == (11.95, 2.05)

@@ -88,7 +88,7 @@ def test_no_frontier_at_all_heads_for_the_goal():
     s[80:90, 40:60] = 2  # wall the corridor off between robot and goal
     d = Planner(scorer=FixedScorer("C1")).decide(Grid2D(s, 0.1), (3.0, 5.0), (12.0, 5.0))
     assert d.source == "fallback" and d.label == "" and "no reachable frontier" in d.fallback_reason
-    assert d.subgoal_xy == (12.0, 5.0)
+    assert d.subgoal_xy == (12.0, 5.0) and not d.beyond_view
 
 
 def test_no_candidate_in_view_heads_for_the_frontier_beyond_it():
@@ -105,6 +105,7 @@ def test_no_candidate_in_view_heads_for_the_frontier_beyond_it():
     assert len(given_up) == 2
     d = planner.decide(g, robot, goal, exclude_xy=given_up)
     assert d.source == "fallback" and d.label == "" and "frontier beyond" in d.fallback_reason
+    assert d.beyond_view and d.to_dict()["subgoal"]["kind"] == "frontier"
     # the east end's cell on the robot's line: 47.95 m of corridor + 5.05 m on to the goal
     assert d.subgoal_xy == pytest.approx((49.95, 2.05))
 

@@ -22,8 +22,9 @@ class Decision:
     when the configured scorer produced nothing usable and another one (``scorer``)
     decided; ``fallback_reason`` then says why. With no candidate in the window,
     ``label`` is empty and the subgoal is the reachable frontier beyond it nearest the
-    goal (:func:`~vlmnav.candidates.view.frontier_beyond_view`), or, with none, the goal
-    itself (what DYNUS alone would do).
+    goal (:func:`~vlmnav.candidates.view.frontier_beyond_view`; ``beyond_view`` is then
+    true: a frontier to drive to, and to give up if the robot cannot get there), or,
+    with none, the goal itself (what DYNUS alone would do; ask again as the map grows).
     ``model_latency_s`` is the model's share of the latency as a simulated clock counts
     it (see :class:`~vlmnav.scoring.base.ScoreResult`); ``timings`` the wall times.
     """
@@ -34,6 +35,7 @@ class Decision:
     scorer: str | None = None
     fallback_reason: str | None = None
     subgoal: Candidate | None = None
+    beyond_view: bool = False
     candidates: list[Candidate] = field(default_factory=list)
     scores: list[CandidateScore] = field(default_factory=list)
     analysis: str = ""
@@ -92,8 +94,9 @@ class Decision:
             "subgoal": {
                 "label": self.label,
                 "world": list(self.subgoal_xy),
-                "kind": self.subgoal.kind if self.subgoal else None,
+                "kind": self.subgoal.kind if self.subgoal else ("frontier" if self.beyond_view else None),
                 "map_rc": list(self.subgoal.map_rc) if self.subgoal else None,
+                "beyond_view": self.beyond_view,
             },
             "source": self.source,
             "scorer": self.scorer,

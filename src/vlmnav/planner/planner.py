@@ -155,6 +155,7 @@ class Planner:
                     subgoal_xy=beyond,
                     label="",
                     source="fallback",
+                    beyond_view=True,
                     fallback_reason="no candidate in view: the frontier beyond it nearest the goal",
                     view=view,
                 )

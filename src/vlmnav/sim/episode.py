@@ -444,7 +444,7 @@ class EpisodeRun:
         if d.subgoal is not None and d.subgoal.known_way_out:
             # straight on out of a window without frontiers: a place to drive to
             self.subgoal_kind = "way out"
-        elif d.subgoal is None and math.dist(self.subgoal, self.goal) > 1e-6:
+        elif d.beyond_view:
             # no candidate in the window: the frontier beyond it, driven to like any
             # frontier. Asking again each cycle on the way would let straight on, back in
             # view as the robot swings, pull it back to where it stalled.
