@@ -343,8 +343,7 @@ class EpisodeRun:
         """The subgoal to drive to now; asks for, waits for and applies decisions."""
         if self.pending is not None and self.clock >= self.pending.arrives_s:
             self.apply(self.pending)
-        if self.subgoal_kind != "goal" and self.goal_known_reachable(grid):
-            self.head_for_goal()
+        if self.heads_for_goal(grid):
             return self.goal
         trigger = self.trigger(grid)
         if trigger is not None and self.pending is None:
@@ -456,6 +455,13 @@ class EpisodeRun:
         self.subgoal_done = False
         pending.record["applied_at_s"] = self.clock
         self.pending = None
+
+    def heads_for_goal(self, grid: Grid2D) -> bool:
+        """Is the robot now heading straight for the goal? It starts to (:meth:`head_for_goal`)
+        the first time the goal is reachable through known free space."""
+        if self.subgoal_kind != "goal" and self.goal_known_reachable(grid):
+            self.head_for_goal()
+        return self.subgoal_kind == "goal"
 
     def head_for_goal(self) -> None:
         """The goal is reachable through known free space: go straight to it, no scorer."""

@@ -210,9 +210,7 @@ class SubgoalNavEnv(gymnasium.Env):
             reason = run.ended(grid)
             if reason is not None:
                 return reason
-            if run.subgoal_kind != "goal" and run.goal_known_reachable(grid):
-                run.head_for_goal()
-            else:
+            if not run.heads_for_goal(grid):
                 trigger = run.trigger(grid)
                 if trigger is not None:
                     self._trigger = trigger
