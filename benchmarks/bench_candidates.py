@@ -1,4 +1,6 @@
-"""Time DESIGN.md steps 1-3 (3D -> 2D, window, candidates) on the Willow Garage 3D grid.
+"""Time DESIGN.md steps 1-3 (3D -> 2D, window, candidates) on the Willow Garage 3D grid,
+and the whole decision but for the model's answer: steps 1-3, the picture a VLM is sent
+(rendered and PNG-encoded) and the offline scorer's beliefs.
 
 Two cases: the fully known building, and only a 10 m disc around the robot observed
 (line of sight ignored: the disc is the worst case for the number of frontiers). A
@@ -23,6 +25,8 @@ import numpy as np
 from vlmnav.candidates.view import build_planning_view
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.maps.load import load_map
+from vlmnav.planner import Planner
+from vlmnav.render.image import render_window_png
 from vlmnav.settings import Settings
 
 ROBOT, GOAL = (30.0, 10.0), (36.0, 42.0)
@@ -70,6 +74,20 @@ def main() -> None:
         ms = median_ms(lambda g=grid: build_planning_view(g, ROBOT, GOAL, settings), args.repeats)
         print(f"{name:>20}: median {ms:6.1f} ms  ({len(view.candidates)} candidates; "
               f"{ms / 50:.2f} x the 50 ms budget of DESIGN.md section 6)")
+        planner = Planner(settings)  # the offline scorer: no model configured
+        decided = median_ms(lambda g=grid, planner=planner: planner.decide(g, ROBOT, GOAL), args.repeats)
+        how = planner.decide(grid, ROBOT, GOAL).source
+        if how == "direct":
+            print(f"{'':>20}  the whole decision: median {decided:6.1f} ms  (the goal is reachable: "
+                  "no scorer asked, no picture)")
+            continue
+
+        def with_picture(g=grid, planner=planner) -> None:
+            render_window_png(planner.decide(g, ROBOT, GOAL).view)
+
+        pictured = median_ms(with_picture, args.repeats)
+        print(f"{'':>20}  the whole decision: median {decided:6.1f} ms  (offline scorer); "
+              f"with the picture a VLM is sent (rendered, PNG): {pictured:6.1f} ms")
     grid, robot, goal = walled_in_corridor()
     view = build_planning_view(grid, robot, goal, settings)
     assert any(c.kind == "projection" for c in view.candidates), "straight on was not found"

@@ -44,6 +44,16 @@ def test_band_needs_enough_observed_free_voxels():
     assert g.states[:, 0].tolist() == [FREE, UNKNOWN, FREE]
 
 
+def test_a_band_of_many_fine_layers_counts_them_all():
+    # 1 mm voxels: 300 layers in the band, more than a byte counts
+    s = np.full((4, 1, 300), FREE, np.uint8)
+    s[1, 0, :140] = UNKNOWN  # 160 of 300 observed free
+    s[2, 0, :160] = UNKNOWN  # 140 of 300
+    s[3, 0, 299] = OCCUPIED
+    g = flatten_band(VoxelGrid(s, 0.001), 0.0, 0.3, min_free_fraction=0.5)
+    assert g.states[:, 0].tolist() == [FREE, FREE, UNKNOWN, OCCUPIED]
+
+
 def test_band_outside_grid_is_an_error():
     with pytest.raises(MapError, match="height band"):
         flatten_band(room_with_table(), 5.0, 6.0)

@@ -183,12 +183,15 @@ def build_planning_view(
         slice(max(x0 - margin, 0), min(x0 + span + margin, grid.shape[0])),
         slice(max(y0 - margin, 0), min(y0 + span + margin, grid.shape[1])),
     )
-    off = (region[0].start, region[1].start)
-    graph = GridGraph(passable[region])
+    # The graph needs only the box of the robot's reachable cells in the region (its cost
+    # grows with its area, and a growing map is mostly unknown): paths never leave it.
+    box = _bounding_box(passable[region], (region[0].start, region[1].start))
+    off = (box[0].start, box[1].start)
+    graph = GridGraph(passable[box])
     local_robot = (robot_cell[0] - off[0], robot_cell[1] - off[1])
     dist_local = graph.distances([local_robot]) * r
     distance = np.full(grid.shape, np.inf)
-    distance[region] = dist_local
+    distance[box] = dist_local
 
     goal_near = rm.reachable_near(goal_cell)
     goal_reachable = goal_near is not None
@@ -323,6 +326,19 @@ def build_planning_view(
         distance_from_robot=distance,
         settings=settings,
         excluded_xy=tuple(excluded),
+    )
+
+
+def _bounding_box(mask: np.ndarray, offset: tuple[int, int]) -> tuple[slice, slice]:
+    """Slices of the smallest box holding every ``True`` cell of ``mask`` (a part of a larger
+    grid whose corner is at ``offset``), in that grid's cells; the whole part when none is."""
+    xs = np.flatnonzero(mask.any(axis=1))
+    ys = np.flatnonzero(mask.any(axis=0))
+    if not xs.size:
+        return slice(offset[0], offset[0] + mask.shape[0]), slice(offset[1], offset[1] + mask.shape[1])
+    return (
+        slice(offset[0] + int(xs[0]), offset[0] + int(xs[-1]) + 1),
+        slice(offset[1] + int(ys[0]), offset[1] + int(ys[-1]) + 1),
     )
 
 

@@ -49,8 +49,11 @@ def flatten_band(
     band = np.ascontiguousarray(
         np.moveaxis(voxels.states[:, :, voxels.layers_in_band(z_min, z_max)], 2, 0)
     )
-    occupied = (band == OCCUPIED).any(axis=0)
-    free_count = np.count_nonzero(band == FREE, axis=0)
+    # States are UNKNOWN 0 < FREE 1 < OCCUPIED 2: a column is occupied where its maximum
+    # is, and where it is not, its sum counts its free voxels (two reductions, no compares;
+    # the sum of an occupied column may wrap round, it is not used)
+    occupied = band.max(axis=0, initial=UNKNOWN) == OCCUPIED
+    free_count = band.sum(axis=0, dtype=np.uint16 if band.shape[0] > 255 else np.uint8)
     free_enough = free_count >= min_free_fraction * band.shape[0] - 1e-9
     states = np.full(occupied.shape, UNKNOWN, np.uint8)
     states[free_enough] = FREE

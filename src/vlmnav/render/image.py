@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from vlmnav.candidates.view import PlanningView
@@ -145,10 +146,14 @@ def _label_size(text: str, layout: MapLayout) -> tuple[int, int]:
     return math.ceil(font.getlength(text)) + 2 * pad, layout.label_font_px + 2 * pad
 
 
-def _overlap(a, b) -> int:
-    w = min(a[2], b[2]) - max(a[0], b[0])
-    h = min(a[3], b[3]) - max(a[1], b[1])
-    return max(w, 0) * max(h, 0)
+def _overlaps(boxes: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """Overlap areas (pixels) of each of ``boxes`` (k, 4) with each of ``others`` (m, 4)."""
+    if len(others) == 0:
+        return np.zeros((len(boxes), 0), np.int64)
+    a, b = boxes[:, None, :], others[None, :, :]
+    w = np.minimum(a[..., 2], b[..., 2]) - np.maximum(a[..., 0], b[..., 0])
+    h = np.minimum(a[..., 3], b[..., 3]) - np.maximum(a[..., 1], b[..., 1])
+    return np.maximum(w, 0) * np.maximum(h, 0)
 
 
 def _covered_cells(box, layout: MapLayout) -> tuple[slice, slice]:
@@ -169,11 +174,13 @@ def place_labels(view: PlanningView, layout: MapLayout) -> list[LabelBox]:
     visible. Ties keep the first position, so placement is deterministic.
     """
     markers = map_markers(view)
-    marker_boxes = [layout.cell_box(m.rc) for m in markers]
+    marker_boxes = np.array([layout.cell_box(m.rc) for m in markers], np.int64).reshape(-1, 4)
     known = view.window.image() != UNKNOWN
     mx0, my0, mx1, my1 = layout.map_box
     placed: list[LabelBox] = []
     gap = 1
+    order = [("r", "c"), ("l", "c"), ("c", "t"), ("c", "b"),
+             ("r", "t"), ("l", "t"), ("r", "b"), ("l", "b")]
     for marker in markers:
         if not marker.show_label:
             continue
@@ -182,22 +189,20 @@ def place_labels(view: PlanningView, layout: MapLayout) -> list[LabelBox]:
         cx, cy = (left + right) // 2, (top + bottom) // 2
         xs = {"r": right + gap, "l": left - gap - w, "c": cx - w // 2}
         ys = {"b": bottom + gap, "t": top - gap - h, "c": cy - h // 2}
-        order = [("r", "c"), ("l", "c"), ("c", "t"), ("c", "b"),
-                 ("r", "t"), ("l", "t"), ("r", "b"), ("l", "b")]
-        best, best_cost = None, None
+        # keep each box inside the map, shifting it along the border if need be
+        boxes = []
         for hx, vy in order:
-            x, y = xs[hx], ys[vy]
-            # keep the box inside the map, shifting it along the border if need be
-            x = min(max(x, mx0), mx1 - w)
-            y = min(max(y, my0), my1 - h)
-            box = (x, y, x + w, y + h)
-            clash = sum(_overlap(box, p.box) for p in placed)
-            hides = sum(
-                _overlap(box, mb) for mb, m in zip(marker_boxes, markers, strict=True) if m is not marker
-            )
-            own = _overlap(box, layout.cell_box(marker.rc))
+            x = min(max(xs[hx], mx0), mx1 - w)
+            y = min(max(ys[vy], my0), my1 - h)
+            boxes.append((x, y, x + w, y + h))
+        boxes_a = np.array(boxes, np.int64)
+        clash = _overlaps(boxes_a, np.array([p.box for p in placed], np.int64).reshape(-1, 4)).sum(axis=1)
+        # every marker's cell counts, its own too: the label should not hide its marker
+        hides = _overlaps(boxes_a, marker_boxes).sum(axis=1)
+        best, best_cost = None, None
+        for j, box in enumerate(boxes):
             rows, cols = _covered_cells(box, layout)
-            cost = (clash, hides + own, int(known[rows, cols].sum()))
+            cost = (int(clash[j]), int(hides[j]), int(known[rows, cols].sum()))
             if best_cost is None or cost < best_cost:
                 best, best_cost = box, cost
         placed.append(LabelBox(marker.label, marker.key, best))
@@ -205,10 +210,11 @@ def place_labels(view: PlanningView, layout: MapLayout) -> list[LabelBox]:
 
 
 def _map_picture(view: PlanningView, layout: MapLayout, markers: list[Marker]) -> Image.Image:
-    """The picture before text: margin, cells with their markers, grid lines, frame."""
+    """The picture before the labels: margin with ticks, cells with their markers, grid
+    lines, frame."""
     cells = state_colors()[view.window.image()]
     x0, y0, x1, y1 = layout.map_box
-    image = Image.new("RGB", (layout.px, layout.px), MARGIN_RGB)
+    image = _margin(layout).copy()
     image.paste(Image.fromarray(cells, "RGB").resize((x1 - x0, y1 - y0), Image.Resampling.NEAREST), (x0, y0))
     draw = ImageDraw.Draw(image)
     # grid lines on the tick boundaries (first pixel row / column of the cell after
@@ -222,6 +228,15 @@ def _map_picture(view: PlanningView, layout: MapLayout, markers: list[Marker]) -
     for m in markers:
         left, top, right, bottom = layout.cell_box(m.rc)
         draw.rectangle([left, top, right - 1, bottom - 1], fill=COLORS[m.key])
+    return image
+
+
+@lru_cache(maxsize=8)
+def _margin(layout: MapLayout) -> Image.Image:
+    """The margin with its ticks and numbers, the same for every view of a layout (drawn
+    once: the text is most of a picture's drawing time). Nothing drawn later reaches it."""
+    image = Image.new("RGB", (layout.px, layout.px), MARGIN_RGB)
+    _draw_ticks(ImageDraw.Draw(image), layout)
     return image
 
 
@@ -264,7 +279,6 @@ def render_window(view: PlanningView, px: int | None = None) -> Image.Image:
         draw.rectangle([lb.box[0], lb.box[1], lb.box[2] - 1, lb.box[3] - 1], fill=fill, outline=(0, 0, 0))
         centre = ((lb.box[0] + lb.box[2]) / 2, (lb.box[1] + lb.box[3]) / 2)
         draw.text(centre, lb.label, fill=text_rgb_on(fill), font=font, anchor="mm")
-    _draw_ticks(draw, layout)
     return image
 
 
