@@ -26,7 +26,7 @@ import json
 import math
 import os
 import tempfile
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from vlmnav.errors import VlmnavError
@@ -103,17 +103,23 @@ class EpisodeResult:
 
     def summary(self) -> dict:
         """The metrics without the log (JSON-ready)."""
-        d = self.to_dict()
-        return {k: d[k] for k in SUMMARY_KEYS}
+        return self._json({k: getattr(self, k) for k in SUMMARY_KEYS})
 
     def to_dict(self) -> dict:
         """Everything, JSON-ready; ``ratio`` and ``spl`` are included for readers."""
-        d = asdict(self)
-        for key in ("start", "goal", "start_actual"):
-            if d[key] is not None:
-                d[key] = [float(v) for v in d[key]]
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["ratio"] = self.ratio
         d["spl"] = self.spl
+        return self._json(d)
+
+    @staticmethod
+    def _json(d: dict) -> dict:
+        # _finite copies every container, so the log's records are not shared with the
+        # result (dataclasses.asdict would copy them once more, at a tenth of an episode's
+        # time for a long one)
+        for key in ("start", "goal", "start_actual"):
+            if d.get(key) is not None:
+                d[key] = [float(v) for v in d[key]]
         return _finite(d)
 
     @classmethod
