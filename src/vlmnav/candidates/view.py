@@ -32,7 +32,7 @@ from vlmnav.errors import MapError
 from vlmnav.maps.grid import OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.projection import dilate_disk, flatten_band, nearest_true, reachable_map
-from vlmnav.perception.window import MapWindow, fit_window, robot_window
+from vlmnav.perception.window import MapWindow, block_stack, fit_window, robot_window
 from vlmnav.settings import Settings
 
 
@@ -478,7 +478,7 @@ def _pool(mask: np.ndarray, k: int) -> np.ndarray:
         return mask
     nx, ny = mask.shape
     padded = np.pad(mask, ((0, -nx % k), (0, -ny % k)))
-    return padded.reshape(padded.shape[0] // k, k, padded.shape[1] // k, k).any(axis=(1, 3))
+    return block_stack(padded, k).any(axis=0)
 
 
 def _touches(cells: np.ndarray, cell, offset) -> bool:

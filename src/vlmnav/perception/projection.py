@@ -45,10 +45,11 @@ def flatten_band(
     >>> int(flatten_band(v, 0.0, 1.2).states[0, 0]) == OCCUPIED
     True
     """
-    # z first and contiguous: numpy reduces over a leading axis many times faster
-    band = np.ascontiguousarray(
-        np.moveaxis(voxels.states[:, :, voxels.layers_in_band(z_min, z_max)], 2, 0)
-    )
+    # z first and contiguous: numpy reduces over a leading axis many times faster. Two
+    # copies (the band's bytes of each column, then their transpose) beat one strided one.
+    nx, ny = voxels.shape[:2]
+    columns = np.ascontiguousarray(voxels.states[:, :, voxels.layers_in_band(z_min, z_max)])
+    band = np.ascontiguousarray(columns.reshape(nx * ny, -1).T).reshape(-1, nx, ny)
     # States are UNKNOWN 0 < FREE 1 < OCCUPIED 2: a column is occupied where its maximum
     # is, and where it is not, its sum counts its free voxels (two reductions, no compares;
     # the sum of an occupied column may wrap round, it is not used)

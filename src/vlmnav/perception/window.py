@@ -93,6 +93,23 @@ class MapWindow:
         return self.grid.extent
 
 
+def block_stack(cells: np.ndarray, k: int) -> np.ndarray:
+    """The ``k x k`` blocks of a 2D array (each side a multiple of ``k``) as an array
+    ``(k * k, nx // k, ny // k)``: the cells of block ``(i, j)`` are ``out[:, i, j]``.
+
+    Reducing it over its first axis is many times faster than reducing the blocks over
+    two inner axes, which is why it is a copy, in this order.
+
+    >>> a = np.arange(16).reshape(4, 4)
+    >>> block_stack(a, 2).max(axis=0).tolist()
+    [[5, 7], [13, 15]]
+    """
+    nx, ny = cells.shape
+    return np.ascontiguousarray(
+        cells.reshape(nx // k, k, ny // k, k).transpose(1, 3, 0, 2)
+    ).reshape(k * k, nx // k, ny // k)
+
+
 def downsample(grid: Grid2D, cell0: tuple[int, int], k: int, size_cells: int,
                free_fraction: float = 0.5) -> MapWindow:
     """Cut the window with lower-left full-resolution cell ``cell0`` and down-sample it."""
@@ -105,9 +122,13 @@ def downsample(grid: Grid2D, cell0: tuple[int, int], k: int, size_cells: int,
     full = np.full((span, span), UNKNOWN, np.uint8)
     if xs < xe and ys < ye:
         full[xs - x0 : xe - x0, ys - y0 : ye - y0] = grid.states[xs:xe, ys:ye]
-    blocks = full.reshape(size_cells, k, size_cells, k)
-    occupied = (blocks == OCCUPIED).any(axis=(1, 3))
-    free = (blocks == FREE).sum(axis=(1, 3)) >= free_fraction * k * k - 1e-9
+    blocks = block_stack(full, k)
+    # States are UNKNOWN 0 < FREE 1 < OCCUPIED 2: a block is occupied where its maximum
+    # is, and where it is not, its sum counts its free cells (an occupied block's sum may
+    # wrap round, it is not used)
+    occupied = blocks.max(axis=0) == OCCUPIED
+    free_count = blocks.sum(axis=0, dtype=np.uint16 if k * k > 255 else np.uint8)
+    free = free_count >= free_fraction * k * k - 1e-9
     coarse = np.full((size_cells, size_cells), UNKNOWN, np.uint8)
     coarse[free] = FREE
     coarse[occupied] = OCCUPIED

@@ -140,6 +140,7 @@ class LabelBox:
     box: tuple[int, int, int, int]
 
 
+@lru_cache(maxsize=256)
 def _label_size(text: str, layout: MapLayout) -> tuple[int, int]:
     font = _font(layout.label_font_px)
     pad = max(2, layout.label_font_px // 6)

@@ -58,6 +58,7 @@ from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
 from vlmnav.maps.visibility import segments_clear, shortcut_path
 from vlmnav.perception.geodesic import GridGraph, polyline_length
 from vlmnav.perception.projection import dilate_disk, disk_around
+from vlmnav.perception.window import block_stack
 from vlmnav.settings import Settings
 
 #: A path stops this many cells (of the fine map) before the first cell it may not touch.
@@ -207,9 +208,12 @@ def downsample(grid: Grid2D, k: int, bounds: tuple[float, float, float, float] |
             ((0, want[0] - fine.shape[0]), (0, want[1] - fine.shape[1])),
             constant_values=OCCUPIED,
         )
-    blocks = fine.reshape(bx1 - bx0, k, by1 - by0, k)
-    occupied = (blocks == OCCUPIED).any(axis=(1, 3))
-    known_free = (blocks == FREE).all(axis=(1, 3))
+    # states are UNKNOWN 0 < FREE 1 < OCCUPIED 2: occupied where a block's maximum is,
+    # known free where its minimum and maximum both are FREE
+    blocks = block_stack(fine, k)
+    high, low = blocks.max(axis=0), blocks.min(axis=0)
+    occupied = high == OCCUPIED
+    known_free = (low == FREE) & (high == FREE)
     return CoarseMap(occupied, known_free, k, (bx0, by0), r * k, grid.origin)
 
 
