@@ -45,6 +45,24 @@ class CellState(IntEnum):
 UNKNOWN, FREE, OCCUPIED = CellState.UNKNOWN, CellState.FREE, CellState.OCCUPIED
 
 
+def stacked_states(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Over the first axis of a stack of cell states (a voxel column's band, the cells of a
+    block): where any is occupied, and how many are free where none is.
+
+    States are ordered, UNKNOWN 0 < FREE 1 < OCCUPIED 2, so a maximum and a sum do it, which
+    numpy reduces much faster than compares. Where a stack holds an occupied cell its free
+    count is not defined.
+
+    >>> s = np.array([[FREE, FREE, UNKNOWN], [FREE, OCCUPIED, UNKNOWN]], np.uint8)
+    >>> occupied, free = stacked_states(s)
+    >>> occupied.tolist(), free[~occupied].tolist()
+    ([False, True, False], [2, 0])
+    """
+    occupied = stack.max(axis=0, initial=UNKNOWN) == OCCUPIED
+    free = stack.sum(axis=0, dtype=np.uint16 if stack.shape[0] > 255 else np.uint8)
+    return occupied, free
+
+
 def _check_states(states: object, ndim: int) -> np.ndarray:
     if not isinstance(states, np.ndarray):
         raise MapError(f"grid states must be a numpy array, got {type(states).__name__}")

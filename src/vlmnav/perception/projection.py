@@ -21,7 +21,7 @@ import numpy as np
 from scipy import ndimage
 
 from vlmnav.errors import PoseError
-from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid, stacked_states
 
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
@@ -50,11 +50,7 @@ def flatten_band(
     nx, ny = voxels.shape[:2]
     columns = np.ascontiguousarray(voxels.states[:, :, voxels.layers_in_band(z_min, z_max)])
     band = np.ascontiguousarray(columns.reshape(nx * ny, -1).T).reshape(-1, nx, ny)
-    # States are UNKNOWN 0 < FREE 1 < OCCUPIED 2: a column is occupied where its maximum
-    # is, and where it is not, its sum counts its free voxels (two reductions, no compares;
-    # the sum of an occupied column may wrap round, it is not used)
-    occupied = band.max(axis=0, initial=UNKNOWN) == OCCUPIED
-    free_count = band.sum(axis=0, dtype=np.uint16 if band.shape[0] > 255 else np.uint8)
+    occupied, free_count = stacked_states(band)
     free_enough = free_count >= min_free_fraction * band.shape[0] - 1e-9
     states = np.full(occupied.shape, UNKNOWN, np.uint8)
     states[free_enough] = FREE

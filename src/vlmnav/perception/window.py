@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, to_image_order
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, stacked_states, to_image_order
 
 
 def downsample_factor(size_m: float, size_cells: int, resolution: float) -> int:
@@ -122,12 +122,7 @@ def downsample(grid: Grid2D, cell0: tuple[int, int], k: int, size_cells: int,
     full = np.full((span, span), UNKNOWN, np.uint8)
     if xs < xe and ys < ye:
         full[xs - x0 : xe - x0, ys - y0 : ye - y0] = grid.states[xs:xe, ys:ye]
-    blocks = block_stack(full, k)
-    # States are UNKNOWN 0 < FREE 1 < OCCUPIED 2: a block is occupied where its maximum
-    # is, and where it is not, its sum counts its free cells (an occupied block's sum may
-    # wrap round, it is not used)
-    occupied = blocks.max(axis=0) == OCCUPIED
-    free_count = blocks.sum(axis=0, dtype=np.uint16 if k * k > 255 else np.uint8)
+    occupied, free_count = stacked_states(block_stack(full, k))
     free = free_count >= free_fraction * k * k - 1e-9
     coarse = np.full((size_cells, size_cells), UNKNOWN, np.uint8)
     coarse[free] = FREE
