@@ -42,6 +42,10 @@ def median_ms(fn, repeats: int) -> float:
     return 1000 * statistics.median(times)
 
 
+def _count(items, noun: str) -> str:
+    return f"{len(items)} {noun}{'' if len(items) == 1 else 's'}"
+
+
 def walled_in_corridor() -> tuple[Grid2D, tuple[float, float], tuple[float, float]]:
     """A corridor (x = 10 .. 12 m) seen 25 m north of its closed south end, where the
     robot stands; the goal 9 m east behind its seen wall; a 2067 x 606 cell map."""
@@ -72,7 +76,7 @@ def main() -> None:
     for name, grid in (("fully known", full), ("10 m disc observed", partial)):
         view = build_planning_view(grid, ROBOT, GOAL, settings)
         ms = median_ms(lambda g=grid: build_planning_view(g, ROBOT, GOAL, settings), args.repeats)
-        print(f"{name:>20}: median {ms:6.1f} ms  ({len(view.candidates)} candidates; "
+        print(f"{name:>20}: median {ms:6.1f} ms  ({_count(view.candidates, 'candidate')}; "
               f"{ms / 50:.2f} x the 50 ms budget of DESIGN.md section 6)")
         planner = Planner(settings)  # the offline scorer: no model configured
         decided = median_ms(lambda g=grid, planner=planner: planner.decide(g, ROBOT, GOAL), args.repeats)
@@ -92,7 +96,7 @@ def main() -> None:
     view = build_planning_view(grid, robot, goal, settings)
     assert any(c.kind == "projection" for c in view.candidates), "straight on was not found"
     ms = median_ms(lambda: build_planning_view(grid, robot, goal, settings), args.repeats)
-    print(f"{'walled-in corridor':>20}: median {ms:6.1f} ms  ({len(view.candidates)} candidates; "
+    print(f"{'walled-in corridor':>20}: median {ms:6.1f} ms  ({_count(view.candidates, 'candidate')}; "
           f"a 2D map of {grid.shape[0]} x {grid.shape[1]} cells; straight on searched beyond the window)")
 
 
