@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vlmnav.errors import MapError
-from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
+from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D, stacked_states
 from vlmnav.maps.visibility import segments_clear, shortcut_path
 from vlmnav.perception.geodesic import GridGraph, polyline_length
 from vlmnav.perception.projection import dilate_disk, disk_around
@@ -208,12 +208,8 @@ def downsample(grid: Grid2D, k: int, bounds: tuple[float, float, float, float] |
             ((0, want[0] - fine.shape[0]), (0, want[1] - fine.shape[1])),
             constant_values=OCCUPIED,
         )
-    # states are UNKNOWN 0 < FREE 1 < OCCUPIED 2: occupied where a block's maximum is,
-    # known free where its minimum and maximum both are FREE
-    blocks = block_stack(fine, k)
-    high, low = blocks.max(axis=0), blocks.min(axis=0)
-    occupied = high == OCCUPIED
-    known_free = (low == FREE) & (high == FREE)
+    occupied, free_count = stacked_states(block_stack(fine, k))
+    known_free = ~occupied & (free_count == k * k)
     return CoarseMap(occupied, known_free, k, (bx0, by0), r * k, grid.origin)
 
 
