@@ -31,7 +31,13 @@ from vlmnav.candidates.model import Candidate
 from vlmnav.errors import MapError
 from vlmnav.maps.grid import OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.perception.geodesic import GridGraph
-from vlmnav.perception.projection import dilate_disk, flatten_band, nearest_true, reachable_map
+from vlmnav.perception.projection import (
+    bounding_box,
+    dilate_disk,
+    flatten_band,
+    nearest_true,
+    reachable_map,
+)
 from vlmnav.perception.window import MapWindow, block_stack, fit_window, robot_window
 from vlmnav.settings import Settings
 
@@ -185,7 +191,10 @@ def build_planning_view(
     )
     # The graph needs only the box of the robot's reachable cells in the region (its cost
     # grows with its area, and a growing map is mostly unknown): paths never leave it.
-    box = _bounding_box(passable[region], (region[0].start, region[1].start))
+    inner = bounding_box(passable[region])
+    box = region if inner is None else tuple(
+        slice(part.start + i.start, part.start + i.stop) for part, i in zip(region, inner, strict=True)
+    )
     off = (box[0].start, box[1].start)
     graph = GridGraph(passable[box])
     local_robot = (robot_cell[0] - off[0], robot_cell[1] - off[1])
@@ -329,19 +338,6 @@ def build_planning_view(
     )
 
 
-def _bounding_box(mask: np.ndarray, offset: tuple[int, int]) -> tuple[slice, slice]:
-    """Slices of the smallest box holding every ``True`` cell of ``mask`` (a part of a larger
-    grid whose corner is at ``offset``), in that grid's cells; the whole part when none is."""
-    xs = np.flatnonzero(mask.any(axis=1))
-    ys = np.flatnonzero(mask.any(axis=0))
-    if not xs.size:
-        return slice(offset[0], offset[0] + mask.shape[0]), slice(offset[1], offset[1] + mask.shape[1])
-    return (
-        slice(offset[0] + int(xs[0]), offset[0] + int(xs[-1]) + 1),
-        slice(offset[1] + int(ys[0]), offset[1] + int(ys[-1]) + 1),
-    )
-
-
 def frontier_beyond_view(view: PlanningView) -> tuple[float, float] | None:
     """Where to go when the window offers no candidate: the frontier cell of the whole
     map, reachable through known free space and not near a place left out
@@ -363,14 +359,12 @@ def frontier_beyond_view(view: PlanningView) -> tuple[float, float] | None:
     ((), [49.95, 2.05])
     """
     grid, r = view.map, view.map.resolution
-    seen = np.argwhere(grid.states != UNKNOWN)
-    if not len(seen):
-        return None
     # beyond the seen part of the map nothing is reachable; one cell of margin keeps its
     # edge from looking like the map's
-    lo = np.maximum(seen.min(axis=0) - 1, 0)
-    hi = np.minimum(seen.max(axis=0) + 2, grid.shape)
-    part = (slice(int(lo[0]), int(hi[0])), slice(int(lo[1]), int(hi[1])))
+    part = bounding_box(grid.states != UNKNOWN, margin=1)
+    if part is None:
+        return None
+    lo = np.array([part[0].start, part[1].start])
     robot = (view.robot_cell[0] - int(lo[0]), view.robot_cell[1] - int(lo[1]))
     distance = GridGraph(view.passable[part]).distances([robot]) * r
     frontier = frontier_mask(grid.states[part]) & view.passable[part] & np.isfinite(distance)

@@ -181,17 +181,35 @@ def reachable_map(
     return ReachableMap(grid.with_states(out), reach, robot_cell, radius_m)
 
 
+def bounding_box(mask: np.ndarray, margin: int = 0) -> tuple[slice, slice] | None:
+    """Slices of the smallest box holding every ``True`` cell of a 2D ``mask``, grown by
+    ``margin`` cells and cut to the array; ``None`` when no cell is ``True``.
+
+    >>> m = np.zeros((6, 5), bool); m[2, 1] = m[3, 3] = True
+    >>> bounding_box(m), bounding_box(m, margin=2)
+    ((slice(2, 4, None), slice(1, 4, None)), (slice(0, 6, None), slice(0, 5, None)))
+    """
+    xs = np.flatnonzero(mask.any(axis=1))
+    if not xs.size:
+        return None
+    ys = np.flatnonzero(mask.any(axis=0))
+    return (
+        slice(max(int(xs[0]) - margin, 0), min(int(xs[-1]) + margin + 1, mask.shape[0])),
+        slice(max(int(ys[0]) - margin, 0), min(int(ys[-1]) + margin + 1, mask.shape[1])),
+    )
+
+
 def _known_box(states: np.ndarray, cell, margin: int) -> tuple[slice, slice]:
     """Bounding box of the known cells and ``cell``, grown by ``margin``, cut to the grid."""
-    xs = np.flatnonzero((states != UNKNOWN).any(axis=1))
-    ys = np.flatnonzero((states != UNKNOWN).any(axis=0))
-    x_lo = min(int(xs[0]), cell[0]) if xs.size else cell[0]
-    x_hi = max(int(xs[-1]), cell[0]) if xs.size else cell[0]
-    y_lo = min(int(ys[0]), cell[1]) if ys.size else cell[1]
-    y_hi = max(int(ys[-1]), cell[1]) if ys.size else cell[1]
+    known = bounding_box(states != UNKNOWN)
+    lo = [int(cell[0]), int(cell[1])]
+    hi = [int(cell[0]) + 1, int(cell[1]) + 1]
+    if known is not None:
+        lo = [min(lo[i], known[i].start) for i in (0, 1)]
+        hi = [max(hi[i], known[i].stop) for i in (0, 1)]
     return (
-        slice(max(x_lo - margin, 0), min(x_hi + margin + 1, states.shape[0])),
-        slice(max(y_lo - margin, 0), min(y_hi + margin + 1, states.shape[1])),
+        slice(max(lo[0] - margin, 0), min(hi[0] + margin, states.shape[0])),
+        slice(max(lo[1] - margin, 0), min(hi[1] + margin, states.shape[1])),
     )
 
 
