@@ -42,6 +42,22 @@ def test_clusters_are_8_connected_and_short_ones_dropped():
     assert [c.size for c in long_only] == [12]
 
 
+def test_the_window_edge_is_no_frontier_where_the_map_goes_on():
+    # All free but an unseen 10 x 10 m block at x 40..50, y 25..35 m. The robot-centred
+    # window (cells 180..419, i.e. 18..42 m) holds the block's west face (x cell 399,
+    # y cells 249..350: 102 cells) and 20 cells of its south and north faces each (x
+    # cells 400..419): 142 frontier cells. The free cells just outside the window are
+    # no frontier: the map goes on there.
+    s = np.full((600, 600), FREE, np.uint8)
+    s[400:500, 250:350] = UNKNOWN
+    view = build_planning_view(Grid2D(s, 0.1), (30.0, 30.0), (55.0, 30.0), NO_DEDUP)
+    assert view.window.cell0 == (180, 180)
+    frontier = [c for c in view.candidates if c.kind == "frontier"]
+    assert sum(c.cluster_size for c in frontier) == 142
+    assert len(frontier) == 3  # the 6 m pieces: west face twice, the north corner
+    assert all(frontier_mask(s)[c.cell] for c in frontier)
+
+
 def test_representative_is_a_reachable_cell_of_its_cluster_nearest_the_centroid():
     s = np.full((20, 20), OCCUPIED, np.uint8)
     s[1:19, 1:19] = FREE

@@ -72,7 +72,8 @@ def test_fallback_failing_too_ends_with_greedy():
     d = Planner(scorer=FixedScorer(error=ValueError("a")), fallback=FixedScorer(error=ValueError("b"))).decide(
         twin_corridors(), (6.0, 4.5), (18.0, 4.5)
     )
-    assert d.source == "fallback" and d.scorer == "greedy" and "fixed failed too" in d.fallback_reason
+    assert d.source == "fallback" and d.scorer == "greedy"
+    assert d.fallback_reason == "ValueError: a; fixed failed too: ValueError: b"
 
 
 def test_bad_map_or_pose_still_gives_a_decision():
@@ -126,3 +127,15 @@ def test_decision_json_round_trip():
     assert data["subgoal"]["label"] == d.label and data["source"] == "greedy"
     beliefs = [c["belief"] for c in data["candidates"]]
     assert np.isclose(sum(beliefs), 1.0)
+
+
+def test_a_goal_given_back_as_unreachable_is_not_driven_to_again():
+    # The goal is in reach on the map, but the robot's planner found no way to it (as
+    # when its coarser map closes a gap): the decision looks for another way.
+    g, robot, goal = twin_corridors(), (6.0, 4.5), (10.0, 4.5)
+    planner = Planner(scorer=GreedyFrontierScorer())
+    assert planner.decide(g, robot, goal).source == "direct"
+    d = planner.decide(g, robot, goal, exclude_xy=[goal])
+    assert d.source == "greedy" and d.subgoal.kind == "frontier"
+    assert all(c.kind != "goal" for c in d.candidates)
+    assert d.subgoal_xy[0] > 14.0  # the corridors' open ends, where unknown space begins

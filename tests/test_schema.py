@@ -142,6 +142,13 @@ def test_missing_analysis_or_justification_is_tolerated():
         ('{"C1": {"belief": NaN}, "C2": {"belief": 0.5}, "K": {"belief": 0.5}}', "nan_belief"),
         ('{"C1": {"belief": Infinity}, "C2": {"belief": 0.5}, "K": {"belief": 0}}', "nan_belief"),
         ('{"C1": {"belief": 1e400}, "C2": {"belief": 0.5}, "K": {"belief": 0}}', "nan_belief"),
+        # an integer beyond the float range, one beyond Python's 4300-digit limit, and
+        # nesting deeper than the decoder's recursion: each is an answer, not a crash
+        pytest.param('{"C1": {"belief": 1' + "0" * 400 + '}, "C2": {"belief": 0.5}, "K": {"belief": 0}}',
+                     "nan_belief", id="integer-beyond-float"),
+        pytest.param('{"C1": {"belief": ' + "9" * 5000 + '}, "C2": {"belief": 0.5}, "K": {"belief": 0}}',
+                     "malformed_json", id="integer-of-5000-digits"),
+        pytest.param("[" * 100_000, "malformed_json", id="nested-100000-deep"),
         (answer({"C1": "0.5", "C2": 0.3, "K": 0.2}), "non_numeric_belief"),
         (answer({"C1": True, "C2": 0.3, "K": 0.2}), "non_numeric_belief"),
         (answer({"C1": None, "C2": 0.3, "K": 0.2}), "non_numeric_belief"),

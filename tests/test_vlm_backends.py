@@ -281,6 +281,19 @@ def test_cache_serves_repeated_prompts(chat_server, fake_keys, tmp_path):
     assert len(chat_server.requests) == 6
 
 
+def test_a_cache_that_cannot_be_written_costs_no_answer_and_no_record(chat_server, fake_keys, tmp_path):
+    chat_server.script = [answer({"C1": 0.1, "P": 0.6, "C2": 0.3})]
+    not_a_directory = tmp_path / "cache"
+    not_a_directory.write_text("a file where the cache should be")
+    transcript = tmp_path / "t.jsonl"
+    s = settings_for(chat_server, samples=3, cache_dir=str(not_a_directory), transcript=str(transcript))
+    with pytest.warns(RuntimeWarning, match="vlm.cache_dir"):
+        result = VLMScorer(s).score(junction_view(s))
+    assert result.samples_ok == 3 and result.beliefs["P"] > 0.5
+    records = [json.loads(line) for line in transcript.read_text().splitlines()]
+    assert [r["event"] for r in records] == ["answer"] * 3
+
+
 def test_model_specs():
     assert parse_model_spec("openai:gpt-4.1-2025-04-14") == ("openai", "gpt-4.1-2025-04-14")
     assert parse_model_spec("openai:llama3.2-vision:11b") == ("openai", "llama3.2-vision:11b")

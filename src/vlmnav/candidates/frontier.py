@@ -55,6 +55,8 @@ def frontier_clusters(
     reachable: np.ndarray,
     min_length_cells: float = 0.0,
     max_length_cells: float = np.inf,
+    *,
+    frontier: np.ndarray | None = None,
 ) -> list[FrontierCluster]:
     """Cluster the frontier of ``states`` and pick each cluster's representative.
 
@@ -63,8 +65,11 @@ def frontier_clusters(
     and so are clusters with no reachable cell. Clusters longer than
     ``max_length_cells`` are split (:func:`split_cluster`). The order is
     deterministic (by the clusters' first cell in ``[ix, iy]`` scan order).
+    ``frontier`` gives the frontier cells when they are not :func:`frontier_mask` of
+    ``states`` (a piece of a larger map, whose edge cells have neighbours beyond it).
     """
-    frontier = frontier_mask(states)
+    if frontier is None:
+        frontier = frontier_mask(states)
     labels, n = ndimage.label(frontier, structure=_EIGHT)
     if n == 0:
         return []

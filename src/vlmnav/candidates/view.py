@@ -88,6 +88,11 @@ class PlanningView:
     def labels(self) -> list[str]:
         return [c.label for c in self.candidates]
 
+    def excludes(self, xy) -> bool:
+        """Is ``xy`` within ``candidates.exclude_radius_m`` of an excluded place?"""
+        radius = self.settings.candidates.exclude_radius_m
+        return any(math.dist(xy, e) <= radius for e in self.excluded_xy)
+
     def best_label(self, beliefs: dict[str, float]) -> str:
         """The label with the highest belief; ties go to the candidate nearer the robot
         (geodesic), as the paper's prompt asks, then to the label."""
@@ -272,8 +277,9 @@ def build_planning_view(
             part = (slice(int(lo[0]), int(hi[0])), slice(int(lo[1]), int(hi[1])))
             straight_on_cell = way_on(part, goal_cell, settings.candidates.straight_on_far_cell_m)
 
-    # Frontier clusters of the window's full-resolution area (plus a one-cell rim so
-    # that neighbour tests at the edge see the map beyond).
+    # Frontier clusters of the window's full-resolution area. A one-cell rim lets the
+    # neighbour test at the window's edge see the map beyond; the rim's own cells are
+    # not the window's and take no part (as frontier_mask would make every free one).
     wx0, wy0 = max(x0 - 1, 0), max(y0 - 1, 0)
     wx1, wy1 = min(x0 + span + 1, grid.shape[0]), min(y0 + span + 1, grid.shape[1])
     frontiers: list[Candidate] = []
@@ -281,9 +287,15 @@ def build_planning_view(
     if wx0 < wx1 and wy0 < wy1:
         sub_states = grid.states[wx0:wx1, wy0:wy1]
         sub_reach = passable[wx0:wx1, wy0:wy1] & np.isfinite(distance[wx0:wx1, wy0:wy1])
+        sub_frontier = np.zeros(sub_states.shape, bool)
+        inner = (
+            slice(max(x0, 0) - wx0, min(x0 + span, grid.shape[0]) - wx0),
+            slice(max(y0, 0) - wy0, min(y0 + span, grid.shape[1]) - wy0),
+        )
+        sub_frontier[inner] = frontier_mask(sub_states)[inner]
         min_len = settings.candidates.min_cluster_length_m / r
         max_len = settings.candidates.max_cluster_length_m / r
-        for cl in frontier_clusters(sub_states, sub_reach, min_len, max_len):
+        for cl in frontier_clusters(sub_states, sub_reach, min_len, max_len, frontier=sub_frontier):
             if straight_on_cell is not None and _touches(cl.cells, straight_on_cell, (wx0, wy0)):
                 straight_on_cluster = (cl.size, cl.length_cells)
             if cl.representative is None:

@@ -139,7 +139,9 @@ class Planner:
             )
 
     def _without_scorer(self, view: PlanningView) -> Decision | None:
-        if view.goal_reachable:
+        # an excluded goal is one the robot's own planner found no way to, though the
+        # map shows one (a gap its coarser map closes): look for another way instead
+        if view.goal_reachable and not view.excludes(view.goal_xy):
             return Decision(
                 subgoal_xy=view.goal_xy,
                 label="G",
@@ -177,8 +179,9 @@ class Planner:
         except Exception as exc:
             backup = _failed(self.fallback, exc)
         if not _usable(backup, view):
+            why = backup.fallback_reason or "no usable beliefs"
+            reason = f"{reason}; {self.fallback.name} failed too: {why}"
             backup = GreedyFrontierScorer().score(view)
-            reason = f"{reason}; {self.fallback.name} failed too: {backup.fallback_reason}"
         decision = Decision.from_scores(view, backup, "fallback", reason)
         # keep the primary's accounting: its tokens were spent even though it failed
         decision.samples_requested = result.samples_requested

@@ -151,16 +151,25 @@ def _load_json(text: str):
     for attempt in attempts:
         try:
             return json.loads(attempt)
-        except json.JSONDecodeError as exc:
+        # ValueError: JSONDecodeError, and integers past Python's 4300-digit limit;
+        # RecursionError: arrays or objects nested thousands deep
+        except (ValueError, RecursionError) as exc:
             error = error or exc
-    raise AnswerError("malformed_json", f"the answer is not valid JSON ({error.msg} at char {error.pos})")
+    if isinstance(error, json.JSONDecodeError):
+        why = f"{error.msg} at char {error.pos}"
+    else:
+        why = f"{type(error).__name__}: {str(error)[:80]}"
+    raise AnswerError("malformed_json", f"the answer is not valid JSON ({why})")
 
 
 def _belief(label: str, value) -> float:
     # bool is an int subclass in Python, but true/false is no belief
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise AnswerError("non_numeric_belief", f"belief of {label} is not a number: {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer literal beyond the float range
+        raise AnswerError("nan_belief", f"belief of {label} is too large to be a number") from None
     if not math.isfinite(value):
         raise AnswerError("nan_belief", f"belief of {label} is {value}")
     if value < 0:

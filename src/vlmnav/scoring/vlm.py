@@ -29,6 +29,7 @@ import json
 import random
 import time
 import uuid
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -238,7 +239,10 @@ class VLMScorer:
             if response is not None:
                 self._accept(sample, response, labels)
                 if key is not None:
-                    self.cache.put(key, response)
+                    try:
+                        self.cache.put(key, response)
+                    except OSError as exc:  # the answer stands; only the cache misses it
+                        warnings.warn(f"vlm.cache_dir: answer not stored ({exc})", RuntimeWarning, stacklevel=1)
                 self._record(context, request, sample, final=True)
                 return
             retries_left = sample.attempts <= vlm.max_retries
