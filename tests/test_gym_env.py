@@ -86,6 +86,17 @@ def test_invalid_action_drives_one_cycle_toward_the_goal():
     assert info["distance_to_goal_m"] <= d0 + 1e-9 or terminated
 
 
+def test_choosing_straight_on_drives_one_cycle_toward_the_goal():
+    env = gym_env.SubgoalNavEnv(world=WORLD)
+    obs, info = env.reset(seed=0)
+    assert info["labels"] == ["P"], "the test needs a start where straight on is the only choice"
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = env.step(0)
+        assert not (terminated or truncated)
+        # straight on holds for one cycle: one step of at most 0.5 m, and it moves
+        assert -0.5 - 1e-9 <= reward < 0.0
+
+
 def test_render_rgb_array_and_fixed_poses():
     sampled = gym_env.SubgoalNavEnv(world=WORLD)
     sampled.reset(seed=0)

@@ -203,18 +203,24 @@ class SubgoalNavEnv(gymnasium.Env):
         return self._run
 
     def _drive_until_trigger(self) -> str | None:
-        """Cycles toward the chosen subgoal until an end (its reason) or a re-decision trigger."""
+        """Cycles toward the chosen subgoal until an end (its reason) or a re-decision trigger.
+
+        The first cycle always runs, as in the simulator's own loop: straight on (P / K)
+        triggers a new decision every cycle, and holds for that one cycle.
+        """
         run = self._require_run()
+        first = True
         while True:
             grid = run.map_2d()
             reason = run.ended(grid)
             if reason is not None:
                 return reason
-            if not run.heads_for_goal(grid):
+            if not first and not run.heads_for_goal(grid):
                 trigger = run.trigger(grid)
                 if trigger is not None:
                     self._trigger = trigger
                     return None
+            first = False
             reason = run.cycle(grid, run.local_target())
             if reason is not None:
                 return reason
