@@ -71,6 +71,17 @@ def test_excess_removed_matches_episodes_by_world_pair_and_trial():
     assert excess_removed(base, worse)[0] == pytest.approx((40 - 45) / (40 - 35.5))
 
 
+def test_excess_removed_matches_pairs_by_their_places_not_their_indices():
+    # a run resumed after a pair was put before the first: the first run's baseline row
+    # keeps index 0 for pair A, the second run writes pair B with index 0 and A with 1
+    a = {"start": [1.0, 2.0], "goal": [30.0, 2.0]}
+    b = {"start": [5.0, 5.0], "goal": [5.0, 40.0]}
+    base = [_row("dynus", 0, 40.0, **a), _row("dynus", 0, 50.0, **b)]
+    other = [_row("p", 0, 45.0, **b), {**_row("p", 0, 36.0, **a), "pair": 1}]
+    # A: 40 against 36, B: 50 against 45; optimum 35.5 each: (90 - 81) / (90 - 71)
+    assert excess_removed(base, other) == (pytest.approx(9 / 19), 2)
+
+
 def test_excess_removed_interval_resamples_the_pairs():
     # ten trials, each 12 m for the baseline against a 10 m optimum (2 m excess each); the
     # other planner matches the baseline on nine and is optimal on trial 0, removing 2 of

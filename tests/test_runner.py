@@ -94,10 +94,18 @@ budgets: {max_sim_time_s: 300}
 worlds:
   - procedural: {seed: 3, width_m: 24, height_m: 16}
     sample: {count: 1, seed: 0, min_geodesic_m: 10, min_detour_ratio: 1.3}
-    pairs:
-      - {name: in-a-wall, start: [0.05, 0.05], goal: [9.25, 6.05]}
 planners: [dynus, offline]
 """
+
+
+def with_episodes_that_raise(specs):
+    """The specs and, for each, one starting in a wall: an episode that raises (a suite
+    cannot hold such a pair: expand_suite refuses it)."""
+    bad = [
+        s.model_copy(update={"id": f"{s.id}-wall", "pair": 1, "pair_name": "in-a-wall", "start": (0.05, 0.05)})
+        for s in specs
+    ]
+    return [*specs, *bad]
 
 #: Row fields measured on the wall clock: they differ between two runs of one episode.
 CLOCK_FIELDS = {"wall_time_s", "sim_time_s", "wait_time_s", "decision_latency_mean_s", "decision_latency_max_s"}
@@ -105,7 +113,7 @@ CLOCK_FIELDS = {"wall_time_s", "sim_time_s", "wait_time_s", "decision_latency_me
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    specs = expand_suite(parse_suite(TINY))
+    specs = with_episodes_that_raise(expand_suite(parse_suite(TINY)))
     out = tmp_path_factory.mktemp("tiny")
     summary = run_specs(specs, out, jobs=2, progress=False)
     return specs, out, summary

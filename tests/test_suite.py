@@ -26,8 +26,8 @@ trials: 3
 worlds:
   - map: aws_small_house
     pairs:
-      - {start: [2.0, 2.0], goal: [15.0, 8.0], name: across}
-      - {start: [3.0, 9.0], goal: [15.0, 2.0]}
+      - {start: [-6.0, -3.0], goal: [6.0, -3.0], name: across}
+      - {start: [-5.0, 0.0], goal: [0.0, 0.0]}
 planners: [dynus, default]
 """
 
@@ -154,7 +154,7 @@ budgets: {max_steps: 200}
 worlds:
   - map: aws_small_house
     settings: {sim: {start_jitter_m: 0.3}}
-    pairs: [{start: [2, 2], goal: [15, 8]}]
+    pairs: [{start: [-6, -3], goal: [6, -3]}]
 planners:
   - dynus
   - {name: offline, label: offline-wide, settings: {offline: {unknown_radius_m: 8.0}}}
@@ -205,7 +205,7 @@ def test_map_paths_are_relative_to_the_suite_file(tmp_path: Path):
     suite_file = tmp_path / "suites" / "mine.yaml"
     suite_file.parent.mkdir()
     suite_file.write_text(
-        "name: mine\nworlds:\n  - map: ../maps/house/map.yaml\n    pairs: [{start: [2, 2], goal: [15, 8]}]\n"
+        "name: mine\nworlds:\n  - map: ../maps/house/map.yaml\n    pairs: [{start: [-6, -3], goal: [6, -3]}]\n"
         "planners: [dynus]\n"
     )
     (spec,) = expand_suite(load_suite(suite_file))
@@ -222,8 +222,8 @@ def test_procedural_world_keys_and_spec():
     suite = parse_suite("""
 name: p
 worlds:
-  - {procedural: {seed: 4}, pairs: [{start: [1, 1], goal: [5, 5]}]}
-  - {procedural: {seed: 4, width_m: 30}, pairs: [{start: [1, 1], goal: [5, 5]}]}
+  - {procedural: {seed: 4}, pairs: [{start: [2, 17], goal: [28.5, 13]}]}
+  - {procedural: {seed: 4, width_m: 30}, pairs: [{start: [2, 17], goal: [28.5, 13]}]}
 planners: [dynus]
 """)
     a, b = expand_suite(suite)
@@ -249,7 +249,7 @@ seed: 5
 sample: {count: 2, seed: 1, min_geodesic_m: 12, min_detour_ratio: 1.3}
 worlds:
   - {procedural: {seed: 2, width_m: 24, height_m: 16}}
-  - {procedural: {seed: 3, width_m: 24, height_m: 16}, pairs: [{start: [1, 1], goal: [2, 2]}]}
+  - {procedural: {seed: 3, width_m: 24, height_m: 16}, pairs: [{start: [1, 4.5], goal: [2, 5]}]}
 planners: [dynus]
 """
     specs = expand_suite(parse_suite(text))
@@ -283,3 +283,30 @@ def test_builtin_name_wins_over_a_folder_of_that_name(tmp_path, monkeypatch):
     (tmp_path / "paper").mkdir()  # e.g. the results folder of an earlier `vlmnav bench paper`
     monkeypatch.chdir(tmp_path)
     assert load_suite("paper").name == "paper"
+
+
+@pytest.mark.parametrize(
+    ("pair", "message"),
+    [
+        ("{name: far, start: [100, 0], goal: [0, 0]}", "pair 'far': start \\(100, 0\\) is outside the map"),
+        ("{start: [0, 0], goal: [-9.5, 5.7]}", "pair 'aws_small_house#0': goal \\(-9.5, 5.7\\) is on an unknown"),
+        ("{start: [0, 0], goal: [-9, -5.5]}", "goal \\(-9, -5.5\\) is closer than the robot radius"),
+    ],
+)
+def test_an_explicit_pair_the_robot_cannot_stand_on_stops_the_suite_before_it_runs(pair, message):
+    suite = parse_suite(f"name: x\nworlds: [{{map: aws_small_house, pairs: [{pair}]}}]\nplanners: [dynus]")
+    with pytest.raises(ConfigError, match=message):
+        expand_suite(suite)
+
+
+@pytest.mark.parametrize(
+    ("world", "message"),
+    [
+        ("procedural:-1:24x16", "the seed must be >= 0"),
+        ("procedural:3:2x2", "a procedural office needs at least 12 x 12 m"),
+        ("procedural-house:3:6x20", "a procedural house needs at least 8 x 8 m"),
+    ],
+)
+def test_a_procedural_world_the_generator_refuses_is_a_suite_error(world, message):
+    with pytest.raises(ConfigError, match=message):
+        parse_suite(f"name: x\nworlds: ['{world}']\nsample: {{count: 1}}\nplanners: [dynus]")

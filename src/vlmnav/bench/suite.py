@@ -42,7 +42,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from vlmnav.errors import ConfigError, MapError
+from vlmnav.errors import ConfigError, MapError, PoseError
 from vlmnav.settings import Settings
 
 #: Planner names a suite may use; ``default`` is the VLM when a model is configured, else offline.
@@ -501,22 +501,47 @@ def _chosen_planners(suite: Suite, labels: list[str] | None) -> list[PlannerEntr
 
 
 def world_pairs(suite: Suite, world: WorldEntry) -> list[Pair]:
-    """The explicit pairs of a world, then its sampled ones (or the suite's rule when it gives none)."""
+    """The explicit pairs of a world, then its sampled ones (or the suite's rule when it gives none).
+
+    Raises :class:`ConfigError` when the robot does not fit at an explicit pair's start or
+    goal, before any episode runs.
+    """
     pairs = list(world.pairs)
+    if pairs:
+        _check_pairs(suite, world, pairs)
     rule = world.sample or (suite.sample if not world.pairs else None)
     if rule is not None:
         pairs += sampled_pairs(suite, world, rule)
     return pairs
 
 
+def _check_pairs(suite: Suite, world: WorldEntry, pairs: list[Pair]) -> None:
+    from vlmnav.sim.worlds import validate_pose
+
+    loaded, _ = _load(suite, world)
+    for p, pair in enumerate(pairs):
+        for what, xy in (("start", pair.start), ("goal", pair.goal)):
+            try:
+                validate_pose(loaded, xy, what)
+            except PoseError as exc:
+                name = pair.name or f"{world.label}#{p}"
+                raise ConfigError(f"suite {suite.name!r}, pair {name!r}: {exc}") from None
+
+
+def _load(suite: Suite, world: WorldEntry):
+    """The world loaded with its settings (the robot radius decides where it fits)."""
+    from vlmnav.sim.worlds import load_world
+
+    settings = _merged_settings(suite, world, PlannerEntry(name="dynus"), {}, f"suite {suite.name!r}")
+    return load_world(world_spec(world, suite.base_dir), settings), settings
+
+
 def sampled_pairs(suite: Suite, world: WorldEntry, rule: SampleRule) -> list[Pair]:
     """Pairs drawn by the simulator's sampler on the loaded world, seeded by the rule,
     the suite's seed and the world, so two worlds never share a random stream."""
     from vlmnav.sim.procedural import sample_start_goal
-    from vlmnav.sim.worlds import load_world
 
-    settings = _merged_settings(suite, world, PlannerEntry(name="dynus"), {}, f"suite {suite.name!r}")
-    loaded = load_world(world_spec(world, suite.base_dir), settings)
+    loaded, settings = _load(suite, world)
     rng = np.random.default_rng(stable_int(suite.seed, world.key, rule.seed, bits=63))
     pairs = []
     for _ in range(rule.count):

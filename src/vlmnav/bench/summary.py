@@ -96,11 +96,14 @@ def _std(values: list[float]) -> float | None:
 
 
 def _episode_key(row: dict[str, Any]) -> tuple:
-    return (row.get("world"), row.get("pair"), row.get("trial"))
+    # the pair by its start and goal, not its index: a run resumed after pairs were added
+    # or reordered keeps the rows of the first with their old indices
+    start, goal = row.get("start") or (), row.get("goal") or ()
+    return (row.get("world"), tuple(start), tuple(goal), row.get("trial"))
 
 
 def solved_by_both(baseline: list[dict[str, Any]], other: list[dict[str, Any]]) -> np.ndarray:
-    """Path lengths of the episodes both solve, matched by world, pair and trial: an array
+    """Path lengths of the episodes both solve, matched by world, start, goal and trial: an array
     ``(3, n)`` of the baseline's, the other's and the optimal lengths (metres), in the
     order of the episodes' keys, whatever the order of the rows (results arrive as
     episodes finish), so that a seeded resampling of them does not depend on it."""

@@ -39,11 +39,23 @@ def register(subparsers) -> None:
     p.add_argument("--goal", nargs=2, type=float, metavar=("X", "Y"), required=True)
     p.add_argument("--planner", required=True, choices=list(PLANNERS), help="who chooses subgoals")
     p.add_argument("--model", metavar="SPEC", help="VLM for --planner vlm: openai:NAME, replay:PATH, ...")
-    p.add_argument("--seed", type=int, default=0, help="seeds start jitter and sensor noise (default 0)")
+    p.add_argument(
+        "--seed", type=_seed, default=0, help="seeds start jitter and sensor noise (an integer >= 0; default 0)"
+    )
     p.add_argument("--out", type=Path, metavar="DIR", help="write episode.json and path.png here")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.add_argument("--config", type=Path, metavar="FILE", help="settings file (YAML or TOML)")
     p.set_defaults(func=run)
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"the seed must be an integer >= 0, got {text!r}")
+    return value
 
 
 def run(args: argparse.Namespace) -> int:

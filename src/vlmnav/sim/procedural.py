@@ -59,6 +59,8 @@ ROOM_WIDTH_M = (3.0, 7.0)
 ROOM_DEPTH_M = (3.0, 8.0)
 DOOR_WIDTH_M = (0.8, 1.0)
 WALL_M = (0.1, 0.2)
+# the smallest floors: an office needs a corridor with offices on both sides
+MIN_SIZE_M = {"office": 12.0, "house": 8.0}
 _DOOR_MARGIN_M = 0.2  # door jamb to room corner
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
@@ -137,7 +139,7 @@ def procedural_layout(
         For a floor smaller than 12 x 12 m (no room for a corridor with offices on
         both sides) or a resolution coarser than 0.2 m (a 0.8 m door would not stay open).
     """
-    rng, res, cells, shape, wall, outer = _floor("office", seed, width_m, height_m, resolution, 12)
+    rng, res, cells, shape, wall, outer = _floor("office", seed, width_m, height_m, resolution, MIN_SIZE_M["office"])
     label = np.zeros(shape, np.int32)  # 0 solid, 1 corridor, 2 + i room i
     layout = OfficeLayout(int(seed), res, shape, wall)
 
@@ -158,8 +160,8 @@ def procedural_layout(
 def _floor(kind: str, seed, width_m: float, height_m: float, resolution: float, min_m: float):
     """Check a generator's arguments; its random stream, cell size, metres-to-cells
     function, grid shape, wall and outer-wall thickness (cells)."""
-    if not (isinstance(seed, int | np.integer) and not isinstance(seed, bool)):
-        raise ConfigError(f"the seed of a procedural {kind} must be an integer, got {seed!r}")
+    if not (isinstance(seed, int | np.integer) and not isinstance(seed, bool)) or seed < 0:
+        raise ConfigError(f"the seed of a procedural {kind} must be an integer >= 0, got {seed!r}")
     if not (math.isfinite(width_m) and math.isfinite(height_m)) or min(width_m, height_m) < min_m:
         raise ConfigError(
             f"a procedural {kind} needs at least {min_m:g} x {min_m:g} m, got {width_m} x {height_m} m"
@@ -485,7 +487,7 @@ def house_layout(
     >>> len(layout.rooms) >= 4, len(layout.doors) >= len(layout.rooms) + len(layout.corridors) - 1
     (True, True)
     """
-    rng, res, cells, shape, wall, outer = _floor("house", seed, width_m, height_m, resolution, 8)
+    rng, res, cells, shape, wall, outer = _floor("house", seed, width_m, height_m, resolution, MIN_SIZE_M["house"])
     layout = OfficeLayout(int(seed), res, shape, wall)
     inside = Rect(outer, shape[0] - outer, outer, shape[1] - outer)
     pieces = [inside]
@@ -617,7 +619,9 @@ def sample_start_goal(
     Both are cell centres where the robot fits (true 2D map inflated by ``radius_m``,
     default the world's robot radius) in one connected region; the geodesic between
     them is at least ``min_geodesic_m`` and at least ``min_detour_ratio`` times the
-    straight line, and the straight line passes through an occupied cell. The local
+    straight line, and the straight line passes through an occupied cell. The geodesic
+    is the grid's (8-connected, sqrt(2) diagonals), up to 8 % longer than the taut
+    optimum of :func:`~vlmnav.sim.worlds.optimal_path`. The local
     planner (with ``settings``, default the paper's) can reach the goal on the true map:
     a pair only the fine map's optimum passes would measure nothing
     (:func:`~vlmnav.sim.dynus.local_planner_reaches`).
