@@ -296,3 +296,11 @@ def test_write_rejects_bad_format_and_non_grid(tmp_path):
         write_map_yaml(np.ones((2, 2)), tmp_path / "m.yaml")
     with pytest.raises(MapError, match="cannot write map"):
         write_map_yaml(g, tmp_path / "no" / "such" / "dir" / "m.yaml")
+
+
+@pytest.mark.parametrize("name", ["my #map", "[x]", "@lab: 2", "'quoted'", "- dash"])
+def test_map_files_with_yaml_characters_in_their_names_round_trip(tmp_path, name):
+    g = Grid2D(np.array([[U, F], [X, F]], np.uint8), 0.1)
+    path = tmp_path / f"{name}.yaml"
+    write_map_yaml(g, path)
+    assert np.array_equal(read_map_yaml(path).states, g.states)

@@ -200,3 +200,42 @@ def test_rows_count_from_the_top():
 def test_bad_grids(make, needle):
     with pytest.raises(MapError, match=needle):
         make()
+
+
+@pytest.mark.parametrize("radius_cells", [0.3 / 0.05, 0.3 / 0.1, 0.25 / 0.05, 2.5, 7.3])
+@pytest.mark.parametrize("nx", [1, 2, 3, 6, 25])
+def test_disk_dilation_is_every_cell_within_the_radius(radius_cells, nx):
+    # expected from the exact Euclidean distance between cell centres (scipy's EDT); the
+    # radii include 0.3 / 0.05 = 5.999999999999999 and masks narrower than the disk
+    rng = np.random.default_rng(nx)
+    mask = rng.random((nx, 30)) < 0.08
+    mask[0, 0] = True
+    within = ndimage.distance_transform_edt(~mask) <= radius_cells + 1e-9
+    from vlmnav.perception.projection import dilate_disk, disk
+
+    assert np.array_equal(dilate_disk(mask, radius_cells), within)
+    r = int(round(radius_cells)) if abs(radius_cells - round(radius_cells)) < 1e-6 else int(radius_cells)
+    assert disk(radius_cells).shape == (2 * r + 1, 2 * r + 1)
+
+
+def test_a_map_narrower_than_the_robot_is_no_crash():
+    s = np.ones((3, 200), np.uint8)
+    s[:, 0] = OCCUPIED
+    s[:, 150:] = UNKNOWN
+    from vlmnav.planner import Planner
+
+    # 0.15 m wide, narrower than the 0.3 m robot radius's disk; the map's edge is no wall
+    d = Planner().decide(Grid2D(s, 0.05), robot_xy=(0.075, 2.0), goal_xy=(0.075, 9.0))
+    assert d.source == "offline" and d.fallback_reason is None
+    assert 0 <= d.subgoal_xy[0] <= 0.15 and 2.0 < d.subgoal_xy[1] <= 7.5
+
+
+def test_a_fitted_window_of_one_cell_is_an_error():
+    with pytest.raises(MapError, match="at least 2 cells"):
+        fit_window(Grid2D(np.ones((5, 5), np.uint8), 0.1), [(0, 0)], size_cells=1, size_m=0.1)
+
+
+@pytest.mark.parametrize("values", [[258, 1], [-255, 1], [-1, 0], [3]])
+def test_states_out_of_range_are_refused_not_wrapped(values):
+    with pytest.raises(MapError, match=f"found {values[0]}"):
+        Grid2D(np.array([values]), 0.1)

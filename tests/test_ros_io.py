@@ -234,3 +234,8 @@ def test_missing_rosbags_names_the_extra(tmp_path, monkeypatch):
         read_bag_occupancy_grids(tmp_path)
     with pytest.raises(BackendError, match=r"pip install 'vlmnav\[ros\]'"):
         to_rosbags_occupancy_grid(Grid2D(np.ones((1, 1), np.uint8), 0.1))
+
+
+def test_occupancy_values_past_int16_are_unknown_not_wrapped():
+    # 65536 would wrap to 0 (free) and 65636 to 100 (occupied) in 16 bits
+    assert occupancy_to_states(np.array([65536, 65636, 101, -2, 2**40])).tolist() == [U] * 5

@@ -220,3 +220,38 @@ def test_bad_inputs_raise_clear_errors():
     v = VoxelGrid(np.full((5, 5, 5), FREE, np.uint8), 0.1)
     with pytest.raises(MapError, match="field of view"):
         observe_3d(v, (0.2, 0.2, 0.2), 1.0, 16, 4, (20.0, -20.0))
+
+
+def _touches_a_blocked_cell(passable, a, b) -> bool:
+    """Does the closed segment a-b meet the closed square of a non-passable cell?
+    (Liang-Barsky clipping against every cell, independent of the traversal.)"""
+    d = np.subtract(b, a)
+    for cx, cy in np.argwhere(~passable):
+        t0, t1, inside = 0.0, 1.0, True
+        for p, q in ((-d[0], a[0] - cx), (d[0], cx + 1 - a[0]), (-d[1], a[1] - cy), (d[1], cy + 1 - a[1])):
+            if abs(p) < 1e-15:
+                inside = inside and q >= -1e-12
+            elif p < 0:
+                t0 = max(t0, q / p)
+            else:
+                t1 = min(t1, q / p)
+        if inside and t0 <= t1 + 1e-12:
+            return True
+    return False
+
+
+def test_segments_through_cell_corners_check_both_cells_beside_them():
+    ok = np.ones((3, 3), bool)
+    ok[0, 1] = False  # beside the corner (1, 1) of the diagonal from (0, 0) to (2, 2)
+    assert segments_clear(ok, (0.5, 0.5), [[2.5, 2.5]]).tolist() == [False]
+    assert segments_clear(ok, (2.5, 2.5), [[0.5, 0.5]]).tolist() == [False]
+    # so the taut path keeps the grid's rule: no diagonal past a blocked corner
+    cells = np.array([[0, 0], [1, 0], [1, 1], [2, 2]])
+    assert shortcut_path(ok, cells).tolist() == [[0, 0], [1, 0], [2, 2]]
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        passable = rng.random((6, 6)) > 0.25
+        a, b = rng.integers(0, 6, 2) + 0.5, rng.integers(0, 6, 2) + 0.5
+        expected = not _touches_a_blocked_cell(passable, a, b)
+        assert segments_clear(passable, a, [b])[0] == expected
+        assert segments_clear(passable, b, [a])[0] == expected

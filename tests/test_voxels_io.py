@@ -119,3 +119,11 @@ def test_not_an_npz(tmp_path):
 def test_write_rejects_non_voxel_grid(tmp_path):
     with pytest.raises(MapError, match="needs a VoxelGrid"):
         write_voxel_npz(np.zeros((2, 2, 2)), tmp_path / "x.npz")
+
+
+def test_a_voxel_file_is_written_where_it_is_asked_for(tmp_path):
+    v = VoxelGrid(np.full((2, 3, 4), F, np.uint8), 0.1)
+    path = tmp_path / "scan.bin"  # numpy's savez would have written scan.bin.npz
+    write_voxel_npz(v, path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scan.bin"]
+    assert np.array_equal(read_voxel_npz(path).states, v.states)

@@ -130,7 +130,7 @@ def pending_specs(specs: list[EpisodeSpec], rows: list[dict[str, Any]], retry_er
 
     >>> from vlmnav.bench.suite import expand_suite, parse_suite
     >>> specs = expand_suite(parse_suite(
-    ...     "name: t\\ntrials: 3\\nworlds: [{map: aws_small_house, pairs: [{start: [2, 2], goal: [15, 8]}]}]\\n"
+    ...     "name: t\\ntrials: 3\\nworlds: [{map: aws_small_house, pairs: [{start: [-6, -3], goal: [6, -3]}]}]\\n"
     ...     "planners: [dynus]"))
     >>> rows = [{"id": specs[0].id, "error": None}, {"id": specs[1].id, "error": "boom"}]
     >>> [s.trial for s in pending_specs(specs, rows)], [s.trial for s in pending_specs(specs, rows, True)]

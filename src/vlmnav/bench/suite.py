@@ -20,7 +20,7 @@ command line's overrides (``--model``), each replacing fields of whole sections.
 ... trials: 2
 ... worlds:
 ...   - map: aws_small_house
-...     pairs: [{start: [2.0, 2.0], goal: [15.0, 8.0]}]
+...     pairs: [{start: [-6.0, -3.0], goal: [6.0, -3.0]}]
 ... planners: [dynus, offline]
 ... ''')
 >>> specs = expand_suite(suite)

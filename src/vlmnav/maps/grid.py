@@ -70,17 +70,18 @@ def _check_states(states: object, ndim: int) -> np.ndarray:
         raise MapError(f"grid states must have {ndim} dimensions, got shape {states.shape}")
     if min(states.shape) == 0:
         raise MapError(f"grid states must not be empty, got shape {states.shape}")
-    if states.dtype != np.uint8:
-        if not np.issubdtype(states.dtype, np.integer):
-            raise MapError(
-                f"grid states must be integers 0 (unknown), 1 (free), 2 (occupied), got dtype {states.dtype}"
-            )
-        states = states.astype(np.uint8)
-    if states.size and states.max() > OCCUPIED:
+    if states.dtype != np.uint8 and not np.issubdtype(states.dtype, np.integer):
         raise MapError(
-            f"grid states must be 0 (unknown), 1 (free) or 2 (occupied), found {int(states.max())}"
+            f"grid states must be integers 0 (unknown), 1 (free), 2 (occupied), got dtype {states.dtype}"
         )
-    return states
+    # checked before the cast to uint8, which would wrap 258 to 2 and -1 to 255
+    lowest, highest = (0, int(states.max())) if states.dtype == np.uint8 else (int(states.min()), int(states.max()))
+    if lowest < 0 or highest > OCCUPIED:
+        raise MapError(
+            "grid states must be 0 (unknown), 1 (free) or 2 (occupied), "
+            f"found {lowest if lowest < 0 else highest}"
+        )
+    return states if states.dtype == np.uint8 else states.astype(np.uint8)
 
 
 def _check_resolution(resolution: object) -> float:
@@ -152,7 +153,7 @@ class Grid2D:
             x0, x1, y0, y1 = self.extent
             raise PoseError(
                 f"{what} ({xy[0]:g}, {xy[1]:g}) is outside the map "
-                f"(x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}])"
+                f"(x in [{x0:g}, {x1:g}), y in [{y0:g}, {y1:g}))"
             )
         return cell
 

@@ -45,6 +45,7 @@ unknown; Nav2's ``map_saver`` writes 0.25, which reads that grey back as free).
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -341,7 +342,7 @@ def write_map_yaml(grid: Grid2D, yaml_path: str | Path, image_format: str = "pgm
     lut[UNKNOWN], lut[FREE], lut[OCCUPIED] = PIXEL_UNKNOWN, PIXEL_FREE, PIXEL_OCCUPIED
     picture = lut[to_image_order(grid.states)]
     text = (
-        f"image: {image_path.name}\n"
+        f"image: {json.dumps(image_path.name)}\n"  # quoted: '#', ': ' or '[' in a name is YAML
         "mode: trinary\n"
         f"resolution: {grid.resolution!r}\n"
         f"origin: [{grid.origin[0]!r}, {grid.origin[1]!r}, 0.0]\n"

@@ -139,7 +139,7 @@ def occupancy_to_states(
     v = np.asarray(values)
     if not (np.issubdtype(v.dtype, np.integer) or v.dtype == bool):
         raise MapError(f"occupancy values must be integers, got dtype {v.dtype}")
-    v = v.astype(np.int16)
+    v = v.astype(np.int64)  # int16 would wrap 65536 to 0, a free cell
     states = np.full(v.shape, UNKNOWN, np.uint8)
     states[(v >= 0) & (v <= free_threshold)] = FREE
     states[(v >= occupied_threshold) & (v <= OCCUPANCY_OCCUPIED)] = OCCUPIED

@@ -288,10 +288,21 @@ def segments_clear(
     if not len(targets):
         return np.zeros(0, bool)
     ix, iy, t = _traverse_2d(o, targets - o, 1.0)
-    inside = (ix >= 0) & (ix < passable.shape[0]) & (iy >= 0) & (iy < passable.shape[1])
+    # Where a segment runs exactly through a cell corner, the traversal steps along x
+    # first and so visits only one of the two cells beside the corner; a diagonal move
+    # of the grid needs both (no corner cutting), so the other is checked too.
+    corner = np.zeros(t.shape, bool)
+    with np.errstate(invalid="ignore"):  # inf - inf past a ray's end: no corner
+        corner[:, 1:-1] = np.abs(t[:, 2:] - t[:, 1:-1]) < 1e-12
+    side_x = np.where(corner, np.roll(ix, 1, axis=1), ix)
+    side_y = np.where(corner, np.roll(iy, -1, axis=1), iy)
     on_segment = t <= 1.0
-    ok = passable[np.clip(ix, 0, passable.shape[0] - 1), np.clip(iy, 0, passable.shape[1] - 1)]
-    return ~(on_segment & ~(inside & ok)).any(axis=1)
+    blocked = np.zeros(t.shape, bool)
+    for cx, cy in ((ix, iy), (side_x, side_y)):
+        inside = (cx >= 0) & (cx < passable.shape[0]) & (cy >= 0) & (cy < passable.shape[1])
+        ok = passable[np.clip(cx, 0, passable.shape[0] - 1), np.clip(cy, 0, passable.shape[1] - 1)]
+        blocked |= on_segment & ~(inside & ok)
+    return ~blocked.any(axis=1)
 
 
 def shortcut_path(passable: np.ndarray, cells: np.ndarray) -> np.ndarray:

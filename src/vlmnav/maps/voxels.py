@@ -111,13 +111,15 @@ def write_voxel_npz(grid: VoxelGrid, path: str | Path) -> None:
     if not isinstance(grid, VoxelGrid):
         raise MapError(f"write_voxel_npz needs a VoxelGrid, got {type(grid).__name__}")
     try:
-        np.savez_compressed(
-            Path(path),
-            occupancy=grid.states == OCCUPIED,
-            known=grid.states != UNKNOWN,
-            resolution=np.float64(grid.resolution),
-            origin=np.asarray(grid.origin, np.float64),
-        )
+        # through a file object: given a path, numpy would append ".npz" to other names
+        with open(path, "wb") as f:
+            np.savez_compressed(
+                f,
+                occupancy=grid.states == OCCUPIED,
+                known=grid.states != UNKNOWN,
+                resolution=np.float64(grid.resolution),
+                origin=np.asarray(grid.origin, np.float64),
+            )
     except OSError as exc:
         raise MapError(f"cannot write voxel file {str(path)!r}: {exc}") from None
 

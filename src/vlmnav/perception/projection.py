@@ -60,7 +60,8 @@ def flatten_band(
 
 def disk(radius_cells: float) -> np.ndarray:
     """Boolean disk of cells whose centres lie within ``radius_cells`` of the centre."""
-    r = int(np.floor(radius_cells))
+    # the same tolerance as the membership test: 0.3 / 0.05 is 5.999999999999999
+    r = int(np.floor(radius_cells + 1e-9))
     y, x = np.mgrid[-r : r + 1, -r : r + 1]
     return x * x + y * y <= radius_cells * radius_cells + 1e-9
 
@@ -88,6 +89,8 @@ def dilate_disk(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     out = np.zeros(mask.shape, bool)
     segments: dict[int, np.ndarray] = {}
     for dx in range(-R, R + 1):
+        if abs(dx) >= nx:  # a shift past the whole mask adds nothing
+            continue
         a = int(np.floor(np.sqrt(max(radius_cells * radius_cells - dx * dx, 0.0)) + 1e-9))
         if a not in segments:
             segments[a] = ndimage.maximum_filter1d(u, 2 * a + 1, axis=1, mode="constant").view(bool)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vlmnav.errors import MapError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, stacked_states, to_image_order
 
 
@@ -150,6 +151,8 @@ def fit_window(grid: Grid2D, cells, size_cells: int = 60, size_m: float = 24.0,
 
     ``k`` is at least the paper's factor, larger when the content does not fit.
     """
+    if size_cells < 2:  # a block of slack must fit beside the content
+        raise MapError(f"a fitted window needs at least 2 cells a side, got {size_cells}")
     known = np.nonzero(grid.states != UNKNOWN)
     xs = [int(c[0]) for c in cells] + ([int(known[0].min()), int(known[0].max())] if known[0].size else [])
     ys = [int(c[1]) for c in cells] + ([int(known[1].min()), int(known[1].max())] if known[1].size else [])
