@@ -90,8 +90,7 @@ class PlanningView:
 
     def excludes(self, xy) -> bool:
         """Is ``xy`` within ``candidates.exclude_radius_m`` of an excluded place?"""
-        radius = self.settings.candidates.exclude_radius_m
-        return any(math.dist(xy, e) <= radius for e in self.excluded_xy)
+        return _near_any(xy, self.excluded_xy, self.settings.candidates.exclude_radius_m)
 
     def best_label(self, beliefs: dict[str, float]) -> str:
         """The label with the highest belief; ties go to the candidate nearer the robot
@@ -136,6 +135,10 @@ def to_2d(occupancy: Grid2D | VoxelGrid, settings: Settings) -> Grid2D:
     raise MapError(
         f"occupancy must be a vlmnav Grid2D or VoxelGrid, got {type(occupancy).__name__}"
     )
+
+
+def _near_any(xy, places, radius_m: float) -> bool:
+    return any(math.dist(xy, p) <= radius_m for p in places)
 
 
 def build_planning_view(
@@ -324,7 +327,7 @@ def build_planning_view(
         radius = settings.candidates.exclude_radius_m
 
         def allowed(c: Candidate) -> bool:
-            return all(math.dist(c.world, e) > radius for e in excluded)
+            return not _near_any(c.world, excluded, radius)
 
         special = [c for c in special if allowed(c)]
         frontiers = [c for c in frontiers if allowed(c)]
