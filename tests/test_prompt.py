@@ -203,3 +203,20 @@ def test_bad_requests_are_errors(willow_view):
     assert view.candidates == ()
     with pytest.raises(VlmnavError, match="no candidates"):
         build_prompt(view)
+
+
+def test_straight_on_away_from_the_target_is_said_in_words():
+    # a free strip seen up to x = 10 m, the goal at x = 12 m in unknown space: P, straight
+    # on, is at the strip's east end, and the goal's G marker five blocks beyond it
+    s = np.full((400, 40), UNKNOWN, np.uint8)
+    s[:100, 5:35] = FREE
+    s[:100, 4] = s[:100, 35] = OCCUPIED
+    view = build_planning_view(Grid2D(s, 0.1), (2.0, 2.0), (12.0, 2.0))
+    (p,) = [c for c in view.candidates if c.kind == "projection"]
+    assert view.target.label == "G" and p.label == "P" and p.map_rc != view.target.map_rc
+    text = build_prompt(view, "string").user_text
+    assert f"- **P** as a move is straight on: ({p.map_rc[0]}, {p.map_rc[1]}) is where the way" in text
+    assert text.count("as a move is straight on") == 1
+    # the goal in reach: G is the target itself, no note
+    near = build_planning_view(Grid2D(s, 0.1), (2.0, 2.0), (8.0, 2.0))
+    assert "straight on" not in build_prompt(near, "string").user_text

@@ -129,6 +129,16 @@ class Marker:
     show_label: bool = True
 
 
+def beside_target(view: PlanningView, candidate) -> bool:
+    """Is ``candidate`` within one cell of the view's target (G, P or K) on the map?
+
+    A goal-like candidate beside it stands for the target itself; one farther away is
+    straight on, where the way toward the target enters unknown space.
+    """
+    (r, c), (tr, tc) = candidate.map_rc, view.target.map_rc
+    return max(abs(r - tr), abs(c - tc)) <= 1
+
+
 def map_markers(view: PlanningView) -> list[Marker]:
     """The annotations of a planning view's map, in drawing order (later on top).
 
@@ -145,8 +155,7 @@ def map_markers(view: PlanningView) -> list[Marker]:
         if c.kind == "frontier":
             out.append(Marker(c.map_rc, "candidate", c.label))
         else:
-            near = max(abs(c.map_rc[0] - target.map_rc[0]), abs(c.map_rc[1] - target.map_rc[1])) <= 1
-            out.append(Marker(c.map_rc, target_key(c.label), c.label, show_label=not near))
+            out.append(Marker(c.map_rc, target_key(c.label), c.label, show_label=not beside_target(view, c)))
     out.append(Marker(target.map_rc, target_key(target.label), target.label))
     out.append(Marker(view.robot_rc, "robot", "R"))
     return out

@@ -32,6 +32,7 @@ east end (cell (99, 20), block (49, 30)), where the way to the goal enters unkno
 - **Robot position**: (29, 30)
 - **Goal position** (G): (29, 55)
 - **Candidate moves**: {"C1": (26, 40), "C2": (33, 29), "P": (29, 49)}
+- **P** as a move is straight on: (29, 49) is where the way toward the goal enters unknown space; choosing it heads for the goal
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ from typing import Literal
 
 from vlmnav.candidates.view import PlanningView
 from vlmnav.errors import ConfigError, VlmnavError
-from vlmnav.render.colors import entry
+from vlmnav.render.colors import beside_target, entry
 from vlmnav.render.image import render_window_png
 from vlmnav.render.text import render_window_string
 
@@ -262,6 +263,15 @@ def user_message(view: PlanningView, map_format: MapFormat, map_string: str | No
         f"- {_TARGET_TEXT[view.target.label]}: {_rc(view.target.map_rc)}",
         f"- **Candidate moves**: {{{candidates}}}",
     ]
+    # A goal-like candidate away from the target is straight on; said in words, for the
+    # map then shows its letter twice (the candidate and the target)
+    for c in view.candidates:
+        if c.kind != "frontier" and not beside_target(view, c):
+            toward = "goal" if view.target.label == "G" else "goal projection"
+            lines.append(
+                f"- **{c.label}** as a move is straight on: {_rc(c.map_rc)} is where the way toward "
+                f"the {toward} enters unknown space; choosing it heads for the {toward}"
+            )
     ask = (
         "Assign a belief value to each candidate move ("
         + ", ".join(view.labels)

@@ -6,7 +6,8 @@ before it commits, then one object per candidate label with its
 that OpenAI's strict structured outputs accept (every object lists all its
 properties as required and sets ``additionalProperties: false``; no numeric
 bounds, whose support differs between providers and OpenAI-compatible servers):
-the range 0..1 is stated in the description and checked here.
+the range 0..1 is stated in the description; the parser accepts any non-negative
+beliefs and renormalizes them (a model answering in percent is read the same).
 
 A schema cannot make beliefs sum to 1, so :func:`parse_answer` renormalizes
 every answer and rejects what cannot be renormalized honestly: beliefs that are
