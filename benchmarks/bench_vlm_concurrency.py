@@ -34,7 +34,8 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("OPENAI_API_KEY", "sk-local-benchmark-key")
     server = VLMServer("chat").start()
-    server.script = [answer({"C1": 0.2, "C2": 0.5, "C3": 0.3}, delay_s=args.delay)]
+    labels = junction_view(Settings()).labels  # the answer names the view's own candidates
+    server.script = [answer(dict(zip(labels, (0.2, 0.5, 0.3), strict=True)), delay_s=args.delay)]
     try:
         print(f"server delay {args.delay:g} s per request; median of {args.repeat} decisions")
         print(f"{'n':>3} {'decision [s]':>13} {'sequential would be [s]':>24} {'in flight':>10}")

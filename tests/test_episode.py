@@ -402,3 +402,12 @@ def test_the_frontier_beyond_the_window_is_driven_to_and_given_up_like_any_front
     run.recent += [(3.0, 2.0)] * S.sim.stall_steps
     assert run.trigger(grid) == "no candidate in view" and run.local_target() == (18.0, 8.0)
     assert run.unreachable == [(11.95, 2.05)]
+
+
+def test_corner_deviation_setting_reaches_the_time_parameterization(office):
+    # the same path, driven through its corners on tighter or wider arcs: the tighter
+    # the arc, the slower the corner, the longer the travel
+    tight = run_episode(office, (2.0, 2.0), (18.0, 8.0), "dynus", S.updated(motion={"corner_deviation_m": 0.01}))
+    wide = run_episode(office, (2.0, 2.0), (18.0, 8.0), "dynus", S.updated(motion={"corner_deviation_m": 0.5}))
+    assert tight.path_length_m == pytest.approx(wide.path_length_m)
+    assert tight.travel_time_s > wide.travel_time_s + 0.1

@@ -56,3 +56,11 @@ def test_updated_copy():
     assert s.vlm.samples == 7 and Settings().vlm.samples == 3
     with pytest.raises(ConfigError):
         Settings().updated(nosuch={"a": 1})
+
+
+def test_a_yaml_syntax_error_is_one_line_naming_where(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("vlm:\n  samples: [1\n")
+    with pytest.raises(ConfigError) as err:
+        load_settings(bad)
+    assert "\n" not in str(err.value) and "at line 3, column 1" in str(err.value)

@@ -37,3 +37,19 @@ def missing_extra(package: str, extra: str) -> BackendError:
     return BackendError(
         f"the {package!r} package is not installed; install it with: pip install 'vlmnav[{extra}]'"
     )
+
+
+def yaml_problem(exc: Exception) -> str:
+    """A PyYAML error's message of several lines, as one: the problem and where.
+
+    >>> import yaml
+    >>> try:
+    ...     yaml.safe_load("vlm:\\n  samples: [1\\n")
+    ... except yaml.YAMLError as exc:
+    ...     print(yaml_problem(exc))
+    expected ',' or ']', but got '<stream end>' at line 3, column 1
+    """
+    problem, mark = getattr(exc, "problem", None), getattr(exc, "problem_mark", None)
+    if problem and mark is not None:
+        return f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
+    return " ".join(str(exc).split())

@@ -24,7 +24,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from vlmnav.errors import ConfigError
+from vlmnav.errors import ConfigError, yaml_problem
 
 
 class _Section(BaseModel):
@@ -378,7 +378,9 @@ def load_settings(path: str | Path | None) -> Settings:
             data = yaml.safe_load(text) or {}
         else:
             raise ConfigError(f"settings file must end in .yaml, .yml or .toml: {path}")
-    except (yaml.YAMLError, tomllib.TOMLDecodeError) as exc:
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"cannot parse settings file {path}: {yaml_problem(exc)}") from None
+    except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"cannot parse settings file {path}: {exc}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"settings file {path} must hold a mapping of sections")

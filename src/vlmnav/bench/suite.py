@@ -42,7 +42,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from vlmnav.errors import ConfigError, MapError, PoseError
+from vlmnav.errors import ConfigError, MapError, PoseError, yaml_problem
 from vlmnav.settings import Settings
 
 #: Planner names a suite may use; ``default`` is the VLM when a model is configured, else offline.
@@ -287,7 +287,7 @@ def parse_suite(text: str, base_dir: Path | None = None, source: str = "suite") 
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"cannot parse {source} as YAML: {exc}") from None
+        raise ConfigError(f"cannot parse {source} as YAML: {yaml_problem(exc)}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{source} must be a mapping with 'name', 'worlds' and 'planners'")
     if "base_dir" in data:

@@ -55,7 +55,7 @@ import numpy as np
 import yaml
 from PIL import Image
 
-from vlmnav.errors import MapError
+from vlmnav.errors import MapError, yaml_problem
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, from_image_order, to_image_order
 from vlmnav.maps.ros import (
     OCCUPANCY_FREE,
@@ -117,7 +117,7 @@ def read_map_metadata(yaml_path: str | Path) -> MapMetadata:
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise MapError(f"{where} is not valid YAML: {exc}") from None
+        raise MapError(f"{where} is not valid YAML: {yaml_problem(exc)}") from None
     if not isinstance(doc, dict):
         raise MapError(f"{where} must be a mapping of map_server fields, got {type(doc).__name__}")
     missing = [k for k in ("image", "resolution", "origin") if k not in doc]

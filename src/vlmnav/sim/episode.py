@@ -519,7 +519,9 @@ class EpisodeRun:
         driven = np.asarray(self.driven, float)
         r.path_length_m = polyline_length(driven)
         r.path_xy = driven.tolist()
-        timed = time_parameterize(driven, m.max_velocity, m.max_acceleration, m.max_jerk)
+        timed = time_parameterize(
+            driven, m.max_velocity, m.max_acceleration, m.max_jerk, corner_deviation_m=m.corner_deviation_m
+        )
         r.travel_time_s = timed.duration_s
         r.trajectory = {"t": timed.t.tolist(), "xy": timed.xy.tolist(), "speed": timed.speed.tolist()}
         r.sim_time_s = self.clock
