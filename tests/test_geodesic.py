@@ -101,3 +101,16 @@ def test_bad_cell_costs():
         GridGraph(free, np.full((3, 3), 0.5))
     with pytest.raises(MapError, match=">= 1"):
         GridGraph(free, np.full((3, 3), np.nan))
+
+
+def test_distances_with_offsets_are_the_best_start_plus_its_way():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        free = rng.random((12, 9)) < 0.7
+        cells = [tuple(int(v) for v in c) for c in np.argwhere(free)[rng.permutation(int(free.sum()))[:4]]]
+        offsets = rng.uniform(0, 6, len(cells))
+        graph = GridGraph(free)
+        expected = np.min([o + graph.distances([c]) for c, o in zip(cells, offsets, strict=True)], axis=0)
+        assert np.allclose(graph.distances_offset(cells, offsets), expected)
+    # a cell named twice starts at the smaller offset
+    assert GridGraph(np.ones((1, 3), bool)).distances_offset([(0, 0), (0, 0)], [5.0, 1.0]).tolist() == [[1.0, 2.0, 3.0]]

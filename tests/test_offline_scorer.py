@@ -11,6 +11,7 @@ from vlmnav.candidates.view import build_planning_view
 from vlmnav.errors import ConfigError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
 from vlmnav.maps.load import load_map
+from vlmnav.perception.geodesic import GridGraph
 from vlmnav.scoring.base import Scorer
 from vlmnav.scoring.greedy import GreedyFrontierScorer
 from vlmnav.scoring.offline import (
@@ -23,6 +24,7 @@ from vlmnav.scoring.offline import (
     doors_only,
     load_offline_model,
     opening_widths,
+    remaining_routes,
     route_region,
     unknown_beyond,
     walled_sides,
@@ -396,11 +398,63 @@ def test_a_goal_walled_off_inside_the_region_is_reached_the_way_round():
     # (block (29, 82)) out through the top row at (33, 89), 7 + 4 (sqrt 2 - 1) blocks =
     # 3.46 m; across the wall's end to (35, 89), 0.8 m; back in and down through the
     # unknown space east of the wall to the goal's block (47, 45), 44 + 12 (sqrt 2 - 1)
-    # blocks = 19.59 m: 23.85 m, at most exit_band_m (2 m) less for the bands.
-    assert 23.85 - p.exit_band_m - 0.05 <= evidence[end].remaining_m <= 23.86
+    # blocks = 19.59 m: 23.85 m.
+    assert evidence[end].remaining_m == pytest.approx(23.85, abs=0.01)
     # The room's way round goes back out of its door to the corridor's end, about
     # hypot(3, 10) = 10.4 m further.
     assert evidence[room].remaining_m - evidence[end].remaining_m == pytest.approx(10.4, abs=1.5)
     result = OfflineScorer().score(view)
     assert result.beliefs[end] > 0.99
     assert "estimated route" in next(s for s in result.scores if s.label == room).justifications[0]
+
+
+@pytest.mark.parametrize("door", ["east", "north", "west", "south"])
+def test_sides_are_named_by_their_compass_direction(door):
+    from vlmnav.scoring.offline import cast_rays, open_sides, ray_offsets
+
+    offsets, reach = ray_offsets(32, 14), 12.5
+    # a corridor along x (walls at y = 10 and 16), then one along y: open at both ends
+    b = np.zeros((60, 30), bool)
+    b[:, 10] = b[:, 16] = True
+    assert open_sides(cast_rays(b, (30, 13), offsets), reach) == ["east", "west"]
+    assert open_sides(cast_rays(b.T.copy(), (13, 30), offsets), reach) == ["north", "south"]
+    # a 14 x 14 room (walls x = 20, 33 and y = 20, 33) with a door in one wall
+    b = np.zeros((60, 60), bool)
+    b[20, 20:34] = b[33, 20:34] = b[20:34, 20] = b[20:34, 33] = True
+    wall = {"west": (20, slice(25, 29)), "east": (33, slice(25, 29)),
+            "south": (slice(25, 29), 20), "north": (slice(25, 29), 33)}[door]
+    b[wall] = False
+    rays = cast_rays(b, (26, 26), offsets)
+    assert open_sides(rays, reach) == [door] and walled_sides(rays, reach) == 3
+
+
+def test_route_estimates_are_the_best_exit_over_the_border():
+    # expected by enumeration: min over facing border blocks of d(source, b) + |b - goal|
+    from vlmnav.perception.window import MapWindow
+
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        n = int(rng.integers(6, 16))
+        free = rng.random((n, n)) < 0.75
+        region = MapWindow(Grid2D(np.full((n, n), FREE, np.uint8), 1.0), 1, (0, 0))
+        graph = GridGraph(free)
+        sources = [tuple(int(v) for v in c) for c in np.argwhere(free)[:3]]
+        goal = (n + 4.3, float(rng.uniform(0, n)))  # east of the region: its east side faces it
+        got = remaining_routes(graph, region, goal, sources)
+        for s, value in zip(sources, got, strict=True):
+            d = graph.distances([s])[-1]  # the east border column
+            ys = np.flatnonzero(free[-1])
+            best = min((d[y] + math.hypot(goal[0] - (n - 0.5), goal[1] - (y + 0.5)) for y in ys), default=np.inf)
+            assert value == pytest.approx(best) if math.isfinite(best) else math.isinf(value)
+
+
+def test_wall_completion_bridges_gaps_up_to_its_length_and_no_more():
+    for gap_cells, longest in ((2, 2), (4, 4), (5, 4), (8, 8)):
+        bridged = []
+        for g in range(1, 12):
+            s = np.full((40, 7), FREE, np.uint8)
+            s[:, 0] = s[:, 6] = OCCUPIED
+            s[10 : 10 + g, 6] = UNKNOWN
+            if complete_walls(s, gap_cells)[10 : 10 + g, 6].all():
+                bridged.append(g)
+        assert bridged == list(range(1, longest + 1))

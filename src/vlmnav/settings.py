@@ -280,9 +280,6 @@ class OfflineScorerSettings(_Section):
         5.0, gt=0, description="A side is open when a ray on it runs farther than this without a wall."
     )
     enclosure_rays: int = Field(32, ge=8, le=128, description="Rays cast around a candidate (a multiple of 4).")
-    exit_band_m: float = Field(
-        2.0, gt=0, description="Accuracy, metres, of the straight line on from the region's border."
-    )
     clearance_cell_m: float = Field(
         0.2, gt=0, description="Cell size, metres, of the map on which passage widths are measured."
     )

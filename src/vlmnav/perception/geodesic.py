@@ -108,6 +108,40 @@ class GridGraph:
         d = dijkstra(self._matrix, directed=True, indices=flat, min_only=True, limit=limit)
         return d.reshape(self.shape)
 
+    def distances_offset(self, sources: Sequence[Sequence[int]], offsets: Sequence[float]) -> np.ndarray:
+        """``min_s (offsets[s] + d(s, cell))`` for every cell (cells; ``inf``: unreachable).
+
+        The distance from the nearest source when each source starts ``offsets[s]``
+        cells out: one search from a virtual node joined to every source by an edge of
+        its offset (the graph is symmetric, so distances from the sources are distances
+        to them).
+
+        >>> free = np.ones((1, 5), bool)
+        >>> GridGraph(free).distances_offset([(0, 0), (0, 4)], [3.0, 0.5]).tolist()
+        [[3.0, 3.5, 2.5, 1.5, 0.5]]
+        """
+        flat = self._flat(sources)
+        offsets = np.asarray(offsets, float)
+        if len(offsets) != len(flat) or not (offsets >= 0).all():
+            raise MapError("distances_offset needs one offset >= 0 per source")
+        n = self.shape[0] * self.shape[1]
+        if not flat:
+            return np.full(self.shape, np.inf)
+        # one edge per source: a cell named twice starts at the smaller offset
+        flat, first = np.unique(np.asarray(flat), return_inverse=True)
+        least = np.full(len(flat), np.inf)
+        np.minimum.at(least, first, offsets)
+        flat, offsets = flat.tolist(), least
+        m = self._matrix
+        # the virtual node n, last row: an edge to each source (shifted by 1, as scipy
+        # drops explicit zeros of sparse input)
+        indptr = np.concatenate([m.indptr, [m.indptr[-1] + len(flat)]])
+        indices = np.concatenate([m.indices, np.asarray(flat, m.indices.dtype)])
+        data = np.concatenate([m.data, offsets + 1.0])
+        augmented = csr_matrix((data, indices, indptr), shape=(n + 1, n + 1))
+        d = dijkstra(augmented, directed=True, indices=n)[:n] - 1.0
+        return d.reshape(self.shape)
+
     def distances_each(
         self, sources: Sequence[Sequence[int]], limit: float = np.inf
     ) -> np.ndarray:

@@ -129,9 +129,9 @@ def complete_walls(states: np.ndarray, gap_cells: int, min_run_cells: int = 3) -
 
     Walls continue behind shadows: for each of four directions (x, y and the two
     diagonals), the wall pieces that run along it (at least ``min_run_cells``
-    occupied cells in a row) are closed by a line of ``gap_cells + 2`` cells along
+    occupied cells in a row) are closed by a line of ``gap_cells + 1`` cells along
     it, and the closing is kept where the map is unknown (``min_run_cells`` is
-    rounded up and ``gap_cells`` down to an odd number). Gaps *across* a corridor
+    rounded up to an odd number and ``gap_cells`` down to an even one). Gaps *across* a corridor
     are never bridged, because the corridor's walls do not run across it; known
     free cells (a doorway a ray went through) stay open.
 
@@ -155,7 +155,8 @@ def complete_walls(states: np.ndarray, gap_cells: int, min_run_cells: int = 3) -
         return out
     pad = gap_cells + 2
     padded = np.pad(occupied, pad)  # no walls are invented against the border
-    run_half, gap_half = min_run_cells // 2, gap_cells // 2 + 1
+    # a closing by a line of 2 h + 1 cells bridges gaps of up to 2 h cells
+    run_half, gap_half = min_run_cells // 2, gap_cells // 2
     for d in _DIRECTIONS:
         runs = line_dilate(line_erode(padded, d, run_half), d, run_half)
         closed = line_erode(line_dilate(runs, d, gap_half), d, gap_half)
@@ -166,14 +167,15 @@ def complete_walls(states: np.ndarray, gap_cells: int, min_run_cells: int = 3) -
 def ray_offsets(n_rays: int, max_cells: int) -> np.ndarray:
     """Cell offsets along ``n_rays`` rays: array ``(n_rays, steps, 2)``.
 
-    Ray ``j`` points at ``(j + 0.5) 360 / n_rays`` degrees from +x (counter-clockwise),
-    so that each of the four sides (east, north, west, south) gets ``n_rays / 4`` rays.
+    Ray ``j`` points at ``(j + 0.5) 360 / n_rays - 45`` degrees from +x
+    (counter-clockwise), so that each of the four sides gets the ``n_rays / 4`` rays
+    within 45 degrees of its axis: east (-45 to 45 degrees), north, west, south.
     Steps are half a cell long; step ``i`` lies ``(i + 1) / 2`` cells from the start.
 
-    >>> ray_offsets(4, 2)[0].tolist()          # 45 degrees, 4 half-cell steps
-    [[0, 0], [1, 1], [1, 1], [1, 1]]
+    >>> ray_offsets(4, 2)[:, -1].tolist()      # east, north, west, south; 2 cells out
+    [[2, 0], [0, 2], [-2, 0], [0, -2]]
     """
-    angles = (np.arange(n_rays) + 0.5) * (2 * math.pi / n_rays)
+    angles = (np.arange(n_rays) + 0.5) * (2 * math.pi / n_rays) - math.pi / 4
     t = (np.arange(2 * max_cells) + 1) / 2.0
     dx = np.floor(0.5 + np.outer(np.cos(angles), t)).astype(int)
     dy = np.floor(0.5 + np.outer(np.sin(angles), t)).astype(int)
@@ -187,8 +189,8 @@ def cast_rays(blocked: np.ndarray, cell, offsets: np.ndarray) -> np.ndarray:
     the array, beyond which nothing is known) gets its full length.
 
     >>> b = np.zeros((9, 9), bool); b[7, :] = True           # a wall at x = 7
-    >>> cast_rays(b, (4, 4), ray_offsets(4, 5)).tolist()     # 45 deg: 3 cells in x, 4.2 along
-    [4.0, 5.0, 5.0, 4.0]
+    >>> cast_rays(b, (4, 4), ray_offsets(4, 5)).tolist()     # east: the wall's near edge
+    [2.5, 5.0, 5.0, 5.0]
     """
     nx, ny = blocked.shape
     xs = offsets[:, :, 0] + int(cell[0])
@@ -248,8 +250,10 @@ def opening_widths(
     """Width (metres) of the narrowest passage on the widest route from ``start`` to each end.
 
     The route runs through ``free`` cells. A passage is ``w`` wide (between wall-cell
-    centres, to a quarter of a cell) when cells farther than ``w / 2 - cell_m / 4``
-    from every ``occupied`` cell's centre connect through it. The answer is the largest of ``widths``
+    centres) when cells farther than ``w / 2 - cell_m / 4`` from every ``occupied``
+    cell's centre connect through it. Cell centres sample the passage's centre line
+    only when it holds an odd number of free cells: with an even number it reads one
+    cell narrower (a 1.0 m door at 0.2 m cells, 4 free cells, reads 0.8 m). The answer is the largest of ``widths``
     that connects, 0 when even the smallest does not. Ends (and the start) in a
     narrower spot themselves, e.g. next to a wall, join a route that passes within
     the route's half-width.
@@ -303,9 +307,7 @@ def unknown_beyond(traversable: np.ndarray, unknown: np.ndarray, cell, radius_ce
     return int(np.count_nonzero((labels == own) & unknown[xs, ys]))
 
 
-def remaining_routes(
-    graph: GridGraph, region: MapWindow, goal_xy, sources, band_m: float, bands: int = 4
-) -> np.ndarray:
+def remaining_routes(graph: GridGraph, region: MapWindow, goal_xy, sources) -> np.ndarray:
     """Estimated metres from each source block to the goal over ``graph`` (the region).
 
     When the goal's block is in the region and reachable, the route ends there. When
@@ -316,30 +318,27 @@ def remaining_routes(
     region through a border block ``b`` that the sources reach and comes back in through
     a border block ``b'`` from which the goal is reachable: ``min_b d(source, b) +
     min_b' (|b - b'| + d(b', goal))`` (when some sources reach the goal inside, the
-    others are behind seen walls: ``inf``). Border blocks are grouped in ``bands``
-    bands of ``band_m`` by their onward metres, one multi-source search per band, each
-    band counted at its smallest, so the estimate is at most ``band_m`` too short.
-    Sources that reach no border block of these bands try the rest of the border as
-    one more band. ``inf``: no way found.
+    others are behind seen walls: ``inf``). The minimum over ``b`` is exact: one
+    search from all border blocks at once, each starting its onward metres out
+    (:meth:`~vlmnav.perception.geodesic.GridGraph.distances_offset`). ``inf``: no way found.
 
     >>> from vlmnav.maps.grid import Grid2D
     >>> g = Grid2D(np.full((10, 10), FREE, np.uint8), 1.0)
     >>> region = MapWindow(g, 1, (0, 0))
     >>> free = np.ones((10, 10), bool); free[5, 1:] = False         # a wall with a gap at y=0
-    >>> routes = remaining_routes(GridGraph(free), region, (20.5, 5.5), [(2, 5)], 1.0)
-    >>> # by hand: exact 22.91 via block (9, 0); band 0 (straight 11 to 12 m) holds
-    >>> # (9, 1), 11.24 from the source, counted at 11.0: 22.24 (within 1 m below)
+    >>> routes = remaining_routes(GridGraph(free), region, (20.5, 5.5), [(2, 5)])
+    >>> # by hand: through the gap to block (9, 0), 8 + 2 sqrt 2 = 10.83, then
+    >>> # hypot(11, 5) = 12.08 on: 22.91 (through (9, 1): 11.24 + 11.70 = 22.94)
     >>> round(float(routes[0]), 2)
-    22.24
+    22.91
 
     The same wall without its gap walls the goal (7.5, 5.5) off inside the region. By
     hand: of the border blocks the source (2, 5) reaches, (4, 9) is the nearest on: 2 m
-    across the wall's end to (6, 9), then 3 + sqrt 2 to the goal, 6.41 m; it is alone in
-    the first band (6.41 to 7.41 m) and 2 + 2 sqrt 2 from the source: 11.24 m (the next
-    band, counted at 7.41 m, gives 11.83 m through (3, 9)).
+    across the wall's end to (6, 9), then 3 + sqrt 2 to the goal, 6.41 m; and 2 + 2 sqrt 2
+    from the source: 11.24 m.
 
     >>> free[5, 0] = False
-    >>> round(float(remaining_routes(GridGraph(free), region, (7.5, 5.5), [(2, 5)], 1.0)[0]), 2)
+    >>> round(float(remaining_routes(GridGraph(free), region, (7.5, 5.5), [(2, 5)])[0]), 2)
     11.24
     """
     sources = [tuple(int(v) for v in b) for b in sources]
@@ -376,14 +375,7 @@ def remaining_routes(
         )
     if ix.size == 0:
         return out
-    band = np.minimum(((onward - onward.min()) / band_m).astype(int), bands)
-    for j in np.unique(band):
-        if j == bands and np.isfinite(out).all():
-            break
-        members = band == j
-        d = graph.distances(list(zip(ix[members], iy[members], strict=True)))[src]
-        out = np.minimum(out, d * b + onward[members].min())
-    return out
+    return graph.distances_offset(list(zip(ix, iy, strict=True)), onward / b)[src] * b
 
 
 def _facing_border(n: int, goal_cell) -> np.ndarray:
@@ -448,8 +440,7 @@ def candidate_evidence(
     placed = [i for i, b in enumerate(blocks) if b is not None]
     remaining = np.full(len(blocks), np.inf)
     remaining[placed] = remaining_routes(
-        GridGraph(traversable, route_costs), region, view.goal_xy, [blocks[i] for i in placed],
-        p.exit_band_m,
+        GridGraph(traversable, route_costs), region, view.goal_xy, [blocks[i] for i in placed]
     )
     openings, gaps = _passages(view, p)
 
@@ -770,8 +761,8 @@ class OfflineScorer:
     True
     >>> result.best_label(view) in {end, "K"}  # the corridor's end, or straight on (K)
     True
-    >>> print(next(s for s in result.scores if s.label == room).justifications[0][:45])
-    room-like: walls on 3 sides, open to the west
+    >>> print(next(s for s in result.scores if s.label == room).justifications[0][:46])
+    room-like: walls on 3 sides, open to the south
     """
 
     name = "offline"
