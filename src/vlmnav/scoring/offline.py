@@ -131,9 +131,9 @@ def complete_walls(states: np.ndarray, gap_cells: int, min_run_cells: int = 3) -
     diagonals), the wall pieces that run along it (at least ``min_run_cells``
     occupied cells in a row) are closed by a line of ``gap_cells + 1`` cells along
     it, and the closing is kept where the map is unknown (``min_run_cells`` is
-    rounded up to an odd number and ``gap_cells`` down to an even one). Gaps *across* a corridor
-    are never bridged, because the corridor's walls do not run across it; known
-    free cells (a doorway a ray went through) stay open.
+    rounded up to an odd number and ``gap_cells`` down to an even one). Gaps *across*
+    a corridor are never bridged, because the corridor's walls do not run across it;
+    known free cells (a doorway a ray went through) stay open.
 
     Examples
     --------
@@ -253,8 +253,8 @@ def opening_widths(
     centres) when cells farther than ``w / 2 - cell_m / 4`` from every ``occupied``
     cell's centre connect through it. Cell centres sample the passage's centre line
     only when it holds an odd number of free cells: with an even number it reads one
-    cell narrower (a 1.0 m door at 0.2 m cells, 4 free cells, reads 0.8 m). The answer is the largest of ``widths``
-    that connects, 0 when even the smallest does not. Ends (and the start) in a
+    cell narrower (a 1.0 m door at 0.2 m cells, 4 free cells, reads 0.8 m). The answer
+    is the largest of ``widths`` that connects, 0 when even the smallest does not. Ends (and the start) in a
     narrower spot themselves, e.g. next to a wall, join a route that passes within
     the route's half-width.
 
