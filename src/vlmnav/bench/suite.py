@@ -507,18 +507,23 @@ def world_pairs(suite: Suite, world: WorldEntry) -> list[Pair]:
     goal, before any episode runs.
     """
     pairs = list(world.pairs)
-    if pairs:
-        _check_pairs(suite, world, pairs)
     rule = world.sample or (suite.sample if not world.pairs else None)
+    if not pairs and rule is None:
+        return pairs
+    # loaded once for both, with the world's settings (the robot radius decides where it fits)
+    from vlmnav.sim.worlds import load_world
+
+    settings = _merged_settings(suite, world, PlannerEntry(name="dynus"), {}, f"suite {suite.name!r}")
+    loaded = load_world(world_spec(world, suite.base_dir), settings)
+    _check_pairs(suite, world, pairs, loaded)
     if rule is not None:
-        pairs += sampled_pairs(suite, world, rule)
+        pairs += sampled_pairs(suite, world, rule, loaded, settings)
     return pairs
 
 
-def _check_pairs(suite: Suite, world: WorldEntry, pairs: list[Pair]) -> None:
+def _check_pairs(suite: Suite, world: WorldEntry, pairs: list[Pair], loaded) -> None:
     from vlmnav.sim.worlds import validate_pose
 
-    loaded, _ = _load(suite, world)
     for p, pair in enumerate(pairs):
         for what, xy in (("start", pair.start), ("goal", pair.goal)):
             try:
@@ -528,20 +533,11 @@ def _check_pairs(suite: Suite, world: WorldEntry, pairs: list[Pair]) -> None:
                 raise ConfigError(f"suite {suite.name!r}, pair {name!r}: {exc}") from None
 
 
-def _load(suite: Suite, world: WorldEntry):
-    """The world loaded with its settings (the robot radius decides where it fits)."""
-    from vlmnav.sim.worlds import load_world
-
-    settings = _merged_settings(suite, world, PlannerEntry(name="dynus"), {}, f"suite {suite.name!r}")
-    return load_world(world_spec(world, suite.base_dir), settings), settings
-
-
-def sampled_pairs(suite: Suite, world: WorldEntry, rule: SampleRule) -> list[Pair]:
-    """Pairs drawn by the simulator's sampler on the loaded world, seeded by the rule,
+def sampled_pairs(suite: Suite, world: WorldEntry, rule: SampleRule, loaded, settings: Settings) -> list[Pair]:
+    """Pairs drawn by the simulator's sampler on the ``loaded`` world, seeded by the rule,
     the suite's seed and the world, so two worlds never share a random stream."""
     from vlmnav.sim.procedural import sample_start_goal
 
-    loaded, settings = _load(suite, world)
     rng = np.random.default_rng(stable_int(suite.seed, world.key, rule.seed, bits=63))
     pairs = []
     for _ in range(rule.count):

@@ -124,20 +124,18 @@ class GridGraph:
         offsets = np.asarray(offsets, float)
         if len(offsets) != len(flat) or not (offsets >= 0).all():
             raise MapError("distances_offset needs one offset >= 0 per source")
-        n = self.shape[0] * self.shape[1]
         if not flat:
             return np.full(self.shape, np.inf)
         # one edge per source: a cell named twice starts at the smaller offset
-        flat, first = np.unique(np.asarray(flat), return_inverse=True)
-        least = np.full(len(flat), np.inf)
+        cells, first = np.unique(flat, return_inverse=True)
+        least = np.full(len(cells), np.inf)
         np.minimum.at(least, first, offsets)
-        flat, offsets = flat.tolist(), least
-        m = self._matrix
+        n, m = self.shape[0] * self.shape[1], self._matrix
         # the virtual node n, last row: an edge to each source (shifted by 1, as scipy
         # drops explicit zeros of sparse input)
-        indptr = np.concatenate([m.indptr, [m.indptr[-1] + len(flat)]])
-        indices = np.concatenate([m.indices, np.asarray(flat, m.indices.dtype)])
-        data = np.concatenate([m.data, offsets + 1.0])
+        indptr = np.concatenate([m.indptr, [m.indptr[-1] + len(cells)]])
+        indices = np.concatenate([m.indices, cells.astype(m.indices.dtype)])
+        data = np.concatenate([m.data, least + 1.0])
         augmented = csr_matrix((data, indices, indptr), shape=(n + 1, n + 1))
         d = dijkstra(augmented, directed=True, indices=n)[:n] - 1.0
         return d.reshape(self.shape)

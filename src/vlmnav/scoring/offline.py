@@ -254,9 +254,9 @@ def opening_widths(
     cell's centre connect through it. Cell centres sample the passage's centre line
     only when it holds an odd number of free cells: with an even number it reads one
     cell narrower (a 1.0 m door at 0.2 m cells, 4 free cells, reads 0.8 m). The answer
-    is the largest of ``widths`` that connects, 0 when even the smallest does not. Ends (and the start) in a
-    narrower spot themselves, e.g. next to a wall, join a route that passes within
-    the route's half-width.
+    is the largest of ``widths`` that connects, 0 when even the smallest does not. Ends
+    (and the start) in a narrower spot themselves, e.g. next to a wall, join a route
+    that passes within the route's half-width.
 
     >>> free = np.ones((30, 9), bool); free[:, 0] = free[:, 8] = False
     >>> free[15, :] = False; free[15, 3:6] = True                  # a 3-cell door
