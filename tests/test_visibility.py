@@ -71,6 +71,23 @@ def test_diagonal_wall_of_corner_touching_cells_does_not_leak():
     assert seen[(i > j)].all()
 
 
+def test_lidar_does_not_slip_through_a_diagonal_wall_of_corner_touching_voxels():
+    # The 2D test's diagonal wall, a voxel thick, extruded to 3 m: the LiDAR's rays may
+    # cross it only through shared vertical edges (measure zero), so nothing beyond it
+    # is seen at any height. Half-voxel marching alone slipped through at corners.
+    n = 60
+    s = np.full((n, n, 30), FREE, np.uint8)
+    s[np.arange(n), np.arange(n), :] = OCCUPIED
+    truth = VoxelGrid(s, 0.1)
+    obs = observe_3d(truth, (4.05, 1.05, 1.5), 10.0, 720, 32, (-15.0, 15.0))
+    i, j = np.mgrid[:n, :n]
+    beyond = obs.states[j > i]  # (cells, layers)
+    assert (beyond == UNKNOWN).all()
+    # and the near side is seen: the band at the sensor's height, out to the wall
+    near = (i > j) & (np.hypot(i + 0.5 - 40.5, j + 0.5 - 10.5) < 60)
+    assert (obs.states[near][:, 15] != UNKNOWN).mean() > 0.99
+
+
 def test_closed_box_sees_exactly_the_box_minus_its_hidden_corners():
     occ = np.zeros((30, 30), bool)
     occ[10, 10:21] = occ[20, 10:21] = occ[10:21, 10] = occ[10:21, 20] = True

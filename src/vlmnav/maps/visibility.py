@@ -8,7 +8,10 @@ at the sensor's range, or at the edge of the grid. A cell counts as within
 range when its centre is within range.
 
 A 3D LiDAR casts ``rings`` rays per azimuth, evenly spread over a vertical
-field of view, and marches them in steps of half a voxel (horizontally). All
+field of view. Horizontally each ray visits every column it crosses (steps of a
+voxel, and between two steps the column beside the corner it passes, when it
+moves diagonally); in height a step's layer is where the ray is at the step
+(half a voxel of horizontal travel apart). All
 rings of an azimuth visit the same columns, and each column's voxels are
 packed into one 32- or 64-bit word (grids of up to 64 layers), so a ray's step is a
 bit test. All rays of a scan are processed at once with numpy.
@@ -36,9 +39,9 @@ import numpy as np
 from vlmnav.errors import MapError, PoseError
 from vlmnav.maps.grid import FREE, UNKNOWN, Grid2D, VoxelGrid
 
-#: Horizontal marching step of 3D rays, in voxels. Half a voxel keeps every voxel a ray
-#: crosses for more than half a voxel's length; only corner-grazing chords can be skipped.
-MARCH_STEP_CELLS = 0.5
+#: Horizontal marching step of 3D rays, in voxels. At most one voxel, so that a step moves
+#: a ray into a neighbouring column at most, whose corner column it crossed is added.
+MARCH_STEP_CELLS = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -344,8 +347,13 @@ def cast_rays_3d(
     ``rays`` azimuths (as in :func:`cast_rays_2d`) times ``rings`` elevations spread
     evenly over ``vertical_fov_deg`` (both ends included; one ring: the middle).
     The result's rays are arranged ``(rays, rings)``. Rays advance
-    :data:`MARCH_STEP_CELLS` horizontally per step, so all rings of one azimuth
-    visit the same columns, and end at ``max_range_cells`` of 3D distance.
+    :data:`MARCH_STEP_CELLS` horizontally per march point, with a step between two
+    points for the column crossed between them (:func:`_march_columns`), so all
+    rings of one azimuth visit the same columns, every column a ray crosses (no ray
+    slips through a diagonal wall of corner-touching voxels), and end at
+    ``max_range_cells`` of 3D distance. A step's layer is the ray's height at the
+    step: a ray that changes layer within a column may skip a voxel it grazes by
+    less than half a voxel's horizontal travel.
 
     The blocking voxels of each column are packed into one 32- or 64-bit word, so a ray's
     step is a bit test, and a scan is one pass per ring over all azimuths.
@@ -371,13 +379,15 @@ def cast_rays_3d(
     elevation = np.radians(
         np.linspace(lo_deg, hi_deg, rings) if rings > 1 else [(lo_deg + hi_deg) / 2]
     )
-    h = np.arange(math.floor(R / MARCH_STEP_CELLS) + 1) * MARCH_STEP_CELLS  # horizontal distance
+    march = np.arange(math.floor(R / MARCH_STEP_CELLS) + 1) * MARCH_STEP_CELLS
+    ix, iy = _march_columns(local[:2], theta, march)
+    # step 2k is march point k, step 2k + 1 the column between it and the next
+    h = np.repeat(march, 2)[:-1]
+    h[1::2] += MARCH_STEP_CELLS / 2
     n_steps = len(h)
     # Per (azimuth, step): the column. Per (ring, step): the layer and the 3D distance.
     # Leaving the window box, the layers or the range is for good, so each ray's valid
     # steps are a prefix: as many as the shorter of its column and layer prefixes.
-    ix = np.floor(local[0] + np.cos(theta)[:, None] * h).astype(np.int64)
-    iy = np.floor(local[1] + np.sin(theta)[:, None] * h).astype(np.int64)
     xy_ok = (ix >= 0) & (ix < shape[0]) & (iy >= 0) & (iy < shape[1])
     column = np.where(xy_ok, ix * shape[1] + iy, 0)
     iz = np.floor(local[2] + np.tan(elevation)[:, None] * h).astype(np.int64)
@@ -413,6 +423,38 @@ def cast_rays_3d(
         shape,
         blocking.shape,
     )
+
+
+def _march_columns(origin: np.ndarray, theta: np.ndarray, march: np.ndarray):
+    """Columns ``(ix, iy)`` of rays from ``origin`` at azimuths ``theta``, shape
+    ``(rays, 2 len(march) - 1)``: at even steps the column of each march point, at odd
+    steps the column the ray crosses between two points.
+
+    A step of at most a cell moves a ray into a neighbouring column; when it moves
+    diagonally, the ray passed through one of the two columns beside the corner (which
+    one: whichever grid line it crossed first), and the odd step is that column, so that
+    no column the ray crosses is skipped (otherwise the odd step repeats the next point's).
+    """
+    d = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    cx = np.floor(origin[0] + d[:, :1] * march).astype(np.int64)
+    cy = np.floor(origin[1] + d[:, 1:] * march).astype(np.int64)
+    nx, ny = cx[:, 1:], cy[:, 1:]
+    diagonal = (nx != cx[:, :-1]) & (ny != cy[:, :-1])
+    # the grid lines between the two points, and where the ray crosses each
+    line_x = np.maximum(cx[:, :-1], nx)
+    line_y = np.maximum(cy[:, :-1], ny)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_x = (line_x - origin[0]) / d[:, :1]
+        t_y = (line_y - origin[1]) / d[:, 1:]
+    x_first = t_x <= t_y
+    side_x = np.where(diagonal & ~x_first, cx[:, :-1], nx)
+    side_y = np.where(diagonal & x_first, cy[:, :-1], ny)
+    n = march.size
+    ix = np.empty((len(theta), 2 * n - 1), np.int64)
+    iy = np.empty_like(ix)
+    ix[:, ::2], iy[:, ::2] = cx, cy
+    ix[:, 1::2], iy[:, 1::2] = side_x, side_y
+    return ix, iy
 
 
 def _finish(window_flat, cells, distance, valid, lo, shape, grid_shape) -> RayCast:
