@@ -304,3 +304,40 @@ def test_map_files_with_yaml_characters_in_their_names_round_trip(tmp_path, name
     path = tmp_path / f"{name}.yaml"
     write_map_yaml(g, path)
     assert np.array_equal(read_map_yaml(path).states, g.states)
+
+
+def test_a_colour_key_transparency_is_unknown_like_an_alpha_channel(tmp_path):
+    # black, grey 128 and white 254, the white made transparent by a PNG colour key (tRNS)
+    # in a greyscale and an RGB picture, and by an alpha channel: all three read the same
+    Image.fromarray(np.array([[0, 128, 254]], np.uint8)).save(tmp_path / "grey.png", transparency=254)
+    rgb = np.array([[[0, 0, 0], [128] * 3, [254] * 3]], np.uint8)
+    Image.fromarray(rgb).save(tmp_path / "rgb.png", transparency=(254, 254, 254))
+    Image.fromarray(np.array([[[0, 255], [128, 255], [254, 0]]], np.uint8), "LA").save(tmp_path / "la.png")
+    # scale: p = (255 - v) / 255, black 1.0 -> 100, grey 0.498 -> 1 + 99 (0.498 - 0.196) /
+    # (0.65 - 0.196) = 67, and a pixel not fully opaque is unknown (-1); trinary averages the
+    # alpha in: (3 * 254 + 0) / 4 / 255 = 0.747, p = 0.253, between the thresholds: unknown
+    expected = {"scale": [100, 67, -1], "trinary": [100, -1, -1]}
+    for mode, values in expected.items():
+        for image in ("grey.png", "rgb.png", "la.png"):
+            y = map_yaml(tmp_path / f"{mode}_{image}.yaml", image, mode=mode)
+            assert read_map_server_message(y).data.tolist() == values, (mode, image)
+
+
+def test_numbers_too_large_for_a_float_and_names_too_long_are_map_errors(tmp_path):
+    huge = "9" * 400
+    for field in (f"resolution: {huge}\norigin: [0, 0, 0]\n", f"resolution: 0.1\norigin: [{huge}, 0, 0]\n"):
+        with pytest.raises(MapError, match="m.yaml"):
+            read_map_yaml(_bad(tmp_path, "image: m.pgm\n" + field))
+    with pytest.raises(MapError, match="cannot read map YAML"):
+        read_map_yaml(tmp_path / ("x" * 300 + ".yaml"))
+    (tmp_path / "m.yaml").write_text(f"image: {'y' * 300}.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n")
+    with pytest.raises(MapError, match="map image .* cannot be opened: File name too long"):
+        read_map_yaml(tmp_path / "m.yaml")
+
+
+def test_a_sixteen_bit_grey_png_colour_key_is_transparent(tmp_path):
+    # 16-bit grey: 0 (black), 65535 (white), and 40000 made transparent by a tRNS key
+    Image.fromarray(np.array([[0, 65535, 40000]], np.uint16)).save(tmp_path / "g16.png", transparency=40000)
+    assert Image.open(tmp_path / "g16.png").info.get("transparency") == 40000
+    y = map_yaml(tmp_path / "g16.yaml", "g16.png", mode="scale")
+    assert read_map_server_message(y).data.tolist() == [100, 0, -1]

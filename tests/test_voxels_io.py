@@ -114,6 +114,24 @@ def test_not_an_npz(tmp_path):
         read_voxel_npz(tmp_path / "x.npz")
     with pytest.raises(MapError, match="does not exist"):
         read_voxel_npz(tmp_path / "missing.npz")
+    with pytest.raises(MapError, match="cannot be opened"):
+        read_voxel_npz(tmp_path / ("z" * 300 + ".npz"))
+
+
+def test_a_plain_array_or_a_damaged_member_is_not_a_readable_npz(tmp_path):
+    with open(tmp_path / "array.npz", "wb") as f:  # np.save under an .npz name
+        np.save(f, np.zeros((2, 2, 2), bool))
+    with pytest.raises(MapError, match=r"array\.npz.* is not a readable \.npz archive"):
+        read_voxel_npz(tmp_path / "array.npz")
+    s = np.zeros((20, 20, 20), np.uint8)
+    s[:5] = 1
+    s[3, 4, 5] = 2
+    write_voxel_npz(VoxelGrid(s, 0.1), tmp_path / "good.npz")
+    data = bytearray((tmp_path / "good.npz").read_bytes())
+    data[400:420] = bytes(b ^ 0xFF for b in data[400:420])  # bit rot in a compressed member
+    (tmp_path / "damaged.npz").write_bytes(bytes(data))
+    with pytest.raises(MapError, match=r"damaged\.npz.* is not a readable \.npz archive"):
+        read_voxel_npz(tmp_path / "damaged.npz")
 
 
 def test_write_rejects_non_voxel_grid(tmp_path):

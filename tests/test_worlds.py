@@ -110,3 +110,17 @@ def test_load_world_specs():
         load_world("no-such-building")
     hospital = load_world("aws_hospital")
     assert not hospital.is_3d and "Apache-2.0" in hospital.license
+
+
+def test_a_map_file_whose_name_starts_with_procedural_is_a_map_file(tmp_path, monkeypatch):
+    from vlmnav.maps import write_map_yaml
+
+    grid = Grid2D(np.full((40, 30), FREE, np.uint8), 0.1)
+    (tmp_path / "procedural").mkdir()
+    write_map_yaml(grid, tmp_path / "procedural_office.yaml")
+    write_map_yaml(grid, tmp_path / "procedural" / "floor2.yaml")
+    monkeypatch.chdir(tmp_path)
+    for name in ("procedural_office.yaml", "procedural/floor2.yaml"):
+        assert load_world(name).truth.shape == (40, 30)
+    with pytest.raises(MapError, match="bad procedural world 'procedural'"):
+        load_world("procedural")

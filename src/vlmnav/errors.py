@@ -7,6 +7,8 @@ that want to tell causes apart can catch the subclasses.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 
 class VlmnavError(Exception):
     """Base class of every error vlmnav raises on purpose."""
@@ -53,3 +55,15 @@ def yaml_problem(exc: Exception) -> str:
     if problem and mark is not None:
         return f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
     return " ".join(str(exc).split())
+
+
+def require_file(path, where: str) -> None:
+    """Raise :class:`MapError` ``"{where} does not exist"`` unless ``path`` is a file (or
+    ``"{where} cannot be opened: ..."`` when the system cannot even look: a name too long).
+    """
+    try:
+        found = Path(path).is_file()
+    except OSError as exc:
+        raise MapError(f"{where} cannot be opened: {exc.strerror or exc}") from None
+    if not found:
+        raise MapError(f"{where} does not exist")

@@ -312,9 +312,10 @@ def _problems(exc: ValidationError) -> str:
 def _check_map(world: WorldEntry, base_dir: Path | None, source: str) -> None:
     if world.map is None:
         return
-    if world.map.startswith("procedural"):
+    from vlmnav.sim.worlds import is_procedural, parse_procedural
+
+    if is_procedural(world.map):
         # a generated world by its load_world spec: how a suite names a procedural house
-        from vlmnav.sim.worlds import parse_procedural
 
         try:
             parse_procedural(world.map)

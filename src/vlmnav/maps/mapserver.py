@@ -55,7 +55,7 @@ import numpy as np
 import yaml
 from PIL import Image
 
-from vlmnav.errors import MapError, yaml_problem
+from vlmnav.errors import MapError, require_file, yaml_problem
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, from_image_order, to_image_order
 from vlmnav.maps.ros import (
     OCCUPANCY_FREE,
@@ -366,6 +366,8 @@ def _number(value: Any, key: str, where: str) -> float:
         return float(value)
     except ValueError:
         raise MapError(f"{where}: {key!r} must be a number, got {value!r}") from None
+    except OverflowError:  # an integer of hundreds of digits
+        raise MapError(f"{where}: {key!r} must be a finite number, got {str(value)[:20]}...") from None
 
 
 def _occupancy_values(meta: MapMetadata) -> np.ndarray:
@@ -378,8 +380,7 @@ def _occupancy_values(meta: MapMetadata) -> np.ndarray:
 def _read_pixels(image_path: Path, yaml_path: Path) -> tuple[np.ndarray, int]:
     """Pixels ``(rows, cols, C)`` of a map image and their full-scale value."""
     where = f"map image {str(image_path)!r} (from {str(yaml_path)!r})"
-    if not image_path.is_file():
-        raise MapError(f"{where} does not exist")
+    require_file(image_path, where)
     try:
         with Image.open(image_path) as im:
             im.load()
@@ -389,10 +390,15 @@ def _read_pixels(image_path: Path, yaml_path: Path) -> tuple[np.ndarray, int]:
             elif mode == "P":
                 mode = "RGBA" if "transparency" in im.info else "RGB"
                 im = im.convert(mode)
+            elif mode in ("L", "RGB") and "transparency" in im.info:
+                # a PNG colour key (tRNS): pixels of that value are transparent
+                mode = mode[0] + "A" if mode == "L" else "RGBA"
+                im = im.convert(mode)
             elif mode in ("PA", "RGBa", "La", "RGBX", "CMYK", "YCbCr", "LAB", "HSV"):
                 mode = {"PA": "RGBA", "RGBa": "RGBA", "La": "LA"}.get(mode, "RGB")
                 im = im.convert(mode)
             pixels = np.asarray(im)
+            key = im.info.get("transparency") if mode.startswith("I") else None
     except Exception as exc:  # PIL raises OSError, ValueError, SyntaxError, ... on bad files
         raise MapError(f"{where} cannot be decoded ({type(exc).__name__}: {exc})") from None
     if mode in ("L", "LA", "RGB", "RGBA"):
@@ -401,5 +407,7 @@ def _read_pixels(image_path: Path, yaml_path: Path) -> tuple[np.ndarray, int]:
         # 16-bit PGM (Pillow mode I) and 16-bit PNG (I;16): full scale 65535
         if pixels.min() < 0 or pixels.max() > 65535:
             raise MapError(f"{where} has pixel values outside 0..65535")
+        if isinstance(key, int):  # a 16-bit grey PNG's colour key (tRNS): transparent
+            return np.stack([pixels, np.where(pixels == key, 0, 65535)], axis=-1), 65535
         return pixels, 65535
     raise MapError(f"{where} has an unsupported pixel format {mode!r}")

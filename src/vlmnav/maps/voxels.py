@@ -22,11 +22,12 @@ Keys:
 from __future__ import annotations
 
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
-from vlmnav.errors import MapError
+from vlmnav.errors import MapError, require_file
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, VoxelGrid
 
 
@@ -57,12 +58,14 @@ def read_voxel_npz(path: str | Path, add_floor: bool = False) -> VoxelGrid:
     """
     p = Path(path)
     where = f"voxel file {str(p)!r}"
-    if not p.is_file():
-        raise MapError(f"{where} does not exist")
+    require_file(p, where)
     try:
-        with np.load(p, allow_pickle=False) as npz:
+        loaded = np.load(p, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):  # a plain .npy under an .npz name
+            raise ValueError("it holds a single array, not named arrays")
+        with loaded as npz:
             arrays = {k: npz[k] for k in npz.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
         raise MapError(f"{where} is not a readable .npz archive ({type(exc).__name__}: {exc})") from None
     missing = [k for k in ("occupancy", "resolution", "origin") if k not in arrays]
     if missing:

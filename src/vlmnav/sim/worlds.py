@@ -43,8 +43,20 @@ from vlmnav.sim.procedural import MIN_SIZE_M, procedural_house, procedural_offic
 _PROCEDURAL = re.compile(
     r"^procedural(-house)?:(-?\d+)(?::(\d+(?:\.\d+)?)x(\d+(?:\.\d+)?))?$"
 )
+#: What names a generated world rather than a map file (``procedural_office.yaml`` is a file).
+_PROCEDURAL_PREFIX = re.compile(r"^procedural(-house)?(:|$)")
 _GENERATORS = {"office": procedural_office, "house": procedural_house}
 _DEFAULT_SIZES_M = {"office": (40.0, 30.0), "house": (20.0, 15.0)}
+
+
+def is_procedural(spec: str) -> bool:
+    """Does ``spec`` name a generated world (``procedural:...``, ``procedural-house:...``),
+    rather than a map (a file such as ``procedural_office.yaml``, or a bundled name)?
+
+    >>> is_procedural("procedural-house:3"), is_procedural("procedural"), is_procedural("procedural_a.yaml")
+    (True, True, False)
+    """
+    return bool(_PROCEDURAL_PREFIX.match(str(spec)))
 
 
 def parse_procedural(text: str) -> tuple[str, int, tuple[float, float]]:
@@ -145,7 +157,7 @@ def load_world(spec: str | Path, settings: Settings | None = None) -> World:
     """
     settings = settings or Settings()
     text = str(spec)
-    if text.startswith("procedural"):
+    if is_procedural(text):
         kind, seed, size = parse_procedural(text)
         generate = _GENERATORS[kind]
         try:
