@@ -2,7 +2,7 @@
 
 The offline scorer estimates each candidate's cost as ``geodesic + remaining route
 + features . weights`` (metres; :mod:`vlmnav.scoring.offline`). This script fits the
-weights and the softmax temperature:
+weights and the softmax temperature of the beliefs:
 
 1. **Data.** Episodes on procedural offices (``procedural:SEED``) and procedural
    houses (``procedural-house:SEED:WxH``), seeds from 1000 on (evaluation uses office
@@ -17,7 +17,13 @@ weights and the softmax temperature:
    ``mean over decisions of sum_c belief_c (T_c - min T)`` (metres), plus a small
    L2 penalty, with L-BFGS (scipy). Candidates with no true route count
    ``--unreachable-m`` beyond the best.
-3. **Straight on.** The per-decision regret does not see what a change of direction
+3. **Beliefs.** The regret is lowest for the plain lowest-cost pick (the fitted
+   temperature runs to its floor), so the softmax temperature that the written model
+   keeps is fitted apart, after the weights: the one that maximises the likelihood of
+   the candidates whose true way is within ``--best-within-m`` of the fastest
+   (:func:`calibrate_temperature`). It changes no choice, only what a belief says:
+   the chance that the candidate is (one of) the fastest.
+4. **Straight on.** The per-decision regret does not see what a change of direction
    costs over a whole episode: heading straight on (the P/K candidate, which hands
    DYNUS the goal itself) is worth more than one decision shows. ``--projection-weight``
    replaces the fitted weight of the ``projection`` feature in the model that drives
@@ -56,7 +62,9 @@ from vlmnav.scoring.offline import (
     OfflineScorer,
     candidate_evidence,
     candidate_features,
+    fit_belief_temperature,
     load_offline_model,
+    softmax_beliefs,
 )
 from vlmnav.scoring.oracle import OracleScorer
 from vlmnav.settings import Settings
@@ -205,6 +213,51 @@ def fit(data, init: OfflineModel, l2: float) -> tuple[OfflineModel, float]:
     return model, loss
 
 
+def calibrate_temperature(
+    data, model: OfflineModel, best_within_m: float, temperature_m: float | None = None
+) -> tuple[float, dict[str, Any]]:
+    """The beliefs' temperature (metres) for ``model``'s costs:
+    :func:`~vlmnav.scoring.offline.fit_belief_temperature` with the candidates whose true
+    way is within ``best_within_m`` of the fastest as the fastest (or ``temperature_m``
+    as given, to measure it on other data); and what it gives: the mean negative
+    log-likelihood per decision there and at the temperature floor (0.05 m, the plain
+    lowest-cost pick), and a reliability table (the top belief, binned, against how often
+    the top candidate is one of the fastest). Decisions whose fastest candidates all
+    have no route estimate (no temperature gives them belief) are left out and counted.
+    """
+    F, base, regret, mask = pack(data)
+    cost = np.where(mask, base + F @ np.asarray(model.weights), np.inf)
+    fastest = (regret <= best_within_m) & mask
+    keep = fastest.any(axis=1)
+    cost, fastest = cost[keep], fastest[keep]
+    if temperature_m is None:
+        temperature_m = fit_belief_temperature(cost, fastest)
+
+    def nll(t: float) -> float:
+        p = (softmax_beliefs(cost, t) * fastest).sum(axis=1)
+        return float(-np.log(np.maximum(p, 1e-300)).mean())
+
+    p = softmax_beliefs(cost, temperature_m)
+    top = p.max(axis=1)
+    hit = fastest[np.arange(len(p)), p.argmax(axis=1)]
+    bins = []
+    for lo, hi in ((0.0, 0.4), (0.4, 0.6), (0.6, 0.8), (0.8, 0.95), (0.95, 1.01)):
+        sel = (top >= lo) & (top < hi)
+        if sel.any():
+            bins.append({"top_belief": f"{lo:g}-{min(hi, 1.0):g}", "decisions": int(sel.sum()),
+                         "mean_top_belief": round(float(top[sel].mean()), 3),
+                         "top_is_fastest": round(float(hit[sel].mean()), 3)})
+    report = {
+        "best_within_m": best_within_m,
+        "decisions": int(keep.sum()),
+        "left_out": int((~keep).sum()),
+        "nll_per_decision": round(nll(temperature_m), 4),
+        "nll_at_floor": round(nll(0.05), 4),
+        "reliability": bins,
+    }
+    return temperature_m, report
+
+
 def pick_regret(data, weights) -> float:
     """Mean regret per decision of the lowest-cost pick (``base + features . weights``)."""
     F, base, regret, mask = pack(data)
@@ -246,6 +299,11 @@ def main() -> None:
         "--projection-weight", type=float, default=None,
         help="weight of the projection feature (metres added to a P/K candidate's cost) in the model "
         "that drives the rounds and in the written one, instead of the fitted weight",
+    )
+    parser.add_argument(
+        "--best-within-m", type=float, default=0.5,
+        help="a candidate whose true way is within this of the fastest counts as the fastest when the "
+        "beliefs' temperature is calibrated",
     )
     args = parser.parse_args()
 
@@ -318,7 +376,24 @@ def main() -> None:
                 f"{final.weights[FEATURE_NAMES.index('projection')]:.3f} m)"
             )
             fitted["command"] += f" --projection-weight {args.projection_weight:g}"
-        final = with_projection_weight(final, args.projection_weight).model_copy(update={"fitted": fitted})
+        final = with_projection_weight(final, args.projection_weight)
+        # the beliefs' temperature: calibrated on the training part and measured on the
+        # held-out fifth for the report; calibrated on all for the written model
+        train_t, _ = calibrate_temperature(data_train, final, args.best_within_m)
+        _, held = calibrate_temperature(data_held, final, args.best_within_m, train_t)
+        temperature_m, report = calibrate_temperature(data_all, final, args.best_within_m)
+        print(f"  beliefs: temperature {temperature_m:.2f} m; held out (at the training part's "
+              f"{train_t:.2f} m): negative log-likelihood per decision {held['nll_per_decision']:.3f} "
+              f"(at the floor, 0.05 m: {held['nll_at_floor']:.3f})")
+        for row in held["reliability"]:
+            print(f"    top belief {row['top_belief']:>9s}: {row['decisions']:5d} decisions, mean "
+                  f"{row['mean_top_belief']:.3f}, top candidate the fastest in {row['top_is_fastest']:.3f}")
+        report["held_out"] = {"temperature_m": round(train_t, 3), **{k: held[k] for k in (
+            "decisions", "nll_per_decision", "nll_at_floor", "reliability")}}
+        fitted["beliefs"] = {"how": "temperature of maximum likelihood of the fastest candidates "
+                             "(calibrate_temperature), after the weights", **report}
+        fitted["command"] += f" --best-within-m {args.best_within_m:g}"
+        final = final.model_copy(update={"fitted": fitted, "temperature_m": temperature_m})
         args.write.write_text(json.dumps(final.model_dump(), indent=1) + "\n")
         print(f"wrote {args.write}")
 

@@ -22,10 +22,12 @@ from vlmnav.scoring.offline import (
     candidate_features,
     complete_walls,
     doors_only,
+    fit_belief_temperature,
     load_offline_model,
     opening_widths,
     remaining_routes,
     route_region,
+    softmax_beliefs,
     unknown_beyond,
     walled_sides,
 )
@@ -80,10 +82,12 @@ def test_the_corridor_beats_a_dead_end_room_that_faces_the_goal():
     greedy = GreedyFrontierScorer().score(view)
     assert greedy.best_label(view) in {room[0].label, "K"}
     # ... but the room is closed once its shadow is taken as wall: out through the door
-    # and east again, more than 30 m. The room gets no belief; the corridor's end beats it.
+    # and east again, more than 30 m. The room gets little belief (its cost is some 17 m
+    # above straight on's; at the beliefs' 4 m temperature, about e^-4: 2 %); the
+    # corridor's end beats it.
     result = OfflineScorer().score(view)
     assert result.source == "offline"
-    assert result.beliefs[room[0].label] < 1e-3
+    assert result.beliefs[room[0].label] < 0.03
     assert result.beliefs[east[0].label] > result.beliefs[room[0].label]
     # (the goal is in the window and the straight line to it meets the corridor's wall
     # first: K, straight on, whose estimated route also runs east through the corridor,
@@ -257,6 +261,41 @@ def test_willow_paper_start_agrees_with_the_oracle():
         assert "m from the robot" in s.justifications[0]
 
 
+def test_belief_temperature_recovers_the_one_that_drew_the_outcomes():
+    # 20 000 decisions among 2-5 candidates with random costs (some with no route: inf);
+    # which one is the fastest is drawn from softmax(-cost / 3 m): the fit must find 3 m
+    rng = np.random.default_rng(7)
+    d, n = 20_000, 5
+    costs = rng.uniform(0.0, 15.0, (d, n))
+    costs[rng.random((d, n)) < 0.2] = np.inf
+    costs[:, 0] = np.minimum(costs[:, 0], 20.0)  # every decision has a finite candidate
+    p = softmax_beliefs(costs, 3.0)
+    drawn = (rng.random((d, 1)) > np.cumsum(p, axis=1)).sum(axis=1)
+    fastest = np.zeros((d, n), bool)
+    fastest[np.arange(d), drawn] = True
+    assert fit_belief_temperature(costs, fastest) == pytest.approx(3.0, rel=0.05)
+    # rows are decisions: the 2-D softmax is the 1-D one per row
+    assert np.allclose(p[17], softmax_beliefs(costs[17], 3.0))
+    assert np.allclose(softmax_beliefs(np.full((2, 3), np.inf), 1.0), 1 / 3)
+    with pytest.raises(ValueError, match="no decision has a fastest candidate"):
+        fit_belief_temperature(np.array([[np.inf, 1.0]]), np.array([[True, False]]))
+
+
+def test_the_bundled_beliefs_are_calibrated_not_one_hot():
+    # the shipped temperature comes from calibrate_temperature (benchmarks/fit_offline.py):
+    # on held-out decisions, top beliefs of 0.4-0.6 were right about half the time
+    model = load_offline_model()
+    assert model.temperature_m > 0.5  # the regret fit alone ran it to its 0.05 m floor
+    held = model.fitted["beliefs"]["held_out"]
+    assert held["nll_per_decision"] < held["nll_at_floor"]
+    # expected calibration error of the top belief over the held-out decisions
+    rows = held["reliability"]
+    n = sum(r["decisions"] for r in rows)
+    assert n == held["decisions"] > 1000
+    ece = sum(r["decisions"] * abs(r["mean_top_belief"] - r["top_is_fastest"]) for r in rows) / n
+    assert ece < 0.08
+
+
 def test_the_ground_truth_cannot_reach_the_scorer():
     # The scorer is built from settings only and scores a planning view only.
     # (the model is weights only: an OfflineModel holds numbers, no map)
@@ -404,7 +443,7 @@ def test_a_goal_walled_off_inside_the_region_is_reached_the_way_round():
     # hypot(3, 10) = 10.4 m further.
     assert evidence[room].remaining_m - evidence[end].remaining_m == pytest.approx(10.4, abs=1.5)
     result = OfflineScorer().score(view)
-    assert result.beliefs[end] > 0.99
+    assert result.best_label(view) == end and result.beliefs[end] > 0.9
     assert "estimated route" in next(s for s in result.scores if s.label == room).justifications[0]
 
 

@@ -26,7 +26,8 @@ the goal may lie in that very room). The weights are not set by hand: they were
 fitted (``benchmarks/fit_offline.py``) on procedurally generated offices and
 houses to minimise the expected extra metres of the choice against the true
 routes there, and ship as :data:`BUNDLED_MODEL`. Beliefs are a softmax over the
-costs.
+costs, with a temperature fitted apart so that they are calibrated: a belief is the
+chance that the candidate's way is the fastest.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
-from scipy import ndimage
+from scipy import ndimage, optimize
 
 from vlmnav.candidates.model import Candidate
 from vlmnav.candidates.view import PlanningView
@@ -643,19 +644,51 @@ def describe(c: Candidate, ev: CandidateEvidence, detour_m: float, view: Plannin
 
 
 def softmax_beliefs(costs: np.ndarray, temperature: float) -> np.ndarray:
-    """Beliefs ``exp(-(cost - min) / temperature)``, normalised; infinite costs get 0
-    (all infinite: uniform).
+    """Beliefs ``exp(-(cost - min) / temperature)``, normalised along the last axis (one
+    row of candidates per decision); infinite costs get 0 (a row all infinite: uniform).
 
     >>> softmax_beliefs(np.array([10.0, 12.0, np.inf]), 2.0).round(3).tolist()
     [0.731, 0.269, 0.0]
     """
     costs = np.asarray(costs, float)
     finite = np.isfinite(costs)
-    if not finite.any():
-        return np.full(len(costs), 1.0 / len(costs))
-    w = np.zeros(len(costs))
-    w[finite] = np.exp(-(costs[finite] - costs[finite].min()) / temperature)
-    return w / w.sum()
+    low = np.where(finite, costs, np.inf).min(axis=-1, keepdims=True)
+    low = np.where(np.isfinite(low), low, 0.0)
+    w = np.where(finite, np.exp(-(np.where(finite, costs, low) - low) / temperature), 0.0)
+    total = w.sum(axis=-1, keepdims=True)
+    return np.where(total > 0, w / np.where(total > 0, total, 1.0), 1.0 / costs.shape[-1])
+
+
+def fit_belief_temperature(
+    costs: np.ndarray, fastest: np.ndarray, bounds_m: tuple[float, float] = (0.05, 50.0)
+) -> float:
+    """The temperature (metres) of :func:`softmax_beliefs` that maximises the mean
+    log-likelihood of the fastest candidates: per decision (a row of ``costs``), the log
+    of the summed belief of the candidates marked in ``fastest``. Calibrated so, a belief
+    is the chance that a candidate is the fastest. Rows in which no fastest candidate
+    has a finite cost (no temperature gives them belief) are left out.
+
+    Four decisions between the same two costs, the cheaper one the fastest in three:
+    the belief of 0.75 that makes that likeliest needs ``2 / ln 3`` metres.
+
+    >>> costs = np.array([[0.0, 2.0]] * 4)
+    >>> fastest = np.array([[1, 0], [1, 0], [1, 0], [0, 1]], bool)
+    >>> round(fit_belief_temperature(costs, fastest), 3), round(2 / math.log(3), 3)
+    (1.82, 1.82)
+    """
+    costs = np.asarray(costs, float)
+    fastest = np.asarray(fastest, bool) & np.isfinite(costs)
+    keep = fastest.any(axis=-1)
+    costs, fastest = costs[keep], fastest[keep]
+    if not len(costs):
+        raise ValueError("no decision has a fastest candidate with a finite cost")
+
+    def nll(log_t: float) -> float:
+        p = (softmax_beliefs(costs, math.exp(log_t)) * fastest).sum(axis=-1)
+        return float(-np.log(np.maximum(p, 1e-300)).mean())
+
+    lo, hi = (math.log(b) for b in bounds_m)
+    return float(math.exp(optimize.minimize_scalar(nll, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6}).x))
 
 
 def candidate_block(region: MapWindow, traversable: np.ndarray, cell) -> tuple[int, int] | None:
@@ -670,11 +703,16 @@ def candidate_block(region: MapWindow, traversable: np.ndarray, cell) -> tuple[i
 
 
 class OfflineModel(BaseModel):
-    """The fitted part of the offline scorer: the weights of its detour model.
+    """The fitted part of the offline scorer: the weights of its detour model and the
+    temperature of its beliefs.
 
     A candidate's estimated cost is ``geodesic + remaining route + features . weights``
-    (metres), its belief ``softmax(-cost / temperature_m)``. ``fitted`` says how the
-    weights were obtained (script, worlds, seeds, losses).
+    (metres), its belief ``softmax(-cost / temperature_m)``. The weights are fitted to
+    make the lowest-cost choice good; the temperature, apart, to make the beliefs
+    calibrated: a candidate's belief is the chance that its way is (within half a metre)
+    the fastest, as measured on the fitting buildings. ``fitted`` says how both were
+    obtained (script, worlds, seeds, losses, the beliefs' reliability on held-out
+    decisions).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -730,8 +768,9 @@ class OfflineScorer:
     The cost of a candidate is ``geodesic + estimated remaining route + expected
     detour`` (metres), the detour a weighted sum of its :func:`candidate_features`
     (:class:`OfflineModel`, fitted on procedural buildings by
-    ``benchmarks/fit_offline.py``); beliefs are a softmax over the costs. It reads
-    nothing but the planning view.
+    ``benchmarks/fit_offline.py``); beliefs are a softmax over the costs, its
+    temperature calibrated so that a belief is the chance that the candidate is the
+    fastest way on. It reads nothing but the planning view.
 
     Parameters
     ----------
@@ -757,8 +796,8 @@ class OfflineScorer:
     >>> result = OfflineScorer().score(view)
     >>> room = next(c.label for c in view.candidates if c.world[1] > 6.0)
     >>> end = next(c.label for c in view.candidates if c.world[0] > 21.0)
-    >>> result.beliefs[room] < 0.01          # the room behind the door: a dead end
-    True
+    >>> round(result.beliefs[room], 3)       # the room behind the door: a dead end, 16 m dearer
+    0.017
     >>> result.best_label(view) in {end, "K"}  # the corridor's end, or straight on (K)
     True
     >>> print(next(s for s in result.scores if s.label == room).justifications[0][:46])
