@@ -82,6 +82,18 @@ def test_excess_removed_matches_pairs_by_their_places_not_their_indices():
     assert excess_removed(base, other) == (pytest.approx(9 / 19), 2)
 
 
+def test_excess_removed_matches_rows_without_a_world_id_by_the_worlds_name():
+    # rows written before there was a world_id: the baseline's, beside new rows of another planner
+    base = [_row("dynus", 0, 40.0), _row("dynus", 1, 50.0)]
+    other = [_row("p", t, 38.0, world_id="willow") for t in (0, 1)]
+    # (90 - 76) / (90 - 71)
+    assert excess_removed(base, other) == (pytest.approx(14 / 19), 2)
+    # with a world_id everywhere it is what counts, not the name
+    renamed = [{**r, "world": "office", "world_id": "willow"} for r in base]
+    assert excess_removed(renamed, other) == (pytest.approx(14 / 19), 2)
+    assert excess_removed(renamed, [{**r, "world_id": "willow@1234abcd"} for r in other]) == (None, 0)
+
+
 def test_excess_removed_interval_resamples_the_pairs():
     # ten trials, each 12 m for the baseline against a 10 m optimum (2 m excess each); the
     # other planner matches the baseline on nine and is optimal on trial 0, removing 2 of
@@ -166,7 +178,8 @@ def test_report_files_figures_and_replayed_decisions(small_run: Path):
     offline = next(r for r in rows if r["planner"] == "offline")
     files = write_report(small_run, episode=offline["id"][:6])
     assert files.markdown.read_text().count("\n") == 4  # header, rule, two planners
-    assert [name for name, _ in files.path_figures] == [
+    # readable, and made unique by a hash of the pair and the planner
+    assert [re.sub("-[0-9a-f]{8}[.]png$", ".png", name) for name, _ in files.path_figures] == [
         "figures/paths-small-procedural-3-24x16-0-dynus.png",
         "figures/paths-small-procedural-3-24x16-0-offline.png",
     ]
@@ -206,3 +219,114 @@ def test_cli_report_and_bench_errors(small_run: Path, tmp_path: Path, capsys):
     assert "no results in" in capsys.readouterr().err
     assert main(["bench", "nonexistent-suite", "--out", str(tmp_path)]) == 2
     assert "built-in suites: dev-maps, paper, procedural, willow-routes" in capsys.readouterr().err
+
+
+def test_printed_summary_keeps_brackets_in_labels():
+    from rich.console import Console
+
+    from vlmnav.bench.report import print_summary
+
+    rows = ROWS[:3] + [
+        {**r, "planner": label} for label in ("vlm [gpt-4.1]", "offline[bold]") for r in ROWS[3:]
+    ]
+    buffer = io.StringIO()
+    print_summary(summarize(rows), console=Console(file=buffer, width=250))
+    cells = [line.split("│")[2].strip() for line in buffer.getvalue().splitlines() if line.startswith("│")]
+    assert cells == ["dynus", "vlm [gpt-4.1] (offline)", "offline[bold] (offline)"]
+
+
+# ---------------------------------------------------------------- runs that change between calls
+
+# three routes through procedural:3:24x16 and their shortest paths for the default 0.3 m robot,
+# worked out with vlmnav.sim.worlds.optimal_path: A 7.57 m, B 10.56 m, C 16.88 m; for a 0.5 m
+# robot A is 7.84 m (it has to keep further from the corners)
+ROUTES = {
+    "A": "{name: A, start: [9.95, 8.15], goal: [5.05, 4.25]}",
+    "B": "{name: B, start: [13.25, 8.05], goal: [5.65, 4.45]}",
+    "C": "{name: C, start: [4.95, 4.95], goal: [18.65, 5.75]}",
+}
+SHORTEST = {"A": "7.6", "B": "10.6", "C": "16.9"}
+
+
+def routes_suite(worlds: dict[str, str], planners: str = "[dynus]") -> str:
+    """A suite of worlds on procedural:3:24x16, by name and the letters of their routes."""
+    lines = [
+        f"  - {{procedural: {{seed: 3, width_m: 24, height_m: 16}}, name: '{name}', "
+        f"pairs: [{', '.join(ROUTES[r] for r in routes)}]}}\n"
+        for name, routes in worlds.items()
+    ]
+    return "name: routes\nsettings: {planner: {blocking: true}}\nworlds:\n" + "".join(lines) + f"planners: {planners}\n"
+
+
+def run_suite(text: str, out: Path) -> None:
+    run_specs(expand_suite(parse_suite(text)), out, jobs=2, progress=False)
+
+
+def test_path_figures_keep_a_pair_apart_from_one_inserted_before_it(tmp_path: Path):
+    run_suite(routes_suite({"office": "AB"}), tmp_path)
+    run_suite(routes_suite({"office": "CAB"}), tmp_path)  # C takes index 0, A's index in the first run
+    assert sorted((r["pair_name"], r["pair"]) for r in finished_rows(tmp_path)) == [("A", 0), ("B", 1), ("C", 0)]
+    files = write_report(tmp_path)
+    captions = sorted(caption for _, caption in files.path_figures)
+    assert len(captions) == 3 and len({name for name, _ in files.path_figures}) == 3
+    for caption, pair in zip(captions, "ABC", strict=True):
+        assert caption.startswith(f"routes / office / {pair} — dynus: 1/1 reached")
+        assert caption.endswith(f"(shortest {SHORTEST[pair]} m)")
+
+
+def test_figure_files_differ_for_names_that_only_differ_outside_ascii_letters(tmp_path: Path):
+    labels = "[{name: dynus, label: 'my planner'}, {name: dynus, label: 'my-planner'}]"
+    run_suite(routes_suite({"办公室": "A", "实验室": "B"}, labels), tmp_path)
+    files = write_report(tmp_path)
+    assert len(files.path_figures) == 4
+    drawn = sorted(p.name for p in (files.folder / "figures").glob("paths-*.png"))
+    assert len(drawn) == 4 and sorted(Path(name).name for name, _ in files.path_figures) == drawn
+    assert len({caption for _, caption in files.path_figures}) == 4
+
+
+def test_excess_removed_matches_the_episodes_of_a_renamed_world(tmp_path: Path):
+    run_suite(SMALL.replace("[dynus, offline]", "[dynus]"), tmp_path)
+    renamed = SMALL.replace("  - procedural:", "  - name: office\n    procedural:")
+    run_specs(expand_suite(parse_suite(renamed)), tmp_path, jobs=2, progress=False)
+    rows = finished_rows(tmp_path)
+    # the same episode ids for dynus: the world's name is not part of them
+    assert sorted((r["planner"], r["world"]) for r in rows) == [("dynus", "procedural:3:24x16"), ("offline", "office")]
+    base = next(r for r in rows if r["planner"] == "dynus")
+    other = next(r for r in rows if r["planner"] == "offline")
+    assert (base["seed"], base["start"], base["goal"]) == (other["seed"], other["start"], other["goal"])
+    expected = (base["path_length_m"] - other["path_length_m"]) / (base["path_length_m"] - base["optimal_length_m"])
+    offline = {s.planner: s for s in summarize(rows)}["offline"]
+    assert (offline.excess_removed, offline.excess_pairs) == (pytest.approx(expected), 1)
+
+
+TWO_ROBOTS = routes_suite({"thin": "A", "wide": "A"}, "[dynus, offline]").replace(
+    "name: 'wide', ", "name: 'wide', settings: {robot: {radius_m: 0.5}}, "
+)
+
+
+@pytest.fixture(scope="module")
+def two_robots_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("robots")
+    run_suite(TWO_ROBOTS, out)
+    return out
+
+
+def test_two_worlds_on_one_map_with_other_robots_are_matched_apart(two_robots_run: Path):
+    rows = finished_rows(two_robots_run)
+    radius = {r["world"]: r["settings"]["robot"]["radius_m"] for r in rows}
+    assert radius == {"thin": 0.3, "wide": 0.5}
+    # each world's offline episode against its own dynus episode
+    length = {(r["world"], r["planner"]): r["path_length_m"] for r in rows}
+    optimal = {r["world"]: r["optimal_length_m"] for r in rows}
+    base = length["thin", "dynus"] + length["wide", "dynus"]
+    expected = (base - length["thin", "offline"] - length["wide", "offline"]) / (base - optimal["thin"] - optimal["wide"])
+    offline = {s.planner: s for s in summarize(rows)}["offline"]
+    assert (offline.excess_removed, offline.excess_pairs) == (pytest.approx(expected), 2)
+
+
+def test_path_figures_draw_the_shortest_path_of_each_worlds_robot(two_robots_run: Path):
+    files = write_report(two_robots_run)
+    shortest = {caption.split(" / ")[1]: caption.rsplit("(shortest ", 1)[1] for _, caption in files.path_figures}
+    assert shortest == {"thin": "7.6 m)", "wide": "7.8 m)"}
+    optimal = {r["world"]: r["optimal_length_m"] for r in finished_rows(two_robots_run)}
+    assert optimal == {"thin": pytest.approx(7.57, abs=0.01), "wide": pytest.approx(7.84, abs=0.01)}

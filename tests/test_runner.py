@@ -201,6 +201,58 @@ def test_bad_run_arguments(tmp_path: Path):
         run_specs([], tmp_path, jobs=0)
 
 
+def copy_of(folder: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    return Path(shutil.copytree(folder, tmp_path / "copy"))
+
+
+def test_a_rerun_with_other_settings_is_refused_before_any_episode_runs(tiny_run, tmp_path: Path):
+    _, out, _ = tiny_run
+    out = copy_of(out, tmp_path)
+    before = (out / RESULTS_FILE).read_bytes()
+    jitter = TINY.replace("start_jitter_m: 0.3", "start_jitter_m: 0.2")
+    with pytest.raises(ResultsError) as refused:
+        run_specs(expand_suite(parse_suite(jitter)), out, jobs=2, progress=False)
+    message = str(refused.value)
+    assert "\n" not in message
+    # the first of the 4 episodes in the folder's places, in the order of the specs
+    assert "world 'procedural:3:24x16', pair 'procedural:3:24x16#0', trial 0, planner 'dynus'" in message
+    assert "sim.start_jitter_m 0.3 there, 0.2 now" in message and "holds 4 of this run's episodes" in message
+    assert "another --out" in message and "delete" in message
+    # renamed as well: still the same places (the world is matched by its map, not its name)
+    renamed = jitter.replace("  - procedural:", "  - name: office\n    procedural:")
+    with pytest.raises(ResultsError, match="start_jitter_m 0.3 there, 0.2 now"):
+        run_specs(expand_suite(parse_suite(renamed)), out, jobs=2, progress=False)
+    assert (out / RESULTS_FILE).read_bytes() == before  # nothing ran, nothing written
+
+
+def test_cli_bench_refuses_a_folder_of_other_settings_in_one_line(tiny_run, tmp_path: Path, capsys):
+    from vlmnav.cli.main import main
+
+    _, out, _ = tiny_run
+    out = copy_of(out, tmp_path)
+    suite_file = tmp_path / "tiny.yaml"
+    suite_file.write_text(TINY.replace("max_sim_time_s: 300", "max_sim_time_s: 200"))
+    assert main(["bench", str(suite_file), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert err.startswith("vlmnav bench: error: ") and "sim.max_sim_time_s 300.0 there, 200.0 now" in err
+
+
+def test_more_trials_planners_or_a_model_for_other_planners_extend_a_folder(tiny_run, tmp_path: Path):
+    _, out, _ = tiny_run
+    out = copy_of(out, tmp_path)
+    # the VLM's settings are not part of the episodes of dynus and offline: nothing to run
+    model = expand_suite(parse_suite(TINY), overrides={"vlm": {"model": "openai:gpt-4.1"}})
+    assert (run_specs(model, out, jobs=2, progress=False).ran, len(finished_rows(out))) == (0, 8)
+    # a third trial of both planners and a planner with three trials
+    more = TINY.replace("planners: [dynus, offline]", "planners: [dynus, offline, {name: dynus, label: again}]")
+    summary = run_specs(expand_suite(parse_suite(more), trials=3), out, jobs=2, progress=False)
+    assert (summary.total, summary.skipped, summary.ran, summary.errors) == (9, 4, 5, 0)
+    assert len(finished_rows(out)) == 13
+
+
 # ---------------------------------------------------------------- killed and resumed
 
 RESUME = """
@@ -253,3 +305,46 @@ def test_a_killed_bench_resumes_without_recomputing(tmp_path: Path):
     assert len(ids) == len(set(ids)) == 6  # nothing computed twice
     assert set(ids) == {s.id for s in specs}
     assert all((out / r["log"]).is_file() for r in rows)
+
+
+def _pool_workers(pid: int) -> list[int]:
+    """The process-pool workers among the children of ``pid`` (not the resource tracker)."""
+    workers = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ")
+        except (OSError, IndexError, ValueError):
+            continue  # ended meanwhile
+        if ppid == pid and b"spawn_main" in cmdline and b"resource_tracker" not in cmdline:
+            workers.append(int(stat.parent.name))
+    return workers
+
+
+def test_a_killed_worker_ends_the_bench_with_one_line_and_keeps_the_rows(tmp_path: Path):
+    suite_file = tmp_path / "resume.yaml"
+    suite_file.write_text(RESUME.replace("trials: 6", "trials: 12"))
+    out = tmp_path / "out"
+    results = out / RESULTS_FILE
+    process = subprocess.Popen(
+        [sys.executable, "-m", "vlmnav", "bench", str(suite_file), "--out", str(out), "--jobs", "2", "--quiet"],
+        start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (len(read_rows(results)) < 1 or not _pool_workers(process.pid)):
+            assert process.poll() is None, process.stderr.read().decode()
+            time.sleep(0.05)
+        os.kill(_pool_workers(process.pid)[0], signal.SIGKILL)  # as the kernel's out-of-memory killer would
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=10)
+    lines = err.decode().strip().splitlines()
+    assert process.returncode == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("vlmnav bench: error: a worker process died") and "run the same command again" in lines[0]
+    rows = read_rows(results)
+    assert 1 <= len(rows) < 12 and all((out / r["log"]).is_file() for r in rows)
+    pending = pending_specs(expand_suite(parse_suite(suite_file.read_text())), rows)
+    assert len(pending) == 12 - len(rows)  # what a rerun does

@@ -310,3 +310,82 @@ def test_an_explicit_pair_the_robot_cannot_stand_on_stops_the_suite_before_it_ru
 def test_a_procedural_world_the_generator_refuses_is_a_suite_error(world, message):
     with pytest.raises(ConfigError, match=message):
         parse_suite(f"name: x\nworlds: ['{world}']\nsample: {{count: 1}}\nplanners: [dynus]")
+
+
+def two_rooms(folder: Path, door_m: float = 0.0) -> Path:
+    """A hand-made 10 x 6 m map_server map (0.05 m cells): 0.1 m outer walls and a 0.1 m wall
+    at x 5.0-5.1 m between two rooms, with a door ``door_m`` wide centred at y = 3 m (none: 0)."""
+    import numpy as np
+    from PIL import Image
+
+    image = np.full((120, 200), 254, np.uint8)  # rows run from y = 6 m down to y = 0
+    image[:, :2] = image[:, -2:] = image[:2, :] = image[-2:, :] = 0
+    image[:, 100:102] = 0
+    half = round(door_m / 2 / 0.05)
+    image[60 - half : 60 + half, 100:102] = 254
+    Image.fromarray(image).save(folder / "rooms.png")
+    (folder / "rooms.yaml").write_text(
+        "image: rooms.png\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+    return folder / "rooms.yaml"
+
+
+def rooms_suite(tmp_path: Path, pair: str, planners: str = "[dynus]", door_m: float = 0.0):
+    two_rooms(tmp_path, door_m)
+    return parse_suite(
+        f"name: rooms\nworlds: [{{map: rooms.yaml, name: rooms, pairs: [{pair}]}}]\nplanners: {planners}\n",
+        base_dir=tmp_path,
+    )
+
+
+# the start (0.8, 2) is 0.7 m from the west wall's face: its cell centre (0.825, 2.025) is
+# 0.75 m from the centre of the wall's nearest cell, room for the default 0.3 m robot, not for 0.9 m
+NEAR_WALL = "{name: near, start: [0.8, 2.0], goal: [3.0, 3.0]}"
+
+
+def test_a_pair_is_checked_with_the_radius_of_each_planner(tmp_path: Path):
+    wide = "[dynus, {name: offline, label: offline-wide, settings: {robot: {radius_m: 0.9}}}]"
+    assert len(expand_suite(rooms_suite(tmp_path, NEAR_WALL))) == 1  # fits the default robot
+    with pytest.raises(ConfigError, match=r"pair 'near': start \(0.8, 2\) is closer than the robot radius \(0.9 m\)"):
+        expand_suite(rooms_suite(tmp_path, NEAR_WALL, wide))
+    # the wide planner is checked even when only the others run: the suite is one experiment
+    with pytest.raises(ConfigError, match=r"robot radius \(0.9 m\)"):
+        expand_suite(rooms_suite(tmp_path, NEAR_WALL, wide), planners=["dynus"])
+
+
+def test_a_pair_is_checked_with_the_radius_of_the_command_line_settings(tmp_path: Path):
+    suite = rooms_suite(tmp_path, NEAR_WALL)
+    with pytest.raises(ConfigError, match=r"pair 'near': start \(0.8, 2\) is closer than the robot radius \(0.9 m\)"):
+        expand_suite(suite, overrides={"robot": {"radius_m": 0.9}})
+
+
+def test_a_pair_without_a_path_between_its_ends_stops_the_suite_before_it_runs(tmp_path: Path):
+    # (2, 2) and (8, 2) are in the two rooms, and the wall between them has no door
+    with pytest.raises(ConfigError, match=r"pair 'across': no path from start to goal for a robot of radius 0.3 m"):
+        expand_suite(rooms_suite(tmp_path, "{name: across, start: [2.0, 2.0], goal: [8.0, 2.0]}"))
+    # a door 1 m wide lets a 0.3 m robot through (0.6 m across), not a 0.6 m one (1.2 m across)
+    across = "{name: across, start: [2.0, 3.0], goal: [8.0, 3.0]}"
+    assert len(expand_suite(rooms_suite(tmp_path, across, door_m=1.0))) == 1
+    wide = "[dynus, {name: dynus, label: wide, settings: {robot: {radius_m: 0.6}}}]"
+    with pytest.raises(ConfigError, match=r"pair 'across': no path from start to goal for a robot of radius 0.6 m"):
+        expand_suite(rooms_suite(tmp_path, across, wide, door_m=1.0))
+
+
+def test_sampled_pairs_fit_the_widest_robot_and_are_the_same_for_every_planner():
+    from vlmnav.sim.worlds import load_world, optimal_path
+
+    suite = parse_suite("""
+name: wide
+sample: {count: 4, seed: 0, min_geodesic_m: 8, min_detour_ratio: 1.2}
+worlds: [{procedural: {seed: 3, width_m: 24, height_m: 16}}]
+planners: [dynus, {name: dynus, label: wide, settings: {robot: {radius_m: 0.6}}}]
+""")
+    specs = expand_suite(suite)
+    pairs = lambda label: [(s.start, s.goal) for s in specs if s.planner == label]  # noqa: E731
+    assert len(pairs("wide")) == 4 and pairs("wide") == pairs("dynus")
+    # running one planner alone samples the very same pairs
+    assert pairs("dynus") == [(s.start, s.goal) for s in expand_suite(suite, planners=["dynus"])]
+    wide = load_world("procedural:3:24x16", Settings().updated(robot={"radius_m": 0.6}))
+    for start, goal in pairs("wide"):
+        assert optimal_path(wide, start, goal) is not None  # raises PoseError where the robot does not fit

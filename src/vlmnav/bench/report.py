@@ -17,7 +17,9 @@
 from __future__ import annotations
 
 import datetime
+import hashlib
 import html
+import json
 import math
 import platform
 import re
@@ -29,12 +31,15 @@ from typing import Any
 import numpy as np
 
 from vlmnav.bench.runner import finished_rows
+from vlmnav.bench.suite import world_fields
 from vlmnav.bench.summary import (
     PAPER_OPTIMAL_M,
     PAPER_TABLE_I,
     SummaryRow,
+    by_world_id,
     csv_text,
     markdown_table,
+    pair_key,
     summarize,
     table_cells,
 )
@@ -58,20 +63,28 @@ class ReportFiles:
     decision_figures: list[tuple[str, str]] = field(default_factory=list)
 
 
-def _slug(text: str) -> str:
-    """A file-name-safe form of a label.
+def _slug(text: str, identity: Any = None) -> str:
+    """A file-name-safe form of a label, made unique by a short hash of ``identity`` (default:
+    the text itself): two labels that differ only where the name leaves characters out, in
+    punctuation or in letters beyond ASCII, still get two names.
 
     >>> _slug("procedural:3:24x16 / pair#1")
-    'procedural-3-24x16-pair-1'
+    'procedural-3-24x16-pair-1-8017be6c'
+    >>> _slug("my planner") == _slug("my-planner")
+    False
     """
-    return re.sub(r"[^A-Za-z0-9_.]+", "-", text).strip("-")
+    digest = hashlib.sha256(json.dumps(text if identity is None else identity).encode()).hexdigest()[:8]
+    readable = re.sub(r"[^A-Za-z0-9_.]+", "-", text).strip("-")
+    return f"{readable}-{digest}" if readable else digest
 
 
-def pair_groups(rows: list[dict[str, Any]]) -> dict[tuple[str, str, int], list[dict[str, Any]]]:
-    """Rows grouped by suite, world and pair, in the order they first appear."""
-    groups: dict[tuple[str, str, int], list[dict[str, Any]]] = defaultdict(list)
+def pair_groups(rows: list[dict[str, Any]]) -> dict[tuple, list[dict[str, Any]]]:
+    """Rows grouped by suite, world, start and goal (:func:`~vlmnav.bench.summary.pair_key`),
+    in the order they first appear."""
+    by_id = by_world_id(rows)
+    groups: dict[tuple, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
-        groups[(r.get("suite", ""), r.get("world", ""), r.get("pair", 0))].append(r)
+        groups[pair_key(r, by_id)].append(r)
     return dict(groups)
 
 
@@ -91,6 +104,7 @@ def paper_reference_markdown() -> str:
 def print_summary(summary: list[SummaryRow], console=None) -> None:
     """The summary as a rich table on the terminal."""
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     if console is None:
@@ -102,7 +116,7 @@ def print_summary(summary: list[SummaryRow], console=None) -> None:
     for i, h in enumerate(header):
         table.add_column(h, justify="left" if i < 2 else "right")
     for row in cells:
-        table.add_row(*row)
+        table.add_row(*(escape(cell) for cell in row))  # a label's "[...]" is text, not rich markup
     console.print(table)
 
 
@@ -144,12 +158,15 @@ def write_report(
 
     if figures:
         worlds = _WorldCache()
-        for (suite, world, pair), group in pair_groups(rows).items():
+        for key, group in pair_groups(rows).items():
             by_planner: dict[str, list[dict[str, Any]]] = defaultdict(list)
             for r in group:
                 by_planner[r.get("planner", "")].append(r)
             for planner, trials in by_planner.items():
-                name = f"{FIGURES_DIR}/paths-{_slug(f'{suite}-{world}-{pair}-{planner}')}.png"
+                first = trials[0]
+                # the pair's index only reads well: pairs inserted by a later run share them
+                readable = f"{first.get('suite', '')}-{first.get('world', '')}-{first.get('pair', 0)}-{planner}"
+                name = f"{FIGURES_DIR}/paths-{_slug(readable, [*key, planner])}.png"
                 caption = draw_trials(out, trials, worlds, folder / name)
                 if caption is not None:
                     files.path_figures.append((name, caption))
@@ -161,19 +178,21 @@ def write_report(
 
 
 class _WorldCache:
-    """Worlds loaded once per report (a suite's pairs share their world)."""
+    """Worlds loaded once per report (a suite's pairs share their world), by map and by the
+    settings the world depends on (the robot's radius, say: two worlds of a suite may share
+    a map and differ in their robot)."""
 
     def __init__(self) -> None:
-        self._worlds: dict[str, Any] = {}
+        self._worlds: dict[tuple[str, str], Any] = {}
 
     def get(self, row: dict[str, Any]):
-        from vlmnav.settings import Settings
         from vlmnav.sim.worlds import load_world
 
-        spec = row["world_spec"]
-        if spec not in self._worlds:
-            self._worlds[spec] = load_world(spec, Settings.model_validate(row["settings"]))
-        return self._worlds[spec]
+        settings = Settings.model_validate(row["settings"])
+        key = (row["world_spec"], world_fields(settings))
+        if key not in self._worlds:
+            self._worlds[key] = load_world(row["world_spec"], settings)
+        return self._worlds[key]
 
 
 def draw_trials(out: Path, rows: list[dict[str, Any]], worlds: _WorldCache, file: Path) -> str | None:

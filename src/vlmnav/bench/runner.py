@@ -4,7 +4,9 @@ Results go to ``DIR/results.jsonl`` (:mod:`vlmnav.bench.store`), one row per
 episode, and the episode logs to ``DIR/episodes/<id>.json``. Only the driver
 process writes: workers return the row and the log, the driver writes the log
 (atomically) and then appends the row, so a row on disk always has its log. A
-re-run skips every episode whose id already has a row. An episode that raises is
+re-run skips every episode whose id already has a row, and refuses a folder that
+holds an episode of other settings in the place of one of its own
+(:func:`check_same_episodes`). An episode that raises is
 recorded with its error (``success`` false, ``reason`` ``"error: ..."``) and the
 run goes on; errors are not re-run unless asked (``retry_errors``), since most
 are deterministic.
@@ -27,9 +29,9 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
 
-from vlmnav.bench.store import ResultsWriter, latest_rows, read_rows
+from vlmnav.bench.store import ResultsError, ResultsWriter, latest_rows, read_rows
 from vlmnav.bench.suite import EpisodeSpec
-from vlmnav.errors import ConfigError, missing_extra
+from vlmnav.errors import ConfigError, VlmnavError, missing_extra
 
 RESULTS_FILE = "results.jsonl"
 EPISODES_DIR = "episodes"
@@ -37,8 +39,12 @@ EPISODES_DIR = "episodes"
 #: Row fields that describe the episode (the rest are the simulator's metrics).
 SPEC_FIELDS = (
     "id", "suite", "world", "pair", "pair_name", "trial", "planner", "planner_name",
-    "seed", "start", "goal", "world_spec", "settings",
+    "seed", "start", "goal", "world_spec", "world_id", "settings",
 )
+
+
+class WorkerDied(VlmnavError):
+    """A worker process of a run died, which ends the run (its finished rows are kept)."""
 
 
 def default_jobs() -> int:
@@ -149,6 +155,80 @@ def pending_specs(specs: list[EpisodeSpec], rows: list[dict[str, Any]], retry_er
     return todo
 
 
+def _places(item: dict[str, Any]) -> list[tuple]:
+    """The places of an episode in a results folder: its suite, world, start, goal, trial and
+    planner label, the world once by its name and once by its ``world_id`` (rows written
+    before there was one have only the first)."""
+    rest = (tuple(item.get("start") or ()), tuple(item.get("goal") or ()), item.get("trial"), item.get("planner"))
+    places = [(item.get("suite"), "name", item.get("world"), *rest)]
+    if item.get("world_id") is not None:
+        places.append((item.get("suite"), "id", item["world_id"], *rest))
+    return places
+
+
+def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _differences(row: dict[str, Any], spec: dict[str, Any]) -> list[str]:
+    """What differs between a finished row and a spec of the same place, ``"FIELD THEN there,
+    NOW now"``; the VLM's settings only for the VLM planner (the others' ids leave them out)."""
+    found = [
+        f"{key} {row[key]!r} there, {spec[key]!r} now"
+        for key in ("world_spec", "planner_name", "seed")
+        if key in row and row[key] != spec[key]
+    ]
+    if "settings" in row:
+        then, now = _flat(row["settings"]), _flat(spec["settings"])
+        for key in sorted(then.keys() | now.keys()):
+            if key.startswith("vlm.") and spec["planner_name"] != "vlm":
+                continue
+            if then.get(key) != now.get(key):
+                found.append(f"{key} {then.get(key, 'unset')!r} there, {now.get(key, 'unset')!r} now")
+    return found
+
+
+def check_same_episodes(specs: list[EpisodeSpec], rows: list[dict[str, Any]], path: Path) -> None:
+    """Refuse a results file that holds another episode in the place of one of ``specs``.
+
+    A place is a suite, world, start/goal pair, trial and planner label (:func:`_places`).
+    Another episode there ran with other settings, another seed or another map, and a
+    summary of the folder would average the two runs together. New places (more pairs,
+    trials or planners) are welcome: they extend the folder.
+
+    Raises
+    ------
+    ResultsError
+        In one line: how many episodes differ, the first of them and what differs.
+    """
+    held: dict[tuple, dict[str, Any]] = {}
+    for row in latest_rows(rows).values():
+        for place in _places(row):
+            held[place] = row
+    clashes = []
+    for spec in specs:
+        data = spec.model_dump(mode="json")
+        row = next((held[p] for p in _places(data) if p in held and held[p]["id"] != spec.id), None)
+        if row is not None:
+            clashes.append((row, data))
+    if not clashes:
+        return
+    row, data = clashes[0]
+    what = "; ".join(_differences(row, data)[:3]) or "another episode id"
+    raise ResultsError(
+        f"{path} already holds {len(clashes)} of this run's episodes, run differently; the first: "
+        f"world {data['world']!r}, pair {data['pair_name']!r}, trial {data['trial']}, planner "
+        f"{data['planner']!r} ({what}); a summary would mix the two runs: use another --out, "
+        f"or delete {path.parent} to start over"
+    )
+
+
 Executor = Literal["process", "ray"]
 
 
@@ -196,25 +276,36 @@ def run_specs(
     out = Path(out_dir)
     started = time.perf_counter()
     with ResultsWriter(out / RESULTS_FILE) as writer:
-        todo = pending_specs(specs, read_rows(writer.path), retry_errors)
+        rows = read_rows(writer.path)
+        check_same_episodes(specs, rows, writer.path)
+        todo = pending_specs(specs, rows, retry_errors)
         summary = RunSummary(out, total=len({s.id for s in specs}), skipped=len({s.id for s in specs}) - len(todo))
         if todo:
             jobs = min(jobs or default_jobs(), len(todo))
             outcomes = _ray_outcomes(todo, jobs, address) if executor == "ray" else _pool_outcomes(todo, jobs)
-            with _ProgressBar(len(todo), summary.skipped, progress) as advance:
-                for row, log in outcomes:
-                    if log is not None:
-                        save_episode_log(EpisodeResult.from_dict(log), out / row["log"])
-                    writer.append(row)
-                    summary.ran += 1
-                    if is_error(row):
-                        summary.errors += 1
-                        summary.error_reasons.append(f"{row['id']}: {row['reason']}")
-                    elif row.get("success"):
-                        summary.succeeded += 1
-                    if on_row is not None:
-                        on_row(row)
-                    advance(row)
+            try:
+                with _ProgressBar(len(todo), summary.skipped, progress) as advance:
+                    for row, log in outcomes:
+                        if log is not None:
+                            save_episode_log(EpisodeResult.from_dict(log), out / row["log"])
+                        writer.append(row)
+                        summary.ran += 1
+                        if is_error(row):
+                            summary.errors += 1
+                            summary.error_reasons.append(f"{row['id']}: {row['reason']}")
+                        elif row.get("success"):
+                            summary.succeeded += 1
+                        if on_row is not None:
+                            on_row(row)
+                        advance(row)
+            except cf.BrokenExecutor:
+                # a worker killed from outside (the out-of-memory killer, say) breaks the whole
+                # pool; the rows on disk are whole, so a rerun picks up where this one stopped
+                raise WorkerDied(
+                    f"a worker process died (killed, or out of memory?) after {summary.ran} of "
+                    f"{len(todo)} episodes, which stopped the run; the finished episodes are kept in "
+                    f"{writer.path}: run the same command again to resume"
+                ) from None
     summary.wall_time_s = time.perf_counter() - started
     return summary
 

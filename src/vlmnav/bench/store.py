@@ -33,7 +33,7 @@ from vlmnav.errors import VlmnavError
 
 
 class ResultsError(VlmnavError):
-    """A results file is corrupt, or another run is writing to it."""
+    """A results file is corrupt, another run is writing to it, or it holds other episodes."""
 
 
 def finite_json(value: Any) -> Any:

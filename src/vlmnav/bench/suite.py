@@ -126,6 +126,19 @@ class WorldEntry(_Model):
         return f"procedural:{p.seed}{size}"
 
     @property
+    def identity(self) -> str:
+        """What results match the world's episodes on (``EpisodeSpec.world_id``): its
+        :attr:`key`, and a short hash of its own settings when it has any, so that two worlds
+        on one map with different settings differ; unlike :attr:`label`, a new ``name`` keeps it.
+
+        >>> WorldEntry(map="willow", name="office").identity
+        'willow'
+        >>> WorldEntry(map="willow", settings={"robot": {"radius_m": 0.5}}).identity
+        'willow@7bd54b41'
+        """
+        return f"{self.key}@{episode_id(self.settings)[:8]}" if self.settings else self.key
+
+    @property
     def label(self) -> str:
         if self.name:
             return self.name
@@ -204,7 +217,8 @@ class EpisodeSpec(_Model):
     """Everything needed to run one episode, JSON-serializable, with a stable ``id``.
 
     ``world_spec`` is what :func:`vlmnav.sim.worlds.load_world` loads: a bundled map
-    name, an absolute map path, or ``procedural:SEED[:WxH]``;
+    name, an absolute map path, or ``procedural:SEED[:WxH]``; ``world`` is the world's name
+    and ``world_id`` what results are matched on (:attr:`WorldEntry.identity`);
     ``planner`` is the suite's label, ``planner_name`` the simulator's planner
     (``default`` already resolved); ``settings`` the full settings of the episode.
     """
@@ -213,6 +227,7 @@ class EpisodeSpec(_Model):
     suite: str
     world: str
     world_spec: str
+    world_id: str
     pair: int
     pair_name: str
     start: tuple[float, float]
@@ -452,7 +467,7 @@ def expand_suite(
                     "pass --model PROVIDER:NAME or set vlm.model in the suite's settings"
                 )
             settings_by_planner[planner.label or planner.name] = (name, settings)
-        for p, pair in enumerate(world_pairs(suite, world)):
+        for p, pair in enumerate(world_pairs(suite, world, overrides)):
             pair_name = pair.name or f"{world.label}#{p}"
             for label, (name, settings) in settings_by_planner.items():
                 for trial in range(n_trials):
@@ -474,6 +489,7 @@ def expand_suite(
                             suite=suite.name,
                             world=world.label,
                             world_spec=spec_of_world,
+                            world_id=world.identity,
                             pair=p,
                             pair_name=pair_name,
                             start=pair.start,
@@ -501,37 +517,79 @@ def _chosen_planners(suite: Suite, labels: list[str] | None) -> list[PlannerEntr
     return [by_label[x] for x in labels]
 
 
-def world_pairs(suite: Suite, world: WorldEntry) -> list[Pair]:
+def world_pairs(
+    suite: Suite, world: WorldEntry, overrides: dict[str, dict[str, Any]] | None = None
+) -> list[Pair]:
     """The explicit pairs of a world, then its sampled ones (or the suite's rule when it gives none).
 
-    Raises :class:`ConfigError` when the robot does not fit at an explicit pair's start or
-    goal, before any episode runs.
+    The pairs are checked, and sampled, for every robot the world's episodes use: the
+    settings of each planner of the suite with ``overrides`` (the command line's) applied.
+    Sampled pairs are drawn for the widest robot, so every planner runs the same pairs,
+    whichever of them a run chooses.
+
+    Raises :class:`ConfigError` when a robot does not fit at an explicit pair's start or
+    goal, or no path joins them, before any episode runs.
     """
     pairs = list(world.pairs)
     rule = world.sample or (suite.sample if not world.pairs else None)
     if not pairs and rule is None:
         return pairs
-    # loaded once for both, with the world's settings (the robot radius decides where it fits)
     from vlmnav.sim.worlds import load_world
 
-    settings = _merged_settings(suite, world, PlannerEntry(name="dynus"), {}, f"suite {suite.name!r}")
-    loaded = load_world(world_spec(world, suite.base_dir), settings)
-    _check_pairs(suite, world, pairs, loaded)
+    source = f"suite {suite.name!r}"
+    spec = world_spec(world, suite.base_dir)
+    # loaded once per robot: the robot radius decides where it fits and which ways are open
+    loaded = [(settings, load_world(spec, settings)) for settings in _robot_settings(suite, world, overrides or {})]
+    for _, robot_world in loaded:
+        _check_pairs(suite, world, pairs, robot_world)
     if rule is not None:
-        pairs += sampled_pairs(suite, world, rule, loaded, settings)
+        robot, widest = max(loaded, key=lambda item: item[1].radius_m)
+        # the world's settings drive the sampler's check that the local planner gets through,
+        # whatever each planner changes; only the robot is the widest one's
+        sampler = _merged_settings(suite, world, PlannerEntry(name="dynus"), overrides or {}, source)
+        sampler = sampler.updated(robot=robot.robot.model_dump(mode="json"))
+        drawn = sampled_pairs(suite, world, rule, widest, sampler)
+        for _, robot_world in loaded:
+            if robot_world is not widest:
+                _check_pairs(suite, world, drawn, robot_world, first=len(pairs))
+        pairs += drawn
     return pairs
 
 
-def _check_pairs(suite: Suite, world: WorldEntry, pairs: list[Pair], loaded) -> None:
-    from vlmnav.sim.worlds import validate_pose
+def _robot_settings(suite: Suite, world: WorldEntry, overrides: dict[str, dict[str, Any]]) -> list[Settings]:
+    """The settings of the world's episodes that load different worlds (see
+    :func:`world_fields`), the first planner's first: every planner of the suite counts,
+    not just those a run chooses, so the pairs do not depend on the choice."""
+    found: dict[str, Settings] = {}
+    for planner in suite.planners:
+        settings = _merged_settings(suite, world, planner, overrides, f"suite {suite.name!r}")
+        found.setdefault(world_fields(settings), settings)
+    return list(found.values())
 
-    for p, pair in enumerate(pairs):
-        for what, xy in (("start", pair.start), ("goal", pair.goal)):
-            try:
-                validate_pose(loaded, xy, what)
-            except PoseError as exc:
-                name = pair.name or f"{world.label}#{p}"
-                raise ConfigError(f"suite {suite.name!r}, pair {name!r}: {exc}") from None
+
+def world_fields(settings: Settings) -> str:
+    """The settings :func:`vlmnav.sim.worlds.load_world` reads, as canonical JSON: the robot
+    (its radius and height band) and the extrusion height of a 2D map."""
+    fields = {"robot": settings.robot.model_dump(mode="json"), "extrude_height_m": settings.sim.extrude_height_m}
+    return json.dumps(fields, sort_keys=True)
+
+
+def _check_pairs(suite: Suite, world: WorldEntry, pairs: list[Pair], loaded, first: int = 0) -> None:
+    """Raise :class:`ConfigError` unless the robot of ``loaded`` fits at both ends of every pair
+    and some path joins them; ``first`` is the index of ``pairs[0]`` among the world's pairs."""
+    from vlmnav.sim.worlds import optimal_path
+
+    for p, pair in enumerate(pairs, start=first):
+        name = pair.name or f"{world.label}#{p}"
+        try:
+            found = optimal_path(loaded, pair.start, pair.goal)
+        except PoseError as exc:
+            raise ConfigError(f"suite {suite.name!r}, pair {name!r}: {exc}") from None
+        if found is None:
+            raise ConfigError(
+                f"suite {suite.name!r}, pair {name!r}: no path from start to goal for a robot of "
+                f"radius {loaded.radius_m:g} m in world {world.label!r}"
+            )
 
 
 def sampled_pairs(suite: Suite, world: WorldEntry, rule: SampleRule, loaded, settings: Settings) -> list[Pair]:

@@ -10,8 +10,9 @@ The excess removal ratio of a planner ``p`` against the DYNUS-like baseline is
 
     (sum L_dynus - sum L_p) / (sum L_dynus - sum L_opt)
 
-over the episodes both solve, matched by world, pair and trial (the same seed,
-so the same jittered start and sensor noise): 1 when ``p`` is optimal, 0 when it
+over the episodes both solve, matched by world (its ``world_id``, kept when the
+world is renamed), start, goal and trial (the same seed, so the same jittered
+start and sensor noise): 1 when ``p`` is optimal, 0 when it
 does no better than the baseline, negative when it does worse. Beside it, a 95 %
 bootstrap interval over those episodes (:func:`excess_removed_interval`).
 
@@ -95,21 +96,36 @@ def _std(values: list[float]) -> float | None:
     return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
 
 
-def _episode_key(row: dict[str, Any]) -> tuple:
-    # the pair by its start and goal, not its index: a run resumed after pairs were added
-    # or reordered keeps the rows of the first with their old indices
+def by_world_id(rows: Iterable[dict[str, Any]]) -> bool:
+    """Whether rows can tell their worlds by ``world_id`` (a renamed world keeps it): only when
+    every row has one; rows written before there was one have only the world's name."""
+    return all("world_id" in r for r in rows)
+
+
+def pair_key(row: dict[str, Any], by_id: bool) -> tuple:
+    """The suite, world, start and goal of a row: its start/goal pair, whatever its index.
+
+    The world is its ``world_id`` (``by_id``, see :func:`by_world_id`) or its name. The pair
+    is its start and goal, not its index: a run resumed after pairs were added or reordered
+    keeps the rows of the first with their old indices.
+    """
     start, goal = row.get("start") or (), row.get("goal") or ()
-    return (row.get("world"), tuple(start), tuple(goal), row.get("trial"))
+    return (row.get("suite"), row.get("world_id" if by_id else "world"), tuple(start), tuple(goal))
+
+
+def _episode_key(row: dict[str, Any], by_id: bool) -> tuple:
+    return (*pair_key(row, by_id), row.get("trial"))
 
 
 def solved_by_both(baseline: list[dict[str, Any]], other: list[dict[str, Any]]) -> np.ndarray:
-    """Path lengths of the episodes both solve, matched by world, start, goal and trial: an array
-    ``(3, n)`` of the baseline's, the other's and the optimal lengths (metres), in the
-    order of the episodes' keys, whatever the order of the rows (results arrive as
-    episodes finish), so that a seeded resampling of them does not depend on it."""
-    solved = {_episode_key(r): r for r in baseline if r.get("success") and r.get("optimal_length_m")}
-    both = [(solved[_episode_key(r)], r) for r in other if r.get("success") and _episode_key(r) in solved]
-    both.sort(key=lambda pair: tuple(str(v) for v in _episode_key(pair[1])))
+    """Path lengths of the episodes both solve, matched by suite, world, start, goal and trial
+    (:func:`pair_key`): an array ``(3, n)`` of the baseline's, the other's and the optimal
+    lengths (metres), in the order of the episodes' keys, whatever the order of the rows
+    (results arrive as episodes finish), so that a seeded resampling of them does not depend on it."""
+    by_id = by_world_id(baseline + other)
+    solved = {_episode_key(r, by_id): r for r in baseline if r.get("success") and r.get("optimal_length_m")}
+    both = [(solved[k], r) for r in other if r.get("success") and (k := _episode_key(r, by_id)) in solved]
+    both.sort(key=lambda pair: tuple(str(v) for v in _episode_key(pair[1], by_id)))
     return np.array(
         [[b["path_length_m"] for b, _ in both], [o["path_length_m"] for _, o in both],
          [b["optimal_length_m"] for b, _ in both]],

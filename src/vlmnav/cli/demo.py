@@ -5,12 +5,14 @@ Runs the built-in ``paper`` suite (Willow Garage office, route (30, 10) -> (36, 
 beside the paper's Table I, and writes the HTML report. The high-level planner is
 the VLM when a model is given (``--model`` or ``vlm.model`` in ``--config``), else
 the offline structural scorer: no API key, no network. Re-running reuses the
-finished episodes in ``--out``.
+finished episodes in ``--out`` (default ``./vlmnav-demo``, and ``./vlmnav-demo-MODEL``
+with a VLM: a folder holds one configuration's episodes).
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -27,8 +29,8 @@ def register(subparsers) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--out", type=Path, default=Path("vlmnav-demo"), metavar="DIR",
-                        help="results folder (default: ./vlmnav-demo)")
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help="results folder (default: ./vlmnav-demo, or ./vlmnav-demo-MODEL with a VLM)")
     parser.add_argument("--trials", type=int, metavar="N",
                         help="trials per planner instead of the paper's 15 (a quicker look)")
     add_run_arguments(parser)
@@ -39,16 +41,30 @@ def main(args: argparse.Namespace) -> int:
     suite = load_suite("paper")
     specs = expand_suite(suite, overrides=settings_overrides(args.config, args.model), trials=args.trials)
     high_level = next(s for s in specs if s.planner == "default")
-    if high_level.planner_name == "vlm":
-        print(f"high-level planner: the VLM {high_level.settings['vlm']['model']}", file=sys.stderr)
+    model = high_level.settings["vlm"]["model"] if high_level.planner_name == "vlm" else None
+    if model is not None:
+        print(f"high-level planner: the VLM {model}", file=sys.stderr)
     else:
         print("high-level planner: the offline structural scorer (no VLM model configured; "
               "pass --model PROVIDER:NAME to use one)", file=sys.stderr)
-    summary = run_specs(specs, args.out, jobs=args.jobs, executor=args.executor, address=args.address,
+    out = args.out or default_out(model)
+    summary = run_specs(specs, out, jobs=args.jobs, executor=args.executor, address=args.address,
                         progress=not args.quiet)
     print_run_summary(summary)
-    files = write_report(args.out)
+    files = write_report(out)
     print_summary(files.summary)
     print(paper_reference_markdown())
     print(f"HTML report: {files.html.resolve()}", file=sys.stderr)
     return 0
+
+
+def default_out(model: str | None) -> Path:
+    """The demo's folder: ``vlmnav-demo``, or ``vlmnav-demo-MODEL`` for a VLM (the offline
+    run and each model's keep their own episodes, which one folder must not mix).
+
+    >>> str(default_out(None)), str(default_out("openai:gpt-4.1-2025-04-14"))
+    ('vlmnav-demo', 'vlmnav-demo-openai-gpt-4.1-2025-04-14')
+    """
+    if model is None:
+        return Path("vlmnav-demo")
+    return Path("vlmnav-demo-" + re.sub(r"[^A-Za-z0-9_.-]+", "-", model).strip("-"))
