@@ -118,6 +118,54 @@ def test_json_in_a_fence_or_in_prose():
         assert parse_answer(text, LABELS).beliefs["K"] == pytest.approx(0.8)
 
 
+def test_json_in_prose_that_has_braces_of_its_own():
+    body = answer({"C1": 0.2, "C2": 0.3, "K": 0.5})
+    for text in (
+        f"Here is my answer:\n{body}\nPositions are given as {{row, col}}.",
+        f"Using (row, col) as {{r, c}}, my answer is: {body}",
+        f"{body} and {{this}} is not part of it}}",
+    ):
+        assert parse_answer(text, LABELS).beliefs == {"C1": 0.2, "C2": 0.3, "K": 0.5}, text
+
+
+def test_the_first_object_that_is_an_answer_wins():
+    # a format example in a fence before the answer in a fence: the example is no answer
+    body = answer({"C1": 0.2, "C2": 0.3, "K": 0.5})
+    text = f'Format:\n```json\n{{"C1": {{"belief": 1}}}}\n```\nAnswer:\n```json\n{body}\n```'
+    assert parse_answer(text, LABELS).beliefs == {"C1": 0.2, "C2": 0.3, "K": 0.5}
+    # of two answers, the first
+    other = answer({"C1": 1, "C2": 0, "K": 0})
+    assert parse_answer(f"{body}\n{other}", LABELS).beliefs["K"] == 0.5
+    # when none is an answer, the reason is that of the first object found
+    assert reason_of('Format: {"C1": {"belief": 1}} and {"C2": 3}') == "missing_labels"
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        # C1 given twice, first 0.9 then 0: which one the model meant is unknowable
+        '{"analysis": "C1 is clearly best.", "C1": {"justification": "open", "belief": 0.9},'
+        ' "C2": {"justification": "", "belief": 0.05}, "K": {"justification": "", "belief": 0.05},'
+        ' "C1": {"justification": "dead end", "belief": 0.0}}',
+        # a belief given twice inside one entry
+        '{"C1": {"belief": 0.9, "belief": 0.1}, "C2": {"belief": 0.5}, "K": {"belief": 0.5}}',
+        # in prose, too
+        'Answer: {"C1": {"belief": 1}, "C2": {"belief": 0}, "K": {"belief": 0}, "K": {"belief": 2}}',
+    ],
+)
+def test_a_key_given_twice_is_rejected(text):
+    with pytest.raises(AnswerError, match="given twice") as info:
+        parse_answer(text, LABELS)
+    assert info.value.reason == "duplicate_keys" and info.value.reason in REASONS
+
+
+@pytest.mark.parametrize("text", [[{"type": "text", "text": answer({"C1": 1, "C2": 0, "K": 0})}], 42, b"{}", {}])
+def test_an_answer_that_is_no_string_is_rejected(text):
+    with pytest.raises(AnswerError, match=f"not text but {type(text).__name__}") as info:
+        parse_answer(text, LABELS)
+    assert info.value.reason == "not_text"
+
+
 def test_missing_analysis_or_justification_is_tolerated():
     text = json.dumps({"C1": {"belief": 0.4}, "C2": {"belief": 0.6, "justification": "hall"}})
     a = parse_answer(text, ["C1", "C2"])

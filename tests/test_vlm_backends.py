@@ -5,13 +5,16 @@ VLM's answer decides."""
 import asyncio
 import base64
 import json
+import logging
 import time
 
 import pytest
 from vlm_servers import (
+    ANTHROPIC_TEST_KEY,
     GOAL,
     OPENAI_TEST_KEY,
     ROBOT,
+    VLMServer,
     answer,
     junction_map,
     junction_view,
@@ -22,7 +25,9 @@ from vlmnav.errors import BackendError
 from vlmnav.planner.planner import Planner
 from vlmnav.scoring.backends import make_backend, parse_model_spec
 from vlmnav.scoring.backends.base import VLMRequest
-from vlmnav.scoring.backends.gemini import GeminiBackend
+from vlmnav.scoring.backends.gemini import GeminiBackend, _failure
+from vlmnav.scoring.backends.openai_chat import OpenAIChatBackend
+from vlmnav.scoring.backends.openai_responses import OpenAIResponsesBackend
 from vlmnav.scoring.greedy import GreedyFrontierScorer
 from vlmnav.scoring.prompt import build_prompt
 from vlmnav.scoring.schema import answer_schema
@@ -264,6 +269,90 @@ def test_transcript_has_everything_but_the_key(chat_server, fake_keys, tmp_path)
     assert ok["input_tokens"] == 1000 and ok["output_tokens"] == 200 and ok["latency_s"] > 0
     assert len(ok["prompt_hash"]) == 64 and len(ok["image_sha256"]) == 64
     assert failed["failure"].startswith("HTTP 401") and failed["text"] is None
+
+
+def fragments(secret: str, n: int = 8) -> set[str]:
+    """Every run of ``n`` characters of ``secret``: what a cut-off key would leave."""
+    return {secret[i : i + n] for i in range(len(secret) - n + 1)}
+
+
+# protocol: (model spec, the key the SDK sends, what the error body repeats before it)
+ECHOING = {
+    "chat": ("openai:gpt-4.1", OPENAI_TEST_KEY, " for Bearer "),
+    "responses": ("openai-responses:gpt-4.1", OPENAI_TEST_KEY, " for Bearer "),
+    "anthropic": ("anthropic:claude-sonnet-4-5", ANTHROPIC_TEST_KEY, " for "),
+}
+
+
+@pytest.mark.parametrize("protocol", list(ECHOING))
+def test_a_long_error_body_leaks_no_part_of_the_key(protocol, request, fake_keys, tmp_path, caplog):
+    caplog.set_level(logging.DEBUG, logger="vlmnav")
+    server = request.getfixturevalue(f"{protocol}_server")
+    spec, key, before = ECHOING[protocol]
+    # the message is padded so that the echoed key straddles the 300-character mark
+    # up to which error messages are kept: 280 characters come before the key
+    pad = "x" * (280 - len("scripted 401") - len(before))
+    server.script = [status(401)]
+    server.script[0].echo_credentials = True
+    server.script[0].message = pad
+    path = tmp_path / "t.jsonl"
+    s = settings_for(server, spec=spec, samples=1, transcript=str(path))
+    decision = Planner(s, scorer=VLMScorer(s)).decide(junction_map(), ROBOT, GOAL)
+    assert decision.source == "fallback" and decision.failures[0].startswith("sample 0: HTTP 401")
+    assert "[redacted]" in decision.failures[0]  # the key was there and was removed
+    out = "\n".join(
+        [path.read_text(), json.dumps(decision.to_dict()), decision.fallback_reason, *decision.failures, caplog.text]
+    )
+    assert not [f for f in fragments(key) if f in out]
+
+
+def test_gemini_error_messages_are_redacted_before_they_are_cut(monkeypatch):
+    monkeypatch.setenv("GEMINI_API_KEY", "AIza-test-0123456789SECRET")
+
+    class ClientError(Exception):  # the shape of google.genai.errors.APIError
+        code = 403
+        response = None
+        message = "y" * 275 + " key=AIza-test-0123456789SECRET"
+
+    failure = _failure(ClientError(), 5.0)
+    assert failure.reason.startswith("HTTP 403: yyy") and not failure.retryable
+    assert not [f for f in fragments("AIza-test-0123456789SECRET") if f in failure.reason]
+
+
+def test_the_cache_key_includes_the_endpoint_and_the_request_shape(chat_server, fake_keys, tmp_path):
+    chat_server.script = [answer({"C1": 1.0, "P": 0.0, "C2": 0.0})]
+    cache = str(tmp_path / "cache")
+    s = settings_for(chat_server, samples=3, cache_dir=cache)
+    view = junction_view(s)
+    assert VLMScorer(s).score(view).best_label(view) == "C1"
+    other = VLMServer("chat").start()  # another server, the same model name
+    try:
+        other.script = [answer({"C1": 0.0, "P": 0.0, "C2": 1.0})]
+        o = settings_for(other, samples=3, cache_dir=cache)
+        assert VLMScorer(o).score(view).best_label(view) == "C2"
+        assert len(other.requests) == 3  # asked, not served the first server's answers
+    finally:
+        other.stop()
+    n = len(chat_server.requests)
+    # the developer prompt as 'developer' instead of 'system' is another request
+    VLMScorer(settings_for(chat_server, samples=3, cache_dir=cache, developer_role="developer")).score(view)
+    assert len(chat_server.requests) == n + 3
+    # so is another image detail
+    low = OpenAIChatBackend("gpt-4.1-2025-04-14", chat_server.base_url, image_detail="low")
+    VLMScorer(s, backend=low).score(view)
+    assert len(chat_server.requests) == n + 6
+    # and the same once more is served from the cache
+    VLMScorer(s, backend=OpenAIChatBackend("gpt-4.1-2025-04-14", chat_server.base_url, image_detail="low")).score(view)
+    assert len(chat_server.requests) == n + 6
+
+
+def test_endpoint_identity_keeps_no_credentials(fake_keys):
+    url = "https://user:pa55word@gateway.example:8443/v1?api-key=sk-secret#frag"
+    for backend in (OpenAIChatBackend("m", url), OpenAIResponsesBackend("m", url)):
+        identity = backend.fingerprint()
+        assert identity["endpoint"] == "https://gateway.example:8443/v1"
+        assert "pa55word" not in json.dumps(identity) and "sk-secret" not in json.dumps(identity)
+    assert OpenAIChatBackend("m", url).fingerprint() != OpenAIChatBackend("m", url, image_detail="low").fingerprint()
 
 
 def test_cache_serves_repeated_prompts(chat_server, fake_keys, tmp_path):

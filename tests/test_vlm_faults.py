@@ -1,24 +1,33 @@
 """Everything a VLM server can do wrong: each time the decision comes back within its
 deadline with a valid subgoal, the failures counted and the reason recorded."""
 
+import asyncio
+import socket
+import threading
 import time
 
 import pytest
 from vlm_servers import (
     GOAL,
+    REFUSAL,
     ROBOT,
     Behaviour,
     answer,
+    answer_text,
+    content,
     hang,
     junction_map,
     junction_view,
     raw,
+    refuse,
     reset,
     status,
     trickle,
 )
 
 from vlmnav.planner.planner import Planner
+from vlmnav.scoring import vlm as vlm_module
+from vlmnav.scoring.transcript import read_transcript
 from vlmnav.scoring.vlm import VLMScorer
 from vlmnav.settings import Settings
 
@@ -197,3 +206,119 @@ def test_responses_api_faults_fall_back(responses_server, fake_keys):
     assert decision.source == "fallback" and decision.samples_failed == 3
     assert all("connection error" in f and "(after 2 attempts)" in f for f in decision.failures)
     assert len(responses_server.requests) == 6
+
+
+@pytest.mark.parametrize("caller", ["plain", "inside_a_loop"])
+def test_a_hanging_name_lookup_does_not_hold_the_decision(caller, chat_server, fake_keys, monkeypatch):
+    # a dead resolver: the lookup of "localhost" returns only when released (at most 5 s),
+    # and the SDK runs it in a worker thread that no cancellation can stop
+    release = threading.Event()
+    lookup = socket.getaddrinfo
+
+    def stuck(host, *args, **kwargs):
+        if host in ("localhost", b"localhost"):
+            release.wait(5.0)
+        return lookup(host, *args, **kwargs)
+
+    monkeypatch.setattr(socket, "getaddrinfo", stuck)
+    s = fault_settings(
+        chat_server,
+        base_url=f"http://localhost:{chat_server.port}/v1",
+        decision_deadline_s=1.0,
+        request_timeout_s=0.8,
+        max_retries=0,
+    )
+    planner = Planner(s, scorer=VLMScorer(s))
+
+    async def in_a_loop():
+        return planner.decide(junction_map(), ROBOT, GOAL)  # score() from inside a running loop
+
+    t0 = time.perf_counter()
+    try:
+        if caller == "plain":
+            decision = planner.decide(junction_map(), ROBOT, GOAL)
+        else:
+            decision = asyncio.run(in_a_loop())
+        elapsed = time.perf_counter() - t0
+    finally:
+        release.set()
+    assert elapsed < 1.0 + SLACK_S, elapsed  # not the 5 s the lookup is stuck for
+    assert decision.source == "fallback" and decision.samples_failed == 3
+    assert all("timeout after 0.8 s" in f for f in decision.failures), decision.failures
+    assert chat_server.requests == []
+
+
+REFUSALS = {
+    # protocol: (model spec, USD per million tokens in and out)
+    "chat": ("openai:gpt-4.1", (2.0, 8.0)),
+    "responses": ("openai-responses:gpt-4.1", (2.0, 8.0)),
+    "anthropic": ("anthropic:claude-sonnet-4-5", (3.0, 15.0)),
+}
+
+
+@pytest.mark.parametrize("protocol", list(REFUSALS))
+def test_refusals_are_billed_and_replayed_as_billed(protocol, request, fake_keys, tmp_path):
+    server = request.getfixturevalue(f"{protocol}_server")
+    server.script = [refuse()]
+    spec, (price_in, price_out) = REFUSALS[protocol]
+    path = tmp_path / "t.jsonl"
+    s = fault_settings(server, model=spec, transcript=str(path))
+    decision = Planner(s, scorer=VLMScorer(s)).decide(junction_map(), ROBOT, GOAL)
+    assert decision.source == "fallback" and decision.samples_failed == 3
+    assert len(server.requests) == 3  # a refusal is not retried
+    assert all("model refused" in f for f in decision.failures), decision.failures
+    # each refusal is billed 1000 tokens in and 200 out, like an answer
+    assert (decision.input_tokens, decision.output_tokens) == (3000, 600)
+    assert decision.cost_usd == pytest.approx((3000 * price_in + 600 * price_out) / 1e6)
+    records = read_transcript(path)
+    assert [(r["event"], r["input_tokens"], r["output_tokens"]) for r in records] == [
+        ("failure", 1000, 200)
+    ] * 3
+    # the replay reports what the recorded run was billed
+    r = Settings().updated(vlm={"model": f"replay:{path}"})
+    again = Planner(r, scorer=VLMScorer(r)).decide(junction_map(), ROBOT, GOAL)
+    assert (again.input_tokens, again.output_tokens, again.failures) == (3000, 600, decision.failures)
+    assert again.cost_usd == pytest.approx(decision.cost_usd)
+
+
+def test_refusal_reason_quotes_the_model(chat_server, fake_keys):
+    chat_server.script = [refuse()]
+    decision, _ = decide(chat_server)
+    assert decision.failures[0] == f"sample 0: model refused: {REFUSAL}"
+
+
+def test_content_as_a_list_of_text_parts_is_read(chat_server, fake_keys):
+    # some OpenAI-compatible servers send message.content as parts, not as a string
+    text = answer_text({"C1": 0.1, "P": 0.8, "C2": 0.1})
+    half = len(text) // 2
+    chat_server.script = [content([{"type": "text", "text": text[:half]}, {"type": "text", "text": text[half:]}])]
+    decision, _ = decide(chat_server)
+    assert decision.source == "vlm" and decision.label == "P"
+    assert (decision.samples_ok, decision.samples_failed) == (3, 0)
+
+
+def test_content_that_is_no_text_is_a_named_recorded_failure(chat_server, fake_keys, tmp_path):
+    chat_server.script = [content({"C1": 0.1, "P": 0.8, "C2": 0.1})]  # an object where text belongs
+    path = tmp_path / "t.jsonl"
+    decision, elapsed = decide(chat_server, transcript=str(path))
+    assert elapsed < DEADLINE_S + SLACK_S
+    assert decision.source == "fallback" and decision.samples_failed == 3
+    assert all("content is a dict" in f for f in decision.failures), decision.failures
+    assert (decision.input_tokens, decision.output_tokens) == (3000, 600)  # billed all the same
+    records = read_transcript(path)
+    assert sorted(r["sample_index"] for r in records) == [0, 1, 2]
+    assert all(r["final"] and "content is a dict" in r["failure"] for r in records)
+
+
+def test_any_exception_of_the_parser_is_a_named_recorded_failure(chat_server, fake_keys, tmp_path, monkeypatch):
+    def broken(text, labels):
+        raise RuntimeError("parser bug")
+
+    monkeypatch.setattr(vlm_module, "parse_answer", broken)
+    path = tmp_path / "t.jsonl"
+    decision, _ = decide(chat_server, transcript=str(path))
+    assert decision.source == "fallback" and decision.samples_failed == 3
+    assert all("RuntimeError: parser bug" in f for f in decision.failures), decision.failures
+    records = read_transcript(path)
+    assert len(records) == 3 and all(r["final"] and "parser bug" in r["failure"] for r in records)
+    assert all(r["text"] is not None for r in records)  # the answer that broke it is kept

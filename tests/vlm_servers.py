@@ -47,6 +47,8 @@ class Behaviour:
     input_tokens: int = 1000
     output_tokens: int = 200
     echo_credentials: bool = False
+    message: str = ""
+    content: object = None
 
 
 def answer_text(beliefs: dict, analysis: str = "The corridor leads on.") -> str:
@@ -78,6 +80,15 @@ def favour(label: str) -> Behaviour:
     """All belief to ``label``, the others 0, for whatever candidates the request's
     schema lists (for views whose labels the test does not fix)."""
     return Behaviour("favour", label)
+
+
+def refuse() -> Behaviour:
+    return Behaviour("refuse")
+
+
+def content(value: object) -> Behaviour:
+    """A Chat Completions answer whose ``message.content`` is ``value`` (not a string)."""
+    return Behaviour("content", content=value)
 
 
 def hang() -> Behaviour:
@@ -163,6 +174,21 @@ def _wire_body(protocol: str, b: Behaviour, n: int) -> dict:
     }
 
 
+REFUSAL = "I can't help with that."
+
+
+def _refusal_body(protocol: str, b: Behaviour, n: int) -> dict:
+    """A success body in which the model refuses; the provider bills it all the same."""
+    body = _wire_body(protocol, b, n)
+    if protocol == "chat":
+        body["choices"][0]["message"].update(content=None, refusal=REFUSAL)
+    elif protocol == "responses":
+        body["output"][0]["content"] = [{"type": "refusal", "refusal": REFUSAL}]
+    else:
+        body.update(content=[], stop_reason="refusal")
+    return body
+
+
 def _schema_labels(protocol: str, body: dict) -> list[str]:
     """The candidate labels the answer schema of a request requires."""
     if protocol == "chat":
@@ -174,8 +200,8 @@ def _schema_labels(protocol: str, body: dict) -> list[str]:
     return [k for k in schema["required"] if k != "analysis"]
 
 
-def _error_body(protocol: str, code: int, echo: str = "") -> dict:
-    message = f"scripted {code}" + (f" for {echo}" if echo else "")
+def _error_body(protocol: str, code: int, echo: str = "", prefix: str = "") -> dict:
+    message = f"scripted {code}{prefix}" + (f" for {echo}" if echo else "")
     if protocol == "anthropic":
         return {"type": "error", "error": {"type": "api_error", "message": message}}
     return {"error": {"message": message, "type": "server_error", "code": None}}
@@ -278,7 +304,14 @@ class VLMServer:
                 echo = ""
                 if b.echo_credentials:
                     echo = h.headers.get("authorization") or h.headers.get("x-api-key") or ""
-                self._send(h, b.status, _error_body(self.protocol, b.status, echo), b.headers)
+                body = _error_body(self.protocol, b.status, echo, b.message)
+                self._send(h, b.status, body, b.headers)
+            elif b.kind == "refuse":
+                self._send(h, 200, _refusal_body(self.protocol, b, n))
+            elif b.kind == "content":
+                wire = _wire_body(self.protocol, b, n)
+                wire["choices"][0]["message"]["content"] = b.content
+                self._send(h, 200, wire)
             elif b.kind == "hang":
                 self._stop.wait(30.0)
                 h.close_connection = True

@@ -15,6 +15,7 @@ import json
 import os
 import tempfile
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 
 from vlmnav.scoring.backends.base import VLMResponse
@@ -66,10 +67,12 @@ class AnswerCache:
     def put(self, key: str, response: VLMResponse) -> None:
         path = self._path(key)
         path.parent.mkdir(parents=True, exist_ok=True)
+        # what a replay knew of its recorded run (cached then, done when) is no part of the answer
+        entry = replace(response, cached=False, elapsed_s=None).to_dict()
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
         try:
             with os.fdopen(fd, "w", encoding="utf-8") as f:
-                json.dump(response.to_dict(), f)
+                json.dump(entry, f)
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

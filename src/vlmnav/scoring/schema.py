@@ -11,8 +11,8 @@ beliefs and renormalizes them (a model answering in percent is read the same).
 
 A schema cannot make beliefs sum to 1, so :func:`parse_answer` renormalizes
 every answer and rejects what cannot be renormalized honestly: beliefs that are
-negative, NaN or infinite, not numbers, or all zero; labels missing or extra;
-malformed or empty text. Each rejection is an :class:`AnswerError` with a short
+negative, NaN or infinite, not numbers, or all zero; labels missing, extra or
+given twice; malformed or empty text. Each rejection is an :class:`AnswerError` with a short
 machine-readable ``reason`` for compliance counts.
 
 >>> schema = answer_schema(["C1", "G"])
@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from dataclasses import asdict, dataclass
 
 from vlmnav.errors import VlmnavError
@@ -42,8 +41,10 @@ SCHEMA_NAME = "candidate_beliefs"
 #: Every reason an answer can be rejected for.
 REASONS = (
     "empty",
+    "not_text",
     "malformed_json",
     "not_object",
+    "duplicate_keys",
     "missing_labels",
     "extra_labels",
     "bad_entry",
@@ -137,30 +138,61 @@ class ParsedAnswer:
         return asdict(self)
 
 
-_FENCE = re.compile(r"```(?:json|JSON)?[ \t]*\r?\n?(.*?)```", re.DOTALL)
+def _unique_keys(pairs: list[tuple[str, object]]) -> dict:
+    """A JSON object of an answer; a key given twice is an error, not the last one winning
+    (``json``'s default), which would decide on half of a contradictory answer."""
+    obj: dict = {}
+    for key, value in pairs:
+        if key in obj:
+            raise AnswerError("duplicate_keys", f"{key!r} is given twice")
+        obj[key] = value
+    return obj
 
 
-def _load_json(text: str):
-    """The JSON value of a model's text: the whole text, a fenced block, or the
-    outermost ``{...}`` (non-strict backends wrap JSON in prose or fences)."""
-    attempts = [text]
-    attempts += [m.group(1) for m in _FENCE.finditer(text)]
-    first, last = text.find("{"), text.rfind("}")
-    if 0 <= first < last:
-        attempts.append(text[first : last + 1])
-    error = None
-    for attempt in attempts:
-        try:
-            return json.loads(attempt)
-        # ValueError: JSONDecodeError, and integers past Python's 4300-digit limit;
-        # RecursionError: arrays or objects nested thousands deep
-        except (ValueError, RecursionError) as exc:
-            error = error or exc
+_DECODER = json.JSONDecoder(object_pairs_hook=_unique_keys)
+
+
+def _mentions(value, labels: list[str]) -> bool:
+    """True for an object with a candidate label or the analysis among its keys: an
+    attempt at the answer, not one entry of it (which parses on its own when the answer
+    around it does not)."""
+    return isinstance(value, dict) and any(k == "analysis" or k in labels for k in value)
+
+
+def _malformed(error: Exception | None) -> AnswerError:
     if isinstance(error, json.JSONDecodeError):
         why = f"{error.msg} at char {error.pos}"
     else:
         why = f"{type(error).__name__}: {str(error)[:80]}"
-    raise AnswerError("malformed_json", f"the answer is not valid JSON ({why})")
+    return AnswerError("malformed_json", f"the answer is not valid JSON ({why})")
+
+
+def _first_answer(text: str, labels: list[str]) -> ParsedAnswer:
+    """The first JSON value in ``text`` that is a valid answer: the whole text, else the
+    object that starts at one of its ``{``, in order (non-strict backends wrap the JSON
+    in prose, which may have braces of its own, or in fences, after an example of the
+    format). When none is, the reason the first attempt at an answer was rejected, else
+    why the whole text is not JSON."""
+    rejection: AnswerError | None = None
+    syntax: Exception | None = None
+    starts = [None, *(i for i, c in enumerate(text) if c == "{")]
+    for start in starts:
+        try:
+            value = _DECODER.decode(text) if start is None else _DECODER.raw_decode(text, start)[0]
+        except AnswerError as exc:  # a key given twice, at any depth
+            rejection = rejection or exc
+            continue
+        # ValueError: JSONDecodeError, and integers past Python's 4300-digit limit;
+        # RecursionError: arrays or objects nested thousands deep
+        except (ValueError, RecursionError) as exc:
+            syntax = syntax or exc
+            continue
+        try:
+            return _validate(value, labels)
+        except AnswerError as exc:
+            if start is None or _mentions(value, labels):
+                rejection = rejection or exc
+    raise rejection or _malformed(syntax)
 
 
 def _belief(label: str, value) -> float:
@@ -182,10 +214,11 @@ def parse_answer(text: str | None, labels) -> ParsedAnswer:
     """Parse and validate a model's answer for these candidate labels.
 
     Accepted: the schema's JSON, alone, in a fenced code block or surrounded by
-    prose. Beliefs may be any non-negative numbers (a model that answers in
-    percent is renormalized like any other); ``analysis`` and a justification may
-    be missing (backends without strict schemas drop them), the beliefs may not.
-    Raises :class:`AnswerError` otherwise.
+    prose (the first object in the text that is a valid answer counts). Beliefs may
+    be any non-negative numbers (a model that answers in percent is renormalized like
+    any other); ``analysis`` and a justification may be missing (backends without
+    strict schemas drop them), the beliefs may not. Raises :class:`AnswerError`
+    otherwise, also for ``text`` that is not a string.
 
     >>> parse_answer('{"C1": {"belief": 0}}', ["C1"])
     Traceback (most recent call last):
@@ -193,9 +226,16 @@ def parse_answer(text: str | None, labels) -> ParsedAnswer:
     vlmnav.scoring.schema.AnswerError: zero_sum: all beliefs are zero
     """
     labels = _check_labels(labels)
+    if text is not None and not isinstance(text, str):
+        # a backend that passed on, say, a list of content parts: an answer, not a crash
+        raise AnswerError("not_text", f"the answer is not text but {type(text).__name__}")
     if text is None or not text.strip():
         raise AnswerError("empty", "the answer is empty")
-    data = _load_json(text.strip())
+    return _first_answer(text.strip(), labels)
+
+
+def _validate(data, labels: list[str]) -> ParsedAnswer:
+    """The answer ``data`` (decoded JSON) holds, renormalized; :class:`AnswerError` if none."""
     if not isinstance(data, dict):
         raise AnswerError("not_object", f"the answer must be a JSON object, got {type(data).__name__}")
     keys = [k for k in data if k != "analysis"]

@@ -17,7 +17,7 @@ import threading
 from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from vlmnav.errors import BackendError
 
@@ -80,30 +80,51 @@ class Transcript:
 
     def append(self, record: Mapping[str, Any]) -> None:
         line = json.dumps({"ts": utc_now(), **redact(dict(record))}, default=str, ensure_ascii=False)
-        with self._lock, self.path.open("a", encoding="utf-8") as f:
-            f.write(line + "\n")
+        with self._lock, self.path.open("a+b") as f:
+            # after a crash that cut the last line short, start a line of our own: merged
+            # into the cut one, this record would be lost with it
+            if _ends_mid_line(f):
+                line = "\n" + line
+            f.write((line + "\n").encode("utf-8"))
             f.flush()
+
+
+def _ends_mid_line(f: BinaryIO) -> bool:
+    """True when the file ``f`` (opened for reading too) is not empty and its last byte
+    is no newline."""
+    end = f.seek(0, os.SEEK_END)
+    if end == 0:
+        return False
+    f.seek(end - 1)
+    return f.read(1) != b"\n"
 
 
 def read_transcript(path: str | Path) -> list[dict]:
     """All records of a transcript, in order.
 
-    A last line cut short by a crash is skipped; an unreadable line elsewhere is an
-    error (the file is not a transcript).
+    A record cut short by a crash is skipped: the last line whatever it holds, and
+    elsewhere an unreadable line that starts like a record (``{``), since the recording
+    may have resumed after the crash. Any other unreadable line is an error (the file
+    is not a transcript).
     """
     path = Path(path)
     if not path.is_file():
         raise BackendError(f"transcript not found: {path}")
-    lines = path.read_text(encoding="utf-8").splitlines()
+    # split on newlines only: str.splitlines() would also split at U+2028, U+2029 and
+    # U+0085, which json.dumps(ensure_ascii=False) leaves in a model's text as they are
+    lines = path.read_bytes().split(b"\n")
+    while lines and not lines[-1].strip():
+        lines.pop()
     records = []
     for n, line in enumerate(lines, start=1):
         if not line.strip():
             continue
         try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            if n == len(lines):
-                break
+            # a crash can also cut a line inside the UTF-8 of a character
+            record = json.loads(line.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            if n == len(lines) or line.startswith(b"{"):
+                continue
             raise BackendError(f"{path}:{n}: not a JSON transcript line") from None
         if not isinstance(record, dict):
             raise BackendError(f"{path}:{n}: transcript lines must be JSON objects")

@@ -30,8 +30,10 @@ import random
 import time
 import uuid
 import warnings
+from collections.abc import Coroutine
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 from vlmnav.candidates.view import PlanningView
 from vlmnav.scoring.aggregate import AggregationError, aggregate
@@ -52,18 +54,56 @@ from vlmnav.scoring.schema import (
 from vlmnav.scoring.transcript import Transcript, redact
 from vlmnav.settings import Settings
 
+T = TypeVar("T")
+
 
 @dataclass
 class _Sample:
-    """How one sample went: its attempts, its answer, or why it has none."""
+    """How one sample went: its attempts, its answer, or why it has none.
+
+    ``responses`` holds every reply the provider billed (a refusal's too, and in a
+    replay the recorded accounting of a failure), ``answer`` the one whose text was
+    parsed. ``elapsed_s``: when the sample was done, in seconds from the start of its
+    decision (in a replay: when the recorded one was).
+    """
 
     index: int
     attempts: int = 0
     responses: list[VLMResponse] = field(default_factory=list)
+    answer: VLMResponse | None = None
     parsed: ParsedAnswer | None = None
     failure: str | None = None
     cached: bool = False
     finished: bool = False
+    elapsed_s: float | None = None
+
+
+def _run_blocking(coro: Coroutine[Any, Any, T]) -> T:
+    """Run ``coro`` on an event loop of its own, like :func:`asyncio.run` except that it
+    does not wait for the loop's default executor.
+
+    The SDKs resolve host names in that executor's threads, which no cancellation
+    stops: a resolver that hangs would hold ``asyncio.run`` long past the decision
+    deadline. So the loop gets an executor of its own that is shut down without
+    waiting (and with queued lookups cancelled); a stuck thread ends when its lookup
+    does, and its result goes nowhere.
+    """
+    loop = asyncio.new_event_loop()
+    executor = ThreadPoolExecutor(thread_name_prefix="vlmnav-lookup")
+    loop.set_default_executor(executor)
+    try:
+        return loop.run_until_complete(coro)
+    finally:
+        try:
+            leftovers = asyncio.all_tasks(loop)
+            for task in leftovers:
+                task.cancel()
+            if leftovers:  # gather() of nothing would look for the thread's current loop
+                loop.run_until_complete(asyncio.gather(*leftovers, return_exceptions=True))
+            loop.run_until_complete(loop.shutdown_asyncgens())
+        finally:
+            executor.shutdown(wait=False, cancel_futures=True)
+            loop.close()
 
 
 def backoff_s(attempt: int, initial_s: float, max_s: float, rng: random.Random) -> float:
@@ -124,14 +164,15 @@ class VLMScorer:
     # -- entry points ----------------------------------------------------------
 
     def score(self, view: PlanningView) -> ScoreResult:
-        """Blocking :meth:`ascore`; inside a running event loop it runs in a worker thread
-        (with its own loop) so that it neither blocks on nor nests in the caller's loop."""
+        """Blocking :meth:`ascore`, back by the deadline even when a name lookup hangs (see
+        :func:`_run_blocking`); inside a running event loop it runs in a worker thread (with
+        its own loop) so that it neither blocks on nor nests in the caller's loop."""
         try:
             asyncio.get_running_loop()
         except RuntimeError:
-            return asyncio.run(self.ascore(view))
+            return _run_blocking(self.ascore(view))
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="vlmnav-vlm") as pool:
-            return pool.submit(asyncio.run, self.ascore(view)).result()
+            return pool.submit(_run_blocking, self.ascore(view)).result()
 
     async def ascore(self, view: PlanningView) -> ScoreResult:
         """One decision's beliefs, returned by the decision deadline whatever happens."""
@@ -174,7 +215,7 @@ class VLMScorer:
         try:
             async with self.backend.client() as client:
                 tasks = [
-                    asyncio.create_task(self._run_sample(client, r, s, labels, limit, deadline, context))
+                    asyncio.create_task(self._guarded(client, r, s, labels, limit, deadline, t0, context))
                     for r, s in zip(requests, samples, strict=True)
                 ]
                 _, pending = await asyncio.wait(tasks, timeout=max(deadline - loop.time(), 0.0))
@@ -186,7 +227,7 @@ class VLMScorer:
             for s in samples:
                 if not s.finished:
                     s.failure = f"client error: {type(exc).__name__}: {exc}"
-                    s.finished = True
+                    self._finish(s, t0)
                     self._record(context, requests[s.index], s, final=True)
         for s in samples:
             if not s.finished:
@@ -195,11 +236,33 @@ class VLMScorer:
                     f"deadline: no answer within {vlm.decision_deadline_s:g} s "
                     f"(cut during attempt {s.attempts}{earlier})"
                 )
-                s.finished = True
+                self._finish(s, t0)
                 self._record(context, requests[s.index], s, final=True)
         return self._result(samples, labels, time.perf_counter() - t0)
 
     # -- one sample ------------------------------------------------------------
+
+    async def _guarded(
+        self,
+        client,
+        request: VLMRequest,
+        sample: _Sample,
+        labels: list[str],
+        limit: asyncio.Semaphore,
+        deadline: float,
+        started: float,
+        context: dict,
+    ) -> None:
+        """:meth:`_run_sample`, with any exception it lets out (a bug) turned into the
+        sample's recorded failure, named, instead of a task that dies unrecorded."""
+        try:
+            await self._run_sample(client, request, sample, labels, limit, deadline, started, context)
+        except Exception as exc:
+            if sample.finished:  # only the record of a finished sample failed: nothing to add
+                raise
+            sample.failure = f"internal error: {type(exc).__name__}: {exc}"
+            self._finish(sample, started)
+            self._record(context, request, sample, final=True)
 
     async def _run_sample(
         self,
@@ -209,6 +272,7 @@ class VLMScorer:
         labels: list[str],
         limit: asyncio.Semaphore,
         deadline: float,
+        started: float,
         context: dict,
     ) -> None:
         vlm = self.settings.vlm
@@ -220,7 +284,8 @@ class VLMScorer:
             if cached is not None:
                 sample.cached = True
                 self._accept(sample, cached, labels)
-                self._record(context, request, sample, final=True)
+                self._finish(sample, started)
+                self._record(context, request, sample, final=True, reply=cached)
                 return
         while True:
             sample.attempts += 1
@@ -238,13 +303,16 @@ class VLMScorer:
                     failure = RequestFailed(f"{type(exc).__name__}: {exc}", retryable=False)
             if response is not None:
                 self._accept(sample, response, labels)
+                self._finish(sample, started)
                 if key is not None:
                     try:
                         self.cache.put(key, response)
                     except OSError as exc:  # the answer stands; only the cache misses it
                         warnings.warn(f"vlm.cache_dir: answer not stored ({exc})", RuntimeWarning, stacklevel=1)
-                self._record(context, request, sample, final=True)
+                self._record(context, request, sample, final=True, reply=response)
                 return
+            if failure.response is not None:  # no answer, but billed (a refusal)
+                self._count(sample, failure.response)
             retries_left = sample.attempts <= vlm.max_retries
             wait = backoff_s(sample.attempts, vlm.backoff_initial_s, vlm.backoff_max_s, self._rng)
             if failure.retry_after_s is not None:
@@ -257,74 +325,115 @@ class VLMScorer:
                 sample.failure = f"{failure.reason} (no retry: a {wait:.2g} s wait would pass the deadline)"
             else:
                 sample.failure = failure.reason
-                self._record(context, request, sample, final=False)
+                self._record(context, request, sample, final=False, reply=failure.response)
                 await asyncio.sleep(wait)
                 continue
-            sample.finished = True
-            self._record(context, request, sample, final=True)
+            self._finish(sample, started)
+            self._record(context, request, sample, final=True, reply=failure.response)
             return
 
+    def _count(self, sample: _Sample, reply: VLMResponse) -> None:
+        """Add a billed reply to the sample's accounting; a replayed one that the recorded
+        run had from its cache makes the sample a cached one (it cost nothing)."""
+        sample.responses.append(reply)
+        sample.cached = sample.cached or reply.cached
+        if reply.elapsed_s is not None:
+            sample.elapsed_s = reply.elapsed_s
+
     def _accept(self, sample: _Sample, response: VLMResponse, labels: list[str]) -> None:
-        sample.responses.append(response)
-        sample.finished = True
+        self._count(sample, response)
+        sample.answer = response
         try:
             sample.parsed = parse_answer(response.text, labels)
             sample.failure = None
         except AnswerError as exc:
             sample.failure = str(exc)
+        except Exception as exc:  # a parser bug costs this answer, named, not the sample's record
+            sample.failure = f"answer not parsed ({type(exc).__name__}: {exc})"
+
+    def _finish(self, sample: _Sample, started: float) -> None:
+        """Mark the sample done: now, or when the recorded one was if it was replayed.
+
+        A cache hit is done now too (at once): a decision that mixed hits with live calls
+        took its wall time, which a replay reproduces as its slowest sample's.
+        """
+        sample.finished = True
+        if sample.elapsed_s is not None:  # replayed, with the time recorded
+            return
+        if isinstance(self.backend, ReplayBackend) and sample.responses:
+            # a transcript of an older version, which kept no time: the calls' latencies
+            sample.elapsed_s = sum(r.latency_s for r in sample.responses)
+        else:
+            sample.elapsed_s = time.perf_counter() - started
 
     def _cache_key(self, request: VLMRequest) -> str:
         schema_hash = hashlib.sha256(json.dumps(request.schema, sort_keys=True).encode()).hexdigest()
         parameters = {**self.backend.parameters(request), "schema_sha256": schema_hash}
+        # the endpoint, role and image detail change the answer as much as the parameters
+        parameters["backend"] = self.backend.fingerprint()
         return cache_key(self.backend.spec, parameters, request.prompt_hash, request.sample_index)
 
     # -- accounting ------------------------------------------------------------
 
-    def _record(self, context: dict, request: VLMRequest, sample: _Sample, final: bool) -> None:
+    def _record(
+        self,
+        context: dict,
+        request: VLMRequest,
+        sample: _Sample,
+        final: bool,
+        reply: VLMResponse | None = None,
+    ) -> None:
+        """Append one attempt to the transcript; ``reply`` is what the provider billed for it
+        (the answer, or a refusal), whose accounting goes along."""
         if self.transcript is None:
             return
-        # a final record with a response: the text arrived (parsed, or rejected by the parser)
-        response = sample.responses[-1] if (final and sample.responses) else None
+        # a final record with an answer: the text arrived (parsed, or rejected by the parser)
+        answered = final and sample.answer is not None
         record = {
             **context,
-            "event": "answer" if response is not None else ("failure" if final else "retry"),
+            "event": "answer" if answered else ("failure" if final else "retry"),
             "final": final,
             "sample_index": request.sample_index,
             "attempt": sample.attempts,
             "cached": sample.cached,
             "parameters": {**self.backend.parameters(request), "timeout_s": request.timeout_s},
             "user_text": request.user_text,
-            "text": response.text if response is not None else None,
+            "text": sample.answer.text if answered else None,
             "beliefs": sample.parsed.beliefs if (final and sample.parsed) else None,
             "failure": sample.failure,
         }
-        if response is not None:
+        if final:
+            # what a replay reports as this sample's time, retries, waits and deadline included
+            record["elapsed_s"] = sample.elapsed_s
+        if reply is not None:
             record.update(
-                latency_s=response.latency_s,
-                input_tokens=response.input_tokens,
-                output_tokens=response.output_tokens,
+                latency_s=reply.latency_s,
+                input_tokens=reply.input_tokens,
+                output_tokens=reply.output_tokens,
                 cost_usd=None
                 if sample.cached
                 else cost_usd(
                     self.backend.model,
-                    response.input_tokens,
-                    response.output_tokens,
+                    reply.input_tokens,
+                    reply.output_tokens,
                     self.settings.vlm.prices_per_mtok,
                 ),
-                request_id=response.request_id,
-                response_model=response.model,
-                finish_reason=response.finish_reason,
+                request_id=reply.request_id,
+                response_model=reply.model,
+                finish_reason=reply.finish_reason,
             )
         self.transcript.append(record)
 
     def _model_latency(self, samples: list[_Sample], wall_s: float) -> float:
-        """The decision's latency for a simulated clock: ``wall_s`` for live calls; when every
-        answer was replayed or cached, the slowest sample's recorded latencies (summed over
-        its attempts), so that a replayed episode runs on the recorded timeline."""
-        recorded = isinstance(self.backend, ReplayBackend)
-        if not all((recorded or s.cached) and s.responses for s in samples):
-            return wall_s
-        return max(sum(r.latency_s for r in s.responses) for s in samples)
+        """The decision's latency for a simulated clock, so that a replayed episode runs on
+        the recorded timeline: when every answer came from the cache (now, or in the
+        recorded run), the slowest one's latency when it was first asked; in a replay, when
+        the last recorded sample was done; ``wall_s`` for live calls."""
+        if all(s.cached and s.answer is not None for s in samples):
+            return max(s.answer.latency_s for s in samples)
+        if isinstance(self.backend, ReplayBackend):
+            return max(s.elapsed_s or 0.0 for s in samples)
+        return wall_s
 
     def _result(self, samples: list[_Sample], labels: list[str], latency_s: float) -> ScoreResult:
         good = [s for s in samples if s.parsed is not None]

@@ -10,7 +10,7 @@ from typing import Any
 from urllib.parse import urlparse
 
 from vlmnav.errors import BackendError
-from vlmnav.scoring.backends.base import RequestFailed, status_failure
+from vlmnav.scoring.backends.base import RequestFailed, server_message, status_failure
 
 # o1, o3, o4-mini, gpt-5, gpt-5-mini, ... : models that reason before answering.
 _REASONING = re.compile(r"^(o\d+|gpt-5)([-.].*)?$")
@@ -97,11 +97,11 @@ def failure_from_openai(exc: Exception, timeout_s: float) -> RequestFailed:
 
 
 def error_message(body: object, exc: Exception) -> str:
-    """The server's own error message out of an error body, short."""
+    """The server's own error message out of an error body, short and redacted."""
     if isinstance(body, dict):
         inner = body.get("error", body)
         if isinstance(inner, dict) and inner.get("message"):
-            return str(inner["message"])[:300]
+            return server_message(inner["message"])
         if isinstance(inner, str):
-            return inner[:300]
-    return str(exc)[:300]
+            return server_message(inner)
+    return server_message(exc)

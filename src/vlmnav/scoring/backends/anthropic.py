@@ -13,10 +13,17 @@ from __future__ import annotations
 import base64
 import os
 import time
+from dataclasses import replace
 
 from vlmnav.errors import BackendError, missing_extra
 from vlmnav.scoring.backends._openai import error_message
-from vlmnav.scoring.backends.base import RequestFailed, VLMRequest, VLMResponse, status_failure
+from vlmnav.scoring.backends.base import (
+    RequestFailed,
+    VLMRequest,
+    VLMResponse,
+    public_url,
+    status_failure,
+)
 
 _CREDENTIAL_VARIABLES = ("ANTHROPIC_API_KEY", "ANTHROPIC_AUTH_TOKEN", "ANTHROPIC_PROFILE")
 
@@ -48,6 +55,11 @@ class AnthropicBackend:
         if self.base_url:
             kwargs["base_url"] = self.base_url
         return self._anthropic.AsyncAnthropic(**kwargs)
+
+    def fingerprint(self) -> dict:
+        # the endpoint the SDK will call: the setting, else its variable, else Anthropic's
+        endpoint = self.base_url or os.environ.get("ANTHROPIC_BASE_URL") or "https://api.anthropic.com"
+        return {"endpoint": public_url(endpoint)}
 
     def parameters(self, request: VLMRequest) -> dict:
         return {"max_tokens": request.max_output_tokens}
@@ -92,17 +104,18 @@ class AnthropicBackend:
             ) from exc
         except Exception as exc:  # every SDK failure becomes a counted RequestFailed
             raise RequestFailed(f"{type(exc).__name__}: {exc}", retryable=False) from exc
-        latency = time.perf_counter() - t0
-        if resp.stop_reason == "refusal":
-            raise RequestFailed("model refused", retryable=False)
-        text = "".join(b.text for b in resp.content or [] if getattr(b, "type", None) == "text")
+        # what the call was billed, whether or not an answer came with it
         usage = resp.usage
-        return VLMResponse(
-            text=text,
+        billed = VLMResponse(
+            text="",
             input_tokens=(usage.input_tokens or 0) if usage else 0,
             output_tokens=(usage.output_tokens or 0) if usage else 0,
-            latency_s=latency,
+            latency_s=time.perf_counter() - t0,
             model=resp.model or self.model,
             request_id=getattr(resp, "_request_id", None) or resp.id,
             finish_reason=resp.stop_reason,
         )
+        if resp.stop_reason == "refusal":
+            raise RequestFailed("model refused", retryable=False, response=billed)
+        text = "".join(b.text for b in resp.content or [] if getattr(b, "type", None) == "text")
+        return replace(billed, text=text)

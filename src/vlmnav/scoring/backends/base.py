@@ -5,7 +5,9 @@ PNG, answer schema, sampling parameters) into one provider call and returns a
 :class:`VLMResponse`. It never retries and never sleeps: the scorer does that,
 so that every attempt is counted, logged and bounded by the decision deadline.
 Whatever goes wrong with a call is raised as :class:`RequestFailed`, which says
-whether trying again can help and how long the server asked us to wait.
+whether trying again can help, how long the server asked us to wait and what
+the provider billed for the call anyway (a refusal). Its reason never holds a
+credential: :func:`server_message` redacts what a server echoes before it cuts.
 
 One SDK client serves one decision: :meth:`Backend.client` opens it (an async
 context manager) and every sample of that decision shares it. SDK clients are
@@ -22,6 +24,12 @@ from contextlib import AbstractAsyncContextManager
 from dataclasses import asdict, dataclass
 from datetime import UTC
 from typing import Any, Protocol, runtime_checkable
+from urllib.parse import urlsplit, urlunsplit
+
+from vlmnav.scoring.transcript import redact
+
+#: How many characters of a server's error message a failure keeps.
+MESSAGE_CHARS = 300
 
 
 @dataclass(frozen=True)
@@ -66,6 +74,11 @@ class VLMResponse:
 
     ``model`` is the model name the server reported (it may be a dated snapshot
     of the requested name), ``request_id`` the provider's id of the call.
+
+    Only a replay sets the last two, from the transcript: ``cached`` when the
+    recorded answer came from the answer cache (it cost nothing, then and now),
+    ``elapsed_s`` when the recorded sample was done, in seconds from the start of
+    its decision (retries, waits and the deadline included).
     """
 
     text: str
@@ -75,6 +88,8 @@ class VLMResponse:
     model: str = ""
     request_id: str | None = None
     finish_reason: str | None = None
+    cached: bool = False
+    elapsed_s: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -89,13 +104,26 @@ class RequestFailed(Exception):
 
     ``retryable`` is true for rate limits, server errors, timeouts and lost
     connections; ``retry_after_s`` is the wait the server asked for, if any.
+    ``response`` is what came back with the failure when the provider billed it
+    (a refusal: no answer text, but tokens), or in a replay the recorded accounting
+    of a failed sample. The reason is redacted of credentials (an exception's text
+    may quote a server that echoes them).
     """
 
-    def __init__(self, reason: str, *, retryable: bool, retry_after_s: float | None = None):
+    def __init__(
+        self,
+        reason: str,
+        *,
+        retryable: bool,
+        retry_after_s: float | None = None,
+        response: VLMResponse | None = None,
+    ):
+        reason = redact(reason)
         super().__init__(reason)
         self.reason = reason
         self.retryable = retryable
         self.retry_after_s = retry_after_s
+        self.response = response
 
 
 @runtime_checkable
@@ -117,6 +145,37 @@ class Backend(Protocol):
     def parameters(self, request: VLMRequest) -> dict:
         """The sampling parameters actually sent, for the transcript and the cache key."""
         ...
+
+    def fingerprint(self) -> dict:
+        """What else decides the answer, for the cache key: the endpoint (through
+        :func:`public_url`, so without credentials) and how requests are shaped (the
+        developer prompt's role, the image detail), where the backend has them."""
+        ...
+
+
+def server_message(text: object, secrets: tuple[str, ...] | None = None) -> str:
+    """A server's error message as a failure quotes it: credentials redacted, then cut
+    to :data:`MESSAGE_CHARS`. In this order: a key cut in two is no longer recognised,
+    and its first part would be kept. ``secrets`` as for
+    :func:`~vlmnav.scoring.transcript.redact` (default: the credential variables).
+
+    >>> server_message("x" * 290 + " got sk-0123456789abcdef", ("sk-0123456789abcdef",))[-20:]
+    'xxxxxxxxxx got [reda'
+    """
+    return redact(str(text), secrets)[:MESSAGE_CHARS]
+
+
+def public_url(url: str | None) -> str | None:
+    """``url`` without the parts that may hold credentials: user info, query, fragment.
+
+    >>> public_url("https://user:secret@gw.example:8443/v1?api-key=sk-x#top")
+    'https://gw.example:8443/v1'
+    """
+    if url is None:
+        return None
+    parts = urlsplit(url)
+    host = parts.netloc.rpartition("@")[2]
+    return urlunsplit((parts.scheme, host, parts.path, "", ""))
 
 
 def retry_after_seconds(headers: Any) -> float | None:

@@ -13,7 +13,14 @@ import time
 from contextlib import asynccontextmanager
 
 from vlmnav.errors import BackendError, missing_extra
-from vlmnav.scoring.backends.base import RequestFailed, VLMRequest, VLMResponse, status_failure
+from vlmnav.scoring.backends.base import (
+    RequestFailed,
+    VLMRequest,
+    VLMResponse,
+    public_url,
+    server_message,
+    status_failure,
+)
 
 _CREDENTIAL_VARIABLES = ("GEMINI_API_KEY", "GOOGLE_API_KEY", "GOOGLE_GENAI_USE_VERTEXAI")
 
@@ -54,6 +61,10 @@ class GeminiBackend:
             close = getattr(sdk_client.aio, "aclose", None)
             if close is not None:
                 await close()
+
+    def fingerprint(self) -> dict:
+        # None: the SDK's own endpoint (Gemini API or Vertex AI, as its variables say)
+        return {"endpoint": public_url(self.base_url)}
 
     def parameters(self, request: VLMRequest) -> dict:
         params: dict = {"max_output_tokens": request.max_output_tokens}
@@ -108,7 +119,7 @@ def _failure(exc: Exception, timeout_s: float) -> RequestFailed:
     if isinstance(code, int) and 400 <= code < 600:
         response = getattr(exc, "response", None)
         headers = getattr(response, "headers", None)
-        return status_failure(code, str(getattr(exc, "message", None) or exc)[:300], headers)
+        return status_failure(code, server_message(getattr(exc, "message", None) or exc), headers)
     name = type(exc).__name__.lower()
     if "timeout" in name:
         return RequestFailed(f"timeout after {timeout_s:g} s", retryable=True)

@@ -9,6 +9,7 @@ image goes as a base64 data URL, the answer schema as a strict
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any, Literal
 
 from vlmnav.scoring.backends._openai import (
@@ -20,7 +21,7 @@ from vlmnav.scoring.backends._openai import (
     sampling_temperature,
     warm_up,
 )
-from vlmnav.scoring.backends.base import RequestFailed, VLMRequest, VLMResponse
+from vlmnav.scoring.backends.base import RequestFailed, VLMRequest, VLMResponse, public_url
 
 DeveloperRole = Literal["auto", "developer", "system"]
 
@@ -65,6 +66,13 @@ class OpenAIChatBackend:
     def client(self):
         return openai_client(self.base_url)
 
+    def fingerprint(self) -> dict:
+        return {
+            "endpoint": public_url(effective_base_url(self.base_url)),
+            "developer_role": self.role,
+            "image_detail": self.image_detail,
+        }
+
     def parameters(self, request: VLMRequest) -> dict:
         params: dict[str, Any] = {self.max_tokens_field: request.max_output_tokens}
         temperature = sampling_temperature(self.model, request.temperature)
@@ -103,19 +111,46 @@ class OpenAIChatBackend:
             resp = await client.chat.completions.create(**self.body(request), timeout=request.timeout_s)
         except Exception as exc:  # every SDK failure becomes a counted RequestFailed
             raise failure_from_openai(exc, request.timeout_s) from exc
-        latency = time.perf_counter() - t0
-        if not resp.choices:
-            raise RequestFailed("response has no choices", retryable=False)
-        message = resp.choices[0].message
-        if getattr(message, "refusal", None):
-            raise RequestFailed(f"model refused: {message.refusal}", retryable=False)
+        # what the call was billed, whether or not an answer came with it
         usage = resp.usage
-        return VLMResponse(
-            text=message.content or "",
+        billed = VLMResponse(
+            text="",
             input_tokens=(usage.prompt_tokens or 0) if usage else 0,
             output_tokens=(usage.completion_tokens or 0) if usage else 0,
-            latency_s=latency,
+            latency_s=time.perf_counter() - t0,
             model=resp.model or self.model,
             request_id=getattr(resp, "_request_id", None) or resp.id,
-            finish_reason=resp.choices[0].finish_reason,
+            finish_reason=resp.choices[0].finish_reason if resp.choices else None,
         )
+        if not resp.choices:
+            raise RequestFailed("response has no choices", retryable=False, response=billed)
+        message = resp.choices[0].message
+        if getattr(message, "refusal", None):
+            raise RequestFailed(f"model refused: {message.refusal}", retryable=False, response=billed)
+        text = message_text(message.content)
+        if text is None:
+            raise RequestFailed(
+                f"message content is a {type(message.content).__name__}, not text",
+                retryable=False,
+                response=billed,
+            )
+        return replace(billed, text=text)
+
+
+def message_text(content: object) -> str | None:
+    """The text of a message's ``content``: the string; the text parts of a list of
+    parts, joined (some OpenAI-compatible servers send content so); ``""`` for none;
+    ``None`` when ``content`` is neither.
+
+    >>> message_text([{"type": "text", "text": '{"C1": '}, {"type": "text", "text": "1}"}])
+    '{"C1": 1}'
+    >>> message_text(None), message_text({"C1": 1})
+    ('', None)
+    """
+    if content is None or isinstance(content, str):
+        return content or ""
+    if not isinstance(content, list):
+        return None
+    # the SDK leaves parts it has no type for as dicts, others are its models
+    texts = (p.get("text") if isinstance(p, dict) else getattr(p, "text", None) for p in content)
+    return "".join(t for t in texts if isinstance(t, str))

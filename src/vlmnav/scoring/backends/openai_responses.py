@@ -7,6 +7,7 @@ URL, the answer schema as ``text.format`` of type ``json_schema``, strict.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any
 
 from vlmnav.scoring.backends._openai import (
@@ -18,7 +19,7 @@ from vlmnav.scoring.backends._openai import (
     sampling_temperature,
     warm_up,
 )
-from vlmnav.scoring.backends.base import RequestFailed, VLMRequest, VLMResponse
+from vlmnav.scoring.backends.base import RequestFailed, VLMRequest, VLMResponse, public_url
 
 
 class OpenAIResponsesBackend:
@@ -37,6 +38,9 @@ class OpenAIResponsesBackend:
 
     def client(self):
         return openai_client(self.base_url)
+
+    def fingerprint(self) -> dict:
+        return {"endpoint": public_url(effective_base_url(self.base_url)), "image_detail": self.image_detail}
 
     def parameters(self, request: VLMRequest) -> dict:
         params: dict[str, Any] = {"max_output_tokens": request.max_output_tokens}
@@ -76,7 +80,17 @@ class OpenAIResponsesBackend:
             resp = await client.responses.create(**self.body(request), timeout=request.timeout_s)
         except Exception as exc:  # every SDK failure becomes a counted RequestFailed
             raise failure_from_openai(exc, request.timeout_s) from exc
-        latency = time.perf_counter() - t0
+        # what the call was billed, whether or not an answer came with it
+        usage = resp.usage
+        billed = VLMResponse(
+            text="",
+            input_tokens=(usage.input_tokens or 0) if usage else 0,
+            output_tokens=(usage.output_tokens or 0) if usage else 0,
+            latency_s=time.perf_counter() - t0,
+            model=resp.model or self.model,
+            request_id=getattr(resp, "_request_id", None) or resp.id,
+            finish_reason=resp.status,
+        )
         text = resp.output_text
         if not text:
             refusals = [
@@ -86,14 +100,5 @@ class OpenAIResponsesBackend:
                 if getattr(part, "type", None) == "refusal"
             ]
             if refusals:
-                raise RequestFailed(f"model refused: {refusals[0]}", retryable=False)
-        usage = resp.usage
-        return VLMResponse(
-            text=text or "",
-            input_tokens=(usage.input_tokens or 0) if usage else 0,
-            output_tokens=(usage.output_tokens or 0) if usage else 0,
-            latency_s=latency,
-            model=resp.model or self.model,
-            request_id=getattr(resp, "_request_id", None) or resp.id,
-            finish_reason=resp.status,
-        )
+                raise RequestFailed(f"model refused: {refusals[0]}", retryable=False, response=billed)
+        return replace(billed, text=text or "")

@@ -6,8 +6,11 @@ index) and serves them back in the recorded order: the k-th time a prompt is
 asked for sample j, it gets the k-th recorded outcome of that key (the last
 one again once they run out). A recorded failure is replayed as the same
 failure, so a recorded experiment re-runs to identical decisions, with no
-network and no waiting. Tokens are the recorded ones, so reports of the re-run
-show what the experiment cost.
+network and no waiting. Tokens are the recorded ones, those of billed failures
+(refusals) included, and an answer the recorded run had from its cache replays
+as cached, so reports of the re-run show what the experiment cost. Each outcome
+also brings back when its sample was done, so that a simulated clock advances
+by what the recorded decision took, retries, waits and deadline included.
 """
 
 from __future__ import annotations
@@ -47,6 +50,9 @@ class ReplayBackend:
     def parameters(self, request: VLMRequest) -> dict:
         return {"replay_of": str(self.path)}
 
+    def fingerprint(self) -> dict:
+        return {}  # the spec names the transcript, which decides every answer
+
     async def complete(self, client, request: VLMRequest) -> VLMResponse:
         key = (request.prompt_hash, request.sample_index)
         outcomes = self._outcomes.get(key)
@@ -59,14 +65,20 @@ class ReplayBackend:
         k = self._served[key]
         self._served[key] += 1
         record = outcomes[min(k, len(outcomes) - 1)]
-        if record.get("text") is None:
-            raise RequestFailed(record.get("failure") or "recorded failure", retryable=False)
-        return VLMResponse(
-            text=record["text"],
+        elapsed = record.get("elapsed_s")  # absent from transcripts of older versions
+        recorded = VLMResponse(
+            text=record["text"] if record.get("text") is not None else "",
             input_tokens=int(record.get("input_tokens") or 0),
             output_tokens=int(record.get("output_tokens") or 0),
             latency_s=float(record.get("latency_s") or 0.0),
             model=record.get("response_model") or self.model,
             request_id=record.get("request_id"),
             finish_reason=record.get("finish_reason"),
+            cached=bool(record.get("cached")),
+            elapsed_s=float(elapsed) if elapsed is not None else None,
         )
+        if record.get("text") is None:
+            raise RequestFailed(
+                record.get("failure") or "recorded failure", retryable=False, response=recorded
+            )
+        return recorded
