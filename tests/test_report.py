@@ -21,6 +21,7 @@ from vlmnav.bench.summary import (
     markdown_table,
     mean_length_reduction,
     summarize,
+    table_cells,
 )
 from vlmnav.errors import VlmnavError
 
@@ -34,6 +35,20 @@ def _row(planner, trial, length, success=True, optimal=35.5, **extra):
         "travel_time_s": length + 2.0, "decisions": extra.pop("decisions", 0), "vlm_calls": 0,
         "cost_usd": 0.0, **extra,
     }
+
+
+def test_a_model_without_a_price_makes_the_cost_unpriced_not_zero():
+    rows = [
+        _row("vlm", 0, 38.0, cost_usd=0.0108, input_tokens=3000, output_tokens=600),
+        _row("vlm", 1, 37.0, cost_usd=0.0120, input_tokens=3100, output_tokens=700),
+        _row("vlm-o3", 0, 38.0, cost_usd=None, input_tokens=3000, output_tokens=600),
+        _row("vlm-o3", 1, 37.0, cost_usd=0.0, input_tokens=0, output_tokens=0),  # asked nothing
+    ]
+    priced, unpriced = summarize(rows)
+    assert priced.cost_total_usd == pytest.approx(0.0228) and unpriced.cost_total_usd is None
+    header, cells = table_cells([priced, unpriced])
+    col = header.index("cost (USD)")
+    assert [c[col] for c in cells] == ["0.02", "unpriced"]
 
 
 ROWS = [

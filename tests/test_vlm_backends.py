@@ -162,6 +162,20 @@ def test_the_vlm_answer_decides(chat_server, fake_keys):
     assert GreedyFrontierScorer().score(junction_view(s)).best_label(junction_view(s)) != "C2"
 
 
+def test_a_model_without_a_price_costs_unknown_not_nothing(chat_server, fake_keys, tmp_path):
+    # o3 is not in vlm.prices_per_mtok: 3000 + 600 tokens were spent at a price nobody gave
+    chat_server.script = [answer({"C1": 0.0, "P": 0.0, "C2": 1.0})]
+    s = settings_for(chat_server, spec="openai:o3")
+    decision = Planner(s, scorer=VLMScorer(s)).decide(junction_map(), ROBOT, GOAL)
+    assert (decision.input_tokens, decision.output_tokens) == (3000, 600)
+    assert decision.cost_usd is None and decision.to_dict()["cost_usd"] is None
+    # given a price, the same answer costs 3000 * 2e-6 + 600 * 8e-6
+    chat_server.script = [answer({"C1": 0.0, "P": 0.0, "C2": 1.0})]
+    prices = {**s.vlm.prices_per_mtok, "o3": (2.0, 8.0)}
+    priced = s.updated(vlm={"prices_per_mtok": prices})
+    assert Planner(priced, scorer=VLMScorer(priced)).decide(junction_map(), ROBOT, GOAL).cost_usd == pytest.approx(0.0108)
+
+
 def test_aggregation_of_three_different_answers(chat_server, fake_keys):
     chat_server.script = [
         answer({"C1": 0.6, "P": 0.3, "C2": 0.1}),

@@ -67,7 +67,7 @@ class SummaryRow:
     latency_mean_s: float | None
     wait_time_mean_s: float
     tokens_total: int
-    cost_total_usd: float
+    cost_total_usd: float | None
     excess_removed: float | None
     excess_pairs: int
     excess_removed_low: float | None = None
@@ -84,6 +84,13 @@ def _values(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
         if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v):
             out.append(float(v))
     return out
+
+
+def _total_cost(rows: list[dict[str, Any]]) -> float | None:
+    """The rows' summed cost, ``None`` when one of them spent tokens at no known price."""
+    if any(r.get("cost_usd") is None and (r.get("input_tokens") or r.get("output_tokens")) for r in rows):
+        return None
+    return float(sum(_values(rows, "cost_usd")))
 
 
 def _mean(values: list[float]) -> float | None:
@@ -253,7 +260,7 @@ def summarize(rows: list[dict[str, Any]]) -> list[SummaryRow]:
                 latency_mean_s=_mean(latencies),
                 wait_time_mean_s=float(np.mean([r.get("wait_time_s") or 0.0 for r in group])),
                 tokens_total=int(sum(_values(group, "input_tokens")) + sum(_values(group, "output_tokens"))),
-                cost_total_usd=float(sum(_values(group, "cost_usd"))),
+                cost_total_usd=_total_cost(group),
                 excess_removed=removed,
                 excess_pairs=n_pairs,
                 excess_removed_low=None if interval is None else interval[0],
@@ -303,7 +310,7 @@ TABLE_COLUMNS = (
     ("decisions", lambda r: _fmt(r.decisions_mean)),
     ("VLM calls", lambda r: _fmt(r.vlm_calls_mean)),
     ("latency (s)", lambda r: _fmt(r.latency_mean_s, 3)),
-    ("cost (USD)", lambda r: f"{r.cost_total_usd:.2f}"),
+    ("cost (USD)", lambda r: "unpriced" if r.cost_total_usd is None else f"{r.cost_total_usd:.2f}"),
     ("excess removed", _fmt_excess),
 )
 

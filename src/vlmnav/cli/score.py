@@ -132,7 +132,8 @@ def print_decision(decision: Decision) -> None:
         console.print(table)
     console.print(
         f"samples {decision.samples_ok}/{decision.samples_requested} usable; tokens "
-        f"{decision.input_tokens} in, {decision.output_tokens} out; cost ${decision.cost_usd:.4f}; "
+        f"{decision.input_tokens} in, {decision.output_tokens} out; cost "
+        f"{'unknown (no price in vlm.prices_per_mtok)' if decision.cost_usd is None else f'${decision.cost_usd:.4f}'}; "
         f"{decision.timings.get('total_s', 0.0):.2f} s",
         markup=False,
     )

@@ -26,7 +26,8 @@ class Decision:
     true: a frontier to drive to, and to give up if the robot cannot get there), or,
     with none, the goal itself (what DYNUS alone would do; ask again as the map grows).
     ``model_latency_s`` is the model's share of the latency as a simulated clock counts
-    it (see :class:`~vlmnav.scoring.base.ScoreResult`); ``timings`` the wall times.
+    it (see :class:`~vlmnav.scoring.base.ScoreResult`); ``timings`` the wall times;
+    ``cost_usd`` ``None`` when the model has no price (tokens spent, cost unknown).
     """
 
     subgoal_xy: tuple[float, float]
@@ -45,7 +46,7 @@ class Decision:
     failures: list[str] = field(default_factory=list)
     input_tokens: int = 0
     output_tokens: int = 0
-    cost_usd: float = 0.0
+    cost_usd: float | None = 0.0
     model_latency_s: float | None = None
     timings: dict[str, float] = field(default_factory=dict)
     view: PlanningView | None = field(default=None, repr=False, compare=False)

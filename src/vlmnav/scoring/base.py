@@ -43,7 +43,8 @@ class ScoreResult:
     as far as a simulated clock is concerned: the measured wall time for a live call,
     the recorded latencies for answers served from a transcript or a cache, and
     ``None`` for local scorers, whose milliseconds a simulation ignores (which keeps
-    its episodes reproducible from their seed).
+    its episodes reproducible from their seed). ``cost_usd`` is ``None`` when tokens
+    were spent on a model that ``vlm.prices_per_mtok`` gives no price (unknown, not free).
     """
 
     scores: list[CandidateScore]
@@ -58,7 +59,7 @@ class ScoreResult:
     model_latency_s: float | None = None
     input_tokens: int = 0
     output_tokens: int = 0
-    cost_usd: float = 0.0
+    cost_usd: float | None = 0.0
 
     @property
     def beliefs(self) -> dict[str, float]:

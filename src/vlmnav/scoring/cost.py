@@ -1,4 +1,5 @@
-"""Token counts to US dollars, per decision and summed per episode.
+"""Token counts to US dollars, per decision (an episode's cost is the sum of its decisions';
+unknown, ``None``, when a model spent tokens at no price in the table).
 
 Prices come from ``settings.vlm.prices_per_mtok``: model name -> (input, output)
 USD per million tokens. A model matches its own entry, or the entry of the name
@@ -10,8 +11,7 @@ it is a dated snapshot of (``gpt-4.1-2025-04-14`` -> ``gpt-4.1``,
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping
 
 # -YYYY-MM-DD (OpenAI), -YYYYMMDD (Anthropic), -latest, -preview(-MM-DD), -NNN (Gemini)
 _SNAPSHOT = re.compile(r"^-(\d{4}-\d{2}-\d{2}|\d{8}|latest|preview(-\d{2}-\d{2})?|\d{3})$")
@@ -48,41 +48,3 @@ def cost_usd(
     if price is None:
         return None
     return (input_tokens * price[0] + output_tokens * price[1]) / 1e6
-
-
-@dataclass(frozen=True)
-class Usage:
-    """Tokens and cost of one or more decisions; ``+`` sums them (per episode).
-
-    ``unpriced`` counts calls whose model had no price, so that a total of 0 USD
-    is never mistaken for free.
-
-    >>> a = Usage(requests=3, input_tokens=3000, output_tokens=600, cost_usd=0.0108)
-    >>> b = Usage(requests=3, input_tokens=2900, output_tokens=500, cost_usd=0.0098)
-    >>> total = a + b
-    >>> total.requests, total.input_tokens, round(total.cost_usd, 4)
-    (6, 5900, 0.0206)
-    """
-
-    requests: int = 0
-    input_tokens: int = 0
-    output_tokens: int = 0
-    cost_usd: float = 0.0
-    unpriced: int = 0
-
-    def __add__(self, other: Usage) -> Usage:
-        return Usage(
-            self.requests + other.requests,
-            self.input_tokens + other.input_tokens,
-            self.output_tokens + other.output_tokens,
-            self.cost_usd + other.cost_usd,
-            self.unpriced + other.unpriced,
-        )
-
-
-def total_usage(usages: Iterable[Usage]) -> Usage:
-    """The sum of many :class:`Usage` (an episode's decisions)."""
-    total = Usage()
-    for u in usages:
-        total = total + u
-    return total

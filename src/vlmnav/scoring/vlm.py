@@ -454,7 +454,7 @@ class VLMScorer:
             latency_s=latency_s,
             input_tokens=input_tokens,
             output_tokens=output_tokens,
-            cost_usd=cost or 0.0,
+            cost_usd=cost if spent else 0.0,  # None: tokens spent at no known price
         )
         if not good:
             result.fallback_reason = (

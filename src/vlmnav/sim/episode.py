@@ -489,7 +489,8 @@ class EpisodeRun:
             r.vlm_calls += 1
         r.input_tokens += d.input_tokens
         r.output_tokens += d.output_tokens
-        r.cost_usd += d.cost_usd
+        # one decision at no known price makes the episode's cost unknown, not lower
+        r.cost_usd = None if r.cost_usd is None or d.cost_usd is None else r.cost_usd + d.cost_usd
 
     def goal_known_reachable(self, grid: Grid2D) -> bool:
         """As the planning view judges it: a passable cell near the goal is connected to the

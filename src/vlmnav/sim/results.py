@@ -75,7 +75,7 @@ class EpisodeResult:
     vlm_calls: int = 0
     input_tokens: int = 0
     output_tokens: int = 0
-    cost_usd: float = 0.0
+    cost_usd: float | None = 0.0
     decision_latency_mean_s: float | None = None
     decision_latency_max_s: float | None = None
     wait_time_s: float = 0.0
