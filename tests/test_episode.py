@@ -302,7 +302,7 @@ def test_a_stalled_subgoal_is_given_up_instead_of_oscillating_until_stuck():
     for stall in (None, 12):
         s = S.updated(sim={"stall_steps": stall})
         runs[stall] = run_episode(load_world("procedural:2029", s), start, goal, "greedy-frontier", s, seed=seed)
-    assert runs[None].reason.startswith("stuck: the robot stayed within 1 m of (25.10, 16.4")
+    assert runs[None].reason.startswith("stuck: the robot stayed within 1 m of (25.10, 16.5")
     log = runs[12].decision_log
     stalls = [i for i, d in enumerate(log) if d["trigger"] == "no progress toward the subgoal"]
     assert runs[12].success and len(stalls) == 1
@@ -390,7 +390,7 @@ def test_the_frontier_beyond_the_window_is_driven_to_and_given_up_like_any_front
                       fallback_reason="no candidate in view: the frontier beyond it nearest the goal")
     run.apply(run.submit(beyond, "start", 0.0))
     assert run.trigger(grid) is None and run.local_target() == (11.95, 2.05)
-    run.steps, run.recent = S.sim.stall_steps, [(3.0, 2.0)] * S.sim.stall_steps
+    run.steps, run.recent = S.sim.stall_steps, [(3.0, 2.0)] * (S.sim.stall_steps + 1)
     assert run.trigger(grid) == "no progress toward the subgoal"
     assert run.unreachable == [(11.95, 2.05)]
     # with no frontier beyond the window either, it heads for the goal, which is asked
@@ -411,3 +411,30 @@ def test_corner_deviation_setting_reaches_the_time_parameterization(office):
     wide = run_episode(office, (2.0, 2.0), (18.0, 8.0), "dynus", S.updated(motion={"corner_deviation_m": 0.5}))
     assert tight.path_length_m == pytest.approx(wide.path_length_m)
     assert tight.travel_time_s > wide.travel_time_s + 0.1
+
+
+def test_a_decision_that_takes_no_time_is_applied_when_asked_in_non_blocking_mode():
+    # local scorers answer at once (no simulated latency): nobody waits, so blocking and
+    # non-blocking runs are the same episode, every decision applied when it was asked
+    s = Settings()
+    world = load_world("procedural:3:24x16", s)
+    start, goal = sample_start_goal(world, np.random.default_rng(0), settings=s)[:2]
+    runs = {
+        blocking: run_episode(world, start, goal, "greedy-frontier", s.updated(planner={"blocking": blocking}), seed=0)
+        for blocking in (True, False)
+    }
+    assert runs[True].path_length_m == pytest.approx(runs[False].path_length_m)
+    assert runs[True].decisions == runs[False].decisions
+    applied = [d for d in runs[False].decision_log if d["applied_at_s"] is not None]
+    assert applied and all(d["applied_at_s"] == pytest.approx(d["asked_at_s"]) for d in applied)
+
+
+def test_stuck_means_the_robot_stayed_within_the_radius_from_the_first_cycle_on():
+    # an empty 20 x 4 m hall: 3 cycles of 0.5 m cover 1.5 m, more than a 1 m radius, so a
+    # robot driving straight on is never stuck (the ends of the 3 cycles alone span 1.0 m)
+    s = np.full((200, 40), FREE, np.uint8)
+    s[0, :] = s[-1, :] = s[:, 0] = s[:, -1] = OCCUPIED
+    world = world_from_map("hall", Grid2D(s, 0.1))
+    settings = Settings().updated(sim={"stuck_steps": 3, "stuck_radius_m": 1.0})
+    r = run_episode(world, (1.0, 2.0), (18.0, 2.0), "dynus", settings, seed=0)
+    assert r.success and r.path_length_m == pytest.approx(17.0, abs=0.01)

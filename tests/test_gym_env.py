@@ -120,3 +120,17 @@ def test_missing_gymnasium_is_a_clear_error(monkeypatch):
     monkeypatch.delitem(sys.modules, "vlmnav.sim.gym_env")
     with pytest.raises(BackendError, match=r"pip install 'vlmnav\[gym\]'"):
         importlib.import_module("vlmnav.sim.gym_env")
+
+
+def test_the_step_that_ends_an_episode_observes_where_it_ended():
+    from vlmnav.candidates.view import build_planning_view
+
+    env = gym_env.SubgoalNavEnv(world="procedural:3:24x16", max_decisions=1)
+    first, _ = env.reset(seed=4)
+    obs, reward, terminated, truncated, info = env.step(0)
+    assert truncated and not terminated and reward < 0  # the robot moved, then the budget ended it
+    run = env.unwrapped._run
+    fresh = build_planning_view(run.belief.grid, run.pos, run.goal, env.unwrapped.settings)
+    assert np.array_equal(obs["map"], fresh.window.image().astype(np.uint8))
+    assert obs["robot"].tolist() == list(fresh.robot_rc) and obs["goal"].tolist() == list(fresh.target.map_rc)
+    assert not np.array_equal(obs["map"], first["map"])

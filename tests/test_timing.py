@@ -104,3 +104,24 @@ def test_degenerate_and_bad_input():
     with pytest.raises(ConfigError, match="max_jerk"):
         time_parameterize([(0.0, 0.0), (1.0, 0.0)], V, A, 0.0)
     assert time_parameterize([(0.0, 0.0), (1.0, 0.0)], V, A, J).to_dict()["length_m"] == 1.0
+
+
+@pytest.mark.parametrize(
+    "path, expected_s",
+    [
+        # each rest-to-rest piece of L >= 1 m takes L + 1 s (0 -> 1 m/s in 1 s over 0.5 m:
+        # dv = 1 < a^2 / j = 2.25); a path that doubles back stops where it turns
+        ([(0, 0), (3, 0), (1, 0), (5, 0)], 4.0 + 3.0 + 5.0),
+        ([(0, 0), (2, 0), (0, 0), (2, 0)], 3.0 * 3.0),
+    ],
+)
+def test_a_path_that_doubles_back_stops_at_each_turn(path, expected_s):
+    timed = time_parameterize(path, 1.0, 3.0, 4.0)
+    assert timed.duration_s == pytest.approx(expected_s, abs=0.02)
+
+
+def test_a_path_that_nearly_doubles_back_slows_nearly_to_a_stop():
+    # the same out 3, back 2, on 4 with the turning point 2 cm aside: turns of 179.4 degrees,
+    # taken at a crawl, not at full speed (10 s, as if the path ran straight on)
+    timed = time_parameterize([(0, 0), (3, 0), (1, 0.02), (5, 0)], 1.0, 3.0, 4.0)
+    assert 11.5 < timed.duration_s <= 12.0

@@ -207,7 +207,7 @@ class EpisodeRun:
         self.steps = 0
         self.driven = [start]
         self.last_path: np.ndarray | None = None
-        self.recent: list[tuple[float, float]] = []
+        self.recent: list[tuple[float, float]] = [start]  # where each cycle ended, after the start
         # high-level state
         self.subgoal: tuple[float, float] | None = None
         self.subgoal_kind: str | None = None
@@ -396,9 +396,10 @@ class EpisodeRun:
         return None
 
     def stayed(self, steps: int) -> bool:
-        """Has the robot stayed within ``sim.stuck_radius_m`` for the last ``steps`` steps?"""
+        """Has the robot stayed within ``sim.stuck_radius_m`` for the last ``steps`` steps:
+        from where the first of them began (the end of the one before) to now?"""
         r = self.settings.sim.stuck_radius_m
-        return len(self.recent) >= steps and all(math.dist(p, self.pos) <= r for p in self.recent[-steps:])
+        return len(self.recent) > steps and all(math.dist(p, self.pos) <= r for p in self.recent[-(steps + 1):])
 
     def stalled(self) -> bool:
         """Has the robot stayed put (:meth:`stayed`) for ``sim.stall_steps`` steps, all
@@ -414,6 +415,8 @@ class EpisodeRun:
             self.wait += latency
             self.clock += latency
             self.apply(pending)
+        elif pending.arrives_s <= self.clock:
+            self.apply(pending)  # no latency: nothing to drive on the old subgoal meanwhile
         else:
             self.pending = pending
 

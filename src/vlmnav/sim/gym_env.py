@@ -181,8 +181,9 @@ class SubgoalNavEnv(gymnasium.Env):
             reason = f"decision budget: {self.max_decisions} decisions"
         if terminated or truncated:
             run.finish(reason)
-        else:
-            self._view = self._planning_view()
+        # the observation of the state the step led to, the last one too (a truncated
+        # episode's value is bootstrapped from it)
+        self._view = self._planning_view()
         info = self._info(reason)
         info["action_valid"] = valid
         return self._observation(), float(reward), terminated, truncated, info

@@ -158,10 +158,21 @@ def _clean_path(path_xy) -> np.ndarray:
 
 
 def _simplify(xy: np.ndarray, tolerance: float) -> np.ndarray:
-    """Ramer-Douglas-Peucker: indices of the vertices kept, first and last included."""
+    """Ramer-Douglas-Peucker: indices of the vertices kept, first and last included.
+
+    A vertex where the path turns back (by more than 90 degrees) is always kept: the
+    path may double back along the chord, which then passes through the vertex, and
+    the robot must still slow down there (a U-turn is a stop).
+
+    >>> _simplify(np.array([[0, 0], [3, 0], [1, 0], [5, 0.0]]), 0.1).tolist()
+    [0, 1, 2, 3]
+    """
     keep = np.zeros(len(xy), bool)
     keep[[0, -1]] = True
-    stack = [(0, len(xy) - 1)]
+    d_in, d_out = np.diff(xy, axis=0)[:-1], np.diff(xy, axis=0)[1:]
+    keep[1:-1] = np.einsum("ij,ij->i", d_in, d_out) < 0
+    kept = np.flatnonzero(keep)
+    stack = list(zip(kept[:-1].tolist(), kept[1:].tolist(), strict=True))
     while stack:
         i, j = stack.pop()
         if j - i < 2:
