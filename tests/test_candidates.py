@@ -13,6 +13,8 @@ from vlmnav.candidates.frontier import frontier_clusters, frontier_mask
 from vlmnav.candidates.view import build_planning_view
 from vlmnav.errors import PoseError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
+from vlmnav.planner.planner import Planner
+from vlmnav.scoring.greedy import GreedyFrontierScorer
 from vlmnav.settings import Settings
 
 NO_DEDUP = Settings().updated(candidates={"dedup_distance_m": 0.0})
@@ -298,3 +300,39 @@ def test_with_no_frontier_in_view_straight_on_is_the_known_way_out():
     view = build_planning_view(Grid2D(s, 0.1), (6.0, 6.0), (14.0, 6.0))
     assert [c.known_way_out for c in view.candidates] == [False] * len(view.candidates)
     assert any(c.kind == "projection" for c in view.candidates)
+
+
+@pytest.mark.parametrize("res, beyond", [(0.1, FREE), (0.1, UNKNOWN), (0.2, UNKNOWN), (0.05, FREE)])
+def test_a_goal_just_behind_a_wall_is_not_reachable_through_it(res, beyond):
+    # 10 x 4 m, a one-cell wall across at x = 5 m and no door: the goal in the first cell
+    # behind it lies within the robot radius + 2 cells of reachable cells, but only
+    # through the wall. It is not reachable through known free space: no straight to it.
+    n, m = round(10 / res), round(4 / res)
+    w = n // 2
+    s = np.full((n, m), FREE, np.uint8)
+    s[w + 1 :, :] = beyond
+    s[0, :] = s[-1, :] = s[:, 0] = s[:, -1] = OCCUPIED
+    s[w, :] = OCCUPIED
+    grid = Grid2D(s, res)
+    goal = grid.cell_to_world((w + 1, m // 2))
+    view = build_planning_view(grid, (2.0, 2.0), goal)
+    assert not view.goal_reachable
+    assert Planner(scorer=GreedyFrontierScorer()).decide(grid, (2.0, 2.0), goal).source != "direct"
+    # with a door in the wall it is, and the planner goes straight there
+    s[w, m // 2 - round(0.5 / res) : m // 2 + round(0.5 / res)] = FREE
+    s[w + 1 :, :] = FREE
+    assert build_planning_view(Grid2D(s, res), (2.0, 2.0), goal).goal_reachable
+
+
+def test_two_candidates_never_share_a_cell_of_the_vlm_map():
+    # a 10 x 4 m room (0.1 m cells) with a 0.2 m unseen strip from the west wall ending
+    # at a wall stub: the frontiers on either side of it are 5.9 m apart through known
+    # space (not route-equivalent) but fall in one 0.4 m block of the picture, where the
+    # VLM could not tell them apart. The one with the lower goal cost stays.
+    s = np.full((100, 40), FREE, np.uint8)
+    s[0, :] = s[-1, :] = s[:, 0] = s[:, -1] = OCCUPIED
+    s[1:40, 17:19] = UNKNOWN
+    s[40:42, 17:19] = OCCUPIED
+    view = build_planning_view(Grid2D(s, 0.1), (7.0, 1.0), (9.5, 3.5))
+    cells = [c.map_rc for c in view.candidates]
+    assert len(cells) == len(set(cells)), [(c.label, c.map_rc) for c in view.candidates]

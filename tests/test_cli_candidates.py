@@ -71,3 +71,18 @@ def test_console_script_runs():
         capture_output=True, text=True, check=True,
     )
     assert json.loads(r.stdout)["candidates"]
+
+
+def test_unusable_output_paths_and_config_files_are_one_line_errors(capsys, tmp_path):
+    (tmp_path / "afile").write_text("")
+    (tmp_path / "binary.yaml").write_bytes(b"\xff\xfe\x00")
+    cases = [
+        (["--out", str(tmp_path)], "cannot use"),                         # a folder, not a PNG
+        (["--out", str(tmp_path / "afile" / "map.png")], "cannot use"),   # a file where a folder goes
+        (["--config", str(tmp_path / "binary.yaml")], "is not UTF-8 text"),
+    ]
+    for extra, needle in cases:
+        assert main(["candidates", "willow", *ROBOT_GOAL, "--observed-radius", "8", *extra]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("vlmnav candidates: error:") and needle in err, err
+        assert "Traceback" not in err and err.count("\n") == 1

@@ -139,3 +139,27 @@ def test_a_goal_given_back_as_unreachable_is_not_driven_to_again():
     assert d.source == "greedy" and d.subgoal.kind == "frontier"
     assert all(c.kind != "goal" for c in d.candidates)
     assert d.subgoal_xy[0] > 14.0  # the corridors' open ends, where unknown space begins
+
+
+class NaNScorer:
+    """One candidate NaN, another 1.0, in either order: a user's scorer gone wrong."""
+
+    name = "custom"
+
+    def __init__(self, nan_first):
+        self.nan_first = nan_first
+
+    def score(self, view):
+        a, b = view.labels[0], view.labels[-1]
+        pairs = [(a, float("nan")), (b, 1.0)] if self.nan_first else [(b, 1.0), (a, float("nan"))]
+        return ScoreResult([CandidateScore(label, v) for label, v in pairs], source=self.name)
+
+
+@pytest.mark.parametrize("nan_first", [True, False])
+def test_a_nan_belief_sends_the_decision_to_the_fallback_whatever_its_place(nan_first):
+    d = Planner(scorer=NaNScorer(nan_first), fallback=GreedyFrontierScorer()).decide(
+        twin_corridors(), (6.0, 4.5), (18.0, 4.5)
+    )
+    greedy = Planner(scorer=GreedyFrontierScorer()).decide(twin_corridors(), (6.0, 4.5), (18.0, 4.5))
+    assert d.source == "fallback" and d.scorer == "greedy" and "custom returned no usable beliefs" in d.fallback_reason
+    assert d.label == greedy.label

@@ -318,3 +318,22 @@ def test_decision_figure_tie_goes_to_the_nearer_candidate(room_view):
 def test_decision_figure_rejects_unknown_labels(room_view):
     with pytest.raises(VlmnavError, match="not a candidate"):
         decision_figure(room_view, [CandidateScore("C9", belief=1.0)])
+
+
+def test_straight_on_next_to_an_unreachable_goal_keeps_its_label():
+    # a walled corridor seen up to x = 5 m, unknown beyond; the goal 0.6 m past its end is
+    # in the window but not reachable: G is drawn, and straight on (P) one block from it
+    # is a move of its own, labelled on the map and explained in the prompt
+    from vlmnav.scoring.prompt import build_prompt
+
+    s = np.full((120, 40), UNKNOWN, np.uint8)
+    s[0:50, 5:35] = FREE
+    s[0:50, 4] = s[0:50, 35] = OCCUPIED
+    s[0, 4:36] = OCCUPIED
+    view = build_planning_view(Grid2D(s, 0.1), (1.0, 2.0), (5.55, 2.05))
+    assert view.target.label == "G" and not view.goal_reachable
+    p = next(c for c in view.candidates if c.label == "P")
+    assert max(abs(a - b) for a, b in zip(p.map_rc, view.target.map_rc, strict=True)) <= 1
+    drawn = [lb.label for lb in place_labels(view, map_layout(view.window.size_cells, 768))]
+    assert "P" in drawn and "G" in drawn
+    assert "**P** as a move is straight on" in build_prompt(view, "image").user_text

@@ -367,7 +367,12 @@ def load_settings(path: str | Path | None) -> Settings:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"settings file not found: {path}")
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"settings file {path} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read settings file {path}: {exc.strerror or exc}") from None
     try:
         if path.suffix.lower() == ".toml":
             data = tomllib.loads(text)

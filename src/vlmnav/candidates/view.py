@@ -497,30 +497,30 @@ def _touches(cells: np.ndarray, cell, offset) -> bool:
 
 
 def _deduplicate(special, frontiers, graph: GridGraph, off, r, settings) -> list[Candidate]:
-    """Drop frontier candidates route-equivalent to a better one (DESIGN.md 1.3)."""
+    """Drop frontier candidates route-equivalent to a better one (DESIGN.md 1.3), or in the
+    same cell of the VLM's map as one: the picture and the prompt could not tell them apart."""
     cs = settings.candidates
     ordered = sorted(frontiers, key=lambda c: (c.goal_cost_m, c.cell))
     kept: list[Candidate] = list(special)
     if not ordered or cs.dedup_distance_m <= 0:
         return kept + ordered
-    limit = cs.dedup_distance_m / r
-    local = [(c.cell[0] - off[0], c.cell[1] - off[1]) for c in kept + ordered]
-    dist = graph.distances_each(local, limit=limit)
-    kept_idx = list(range(len(kept)))
-    for j, c in enumerate(ordered, start=len(kept)):
-        equivalent = False
-        for i in kept_idx:
-            g = dist[i][local[j]] * r
-            if not math.isfinite(g) or g >= cs.dedup_distance_m:
-                continue
-            other = (kept + ordered)[i]
-            straight = math.hypot(c.world[0] - other.world[0], c.world[1] - other.world[1])
-            if g <= cs.dedup_detour_ratio * straight + r:
-                equivalent = True
-                break
-        if not equivalent:
-            kept_idx.append(j)
     everything = kept + ordered
+    local = [(c.cell[0] - off[0], c.cell[1] - off[1]) for c in everything]
+    dist = graph.distances_each(local, limit=cs.dedup_distance_m / r)
+
+    def equivalent(i: int, j: int) -> bool:
+        a, b = everything[i], everything[j]
+        if a.map_rc == b.map_rc:
+            return True
+        g = dist[i][local[j]] * r
+        if not math.isfinite(g) or g >= cs.dedup_distance_m:
+            return False
+        return g <= cs.dedup_detour_ratio * math.hypot(a.world[0] - b.world[0], a.world[1] - b.world[1]) + r
+
+    kept_idx = list(range(len(kept)))
+    for j in range(len(kept), len(everything)):
+        if not any(equivalent(i, j) for i in kept_idx):
+            kept_idx.append(j)
     return [everything[i] for i in kept_idx]
 
 

@@ -41,6 +41,10 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into a pager or `head` that closed early
         sys.stderr.close()
         return 0
+    except OSError as exc:  # an output path that is a folder, a file where a folder goes, ...
+        where = f" {exc.filename!r}" if exc.filename else ""
+        print(f"vlmnav {args.command}: error: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

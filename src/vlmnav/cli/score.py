@@ -69,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
     occupancy = load_occupancy(args, settings)
     view = build_planning_view(occupancy, tuple(args.robot), tuple(args.goal), settings)
     t1 = time.perf_counter()
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)  # before tokens are spent: a bad --out fails free
     planner = Planner(settings, scorer=VLMScorer(settings))
     decision = planner.decide_view(view)
     decision.timings["perception_s"] = t1 - t0

@@ -22,6 +22,7 @@ from scipy import ndimage
 
 from vlmnav.errors import PoseError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid, stacked_states
+from vlmnav.maps.visibility import segments_clear
 
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
@@ -124,10 +125,23 @@ class ReachableMap:
     radius_m: float
 
     def reachable_near(self, cell) -> tuple[int, int] | None:
-        """The reachable cell nearest ``cell`` within the robot radius plus two cells, or
-        ``None``: where the robot can get to a point that lies too close to a wall for its
-        centre (a goal by a wall, the projection K on one)."""
-        return nearest_true(self.passable, cell, self.radius_m / self.grid.resolution + 2)
+        """The reachable cell nearest ``cell`` within the robot radius plus two cells from
+        which the straight line to ``cell`` crosses no wall, or ``None``: where the robot
+        can get to a point that lies too close to a wall for its centre (a goal by a wall,
+        the projection K on one) -- not to one behind the wall."""
+        xs, ys, near = disk_around(self.passable.shape, cell, self.radius_m / self.grid.resolution + 2)
+        found = np.argwhere(self.passable[xs, ys] & near)
+        if not len(found):
+            return None
+        local = np.asarray(cell) - (xs.start, ys.start)
+        d2 = ((found - local) ** 2).sum(axis=1)
+        found = found[np.lexsort((found[:, 1], found[:, 0], d2))]
+        open_ = self.grid.states[xs, ys] != OCCUPIED
+        clear = np.flatnonzero(segments_clear(open_, local + 0.5, found + 0.5))
+        if not len(clear):
+            return None
+        x, y = found[clear[0]]
+        return int(x + xs.start), int(y + ys.start)
 
 
 def reachable_map(

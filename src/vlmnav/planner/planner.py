@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import asyncio
+import math
 import time
 
 from vlmnav.candidates.view import PlanningView, build_planning_view, frontier_beyond_view
@@ -196,9 +197,15 @@ class Planner:
 
 
 def _usable(result: ScoreResult, view: PlanningView) -> bool:
+    """Beliefs a choice can be made from: for candidates of the view only, each a finite
+    number >= 0 (a NaN compares neither way, and would win or lose by its place), some > 0."""
     labels = set(view.labels)
-    return bool(result.scores) and {s.label for s in result.scores} <= labels and any(
-        s.belief > 0 for s in result.scores
+    beliefs = [s.belief for s in result.scores]
+    return (
+        bool(beliefs)
+        and {s.label for s in result.scores} <= labels
+        and all(math.isfinite(b) and b >= 0 for b in beliefs)
+        and any(b > 0 for b in beliefs)
     )
 
 

@@ -130,13 +130,16 @@ class Marker:
 
 
 def beside_target(view: PlanningView, candidate) -> bool:
-    """Is ``candidate`` within one cell of the view's target (G, P or K) on the map?
+    """Does ``candidate`` stand for the view's target: the same letter (G, P or K) within
+    one cell of it on the map?
 
-    A goal-like candidate beside it stands for the target itself; one farther away is
-    straight on, where the way toward the target enters unknown space.
+    A goal-like candidate beside its target is the target itself (its label would only
+    repeat the letter); one farther away, or another letter (straight on, P, next to an
+    unreachable goal G), is a move of its own, where the way toward the target enters
+    unknown space.
     """
     (r, c), (tr, tc) = candidate.map_rc, view.target.map_rc
-    return max(abs(r - tr), abs(c - tc)) <= 1
+    return candidate.label == view.target.label and max(abs(r - tr), abs(c - tc)) <= 1
 
 
 def map_markers(view: PlanningView) -> list[Marker]:

@@ -266,7 +266,7 @@ def user_message(view: PlanningView, map_format: MapFormat, map_string: str | No
     # A goal-like candidate away from the target is straight on; said in words, for the
     # map then shows its letter twice (the candidate and the target)
     for c in view.candidates:
-        if c.kind != "frontier" and not beside_target(view, c):
+        if c.kind == "projection" and not beside_target(view, c):
             toward = "goal" if view.target.label == "G" else "goal projection"
             lines.append(
                 f"- **{c.label}** as a move is straight on: {_rc(c.map_rc)} is where the way toward "
