@@ -267,13 +267,10 @@ def pick_regret(data, weights) -> float:
 
 
 def mean_regret(data, model: OfflineModel | None) -> float:
-    """Mean regret per decision: the softmax's expected regret, or the greedy pick's (``None``)."""
-    if model is None:
-        return pick_regret(data, np.zeros(data[0][0].shape[1]))
-    F, base, regret, mask = pack(data)
-    scale = np.ones(len(FEATURE_NAMES))
-    x = np.append(np.asarray(model.weights), math.log(model.temperature_m))
-    return float(expected_regret(x, F, base, regret, mask, 0.0, scale)[0])
+    """Mean regret per decision of the model's choice, its lowest-cost candidate (the planner
+    takes the highest belief; a temperature changes no choice), or the greedy pick's (``None``)."""
+    weights = np.zeros(data[0][0].shape[1]) if model is None else np.asarray(model.weights)
+    return pick_regret(data, weights)
 
 
 def with_projection_weight(model: OfflineModel, weight: float | None) -> OfflineModel:

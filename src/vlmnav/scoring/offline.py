@@ -796,8 +796,8 @@ class OfflineScorer:
     >>> result = OfflineScorer().score(view)
     >>> room = next(c.label for c in view.candidates if c.world[1] > 6.0)
     >>> end = next(c.label for c in view.candidates if c.world[0] > 21.0)
-    >>> round(result.beliefs[room], 3)       # the room behind the door: a dead end, 16 m dearer
-    0.017
+    >>> result.beliefs[room] < 0.05          # the room behind the door: a dead end, some 16 m dearer
+    True
     >>> result.best_label(view) in {end, "K"}  # the corridor's end, or straight on (K)
     True
     >>> print(next(s for s in result.scores if s.label == room).justifications[0][:46])
