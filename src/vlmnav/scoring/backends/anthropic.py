@@ -106,14 +106,8 @@ class AnthropicBackend:
             raise RequestFailed(f"{type(exc).__name__}: {exc}", retryable=False) from exc
         # what the call was billed, whether or not an answer came with it
         usage = resp.usage
-        billed = VLMResponse(
-            text="",
-            input_tokens=(usage.input_tokens or 0) if usage else 0,
-            output_tokens=(usage.output_tokens or 0) if usage else 0,
-            latency_s=time.perf_counter() - t0,
-            model=resp.model or self.model,
-            request_id=getattr(resp, "_request_id", None) or resp.id,
-            finish_reason=resp.stop_reason,
+        billed = VLMResponse.billed(
+            resp, usage and usage.input_tokens, usage and usage.output_tokens, t0, self.model, resp.stop_reason
         )
         if resp.stop_reason == "refusal":
             raise RequestFailed("model refused", retryable=False, response=billed)

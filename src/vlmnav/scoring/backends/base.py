@@ -20,6 +20,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import math
+import time
 from contextlib import AbstractAsyncContextManager
 from dataclasses import asdict, dataclass
 from datetime import UTC
@@ -93,6 +94,22 @@ class VLMResponse:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def billed(cls, reply: Any, input_tokens, output_tokens, started: float, model: str, finish_reason) -> VLMResponse:
+        """The accounting of an SDK's ``reply``, its text still empty: what the call was
+        billed, whether or not an answer came with it (a refusal is billed too).
+        ``started`` is the ``time.perf_counter()`` of the call; ``model`` the name asked
+        for, kept when the reply names none."""
+        return cls(
+            text="",
+            input_tokens=input_tokens or 0,
+            output_tokens=output_tokens or 0,
+            latency_s=time.perf_counter() - started,
+            model=getattr(reply, "model", None) or model,
+            request_id=getattr(reply, "_request_id", None) or getattr(reply, "id", None),
+            finish_reason=finish_reason,
+        )
 
     @classmethod
     def from_dict(cls, d: dict) -> VLMResponse:

@@ -113,14 +113,9 @@ class OpenAIChatBackend:
             raise failure_from_openai(exc, request.timeout_s) from exc
         # what the call was billed, whether or not an answer came with it
         usage = resp.usage
-        billed = VLMResponse(
-            text="",
-            input_tokens=(usage.prompt_tokens or 0) if usage else 0,
-            output_tokens=(usage.completion_tokens or 0) if usage else 0,
-            latency_s=time.perf_counter() - t0,
-            model=resp.model or self.model,
-            request_id=getattr(resp, "_request_id", None) or resp.id,
-            finish_reason=resp.choices[0].finish_reason if resp.choices else None,
+        billed = VLMResponse.billed(
+            resp, usage and usage.prompt_tokens, usage and usage.completion_tokens, t0, self.model,
+            resp.choices[0].finish_reason if resp.choices else None,
         )
         if not resp.choices:
             raise RequestFailed("response has no choices", retryable=False, response=billed)
