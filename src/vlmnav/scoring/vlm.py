@@ -215,7 +215,9 @@ class VLMScorer:
         try:
             async with self.backend.client() as client:
                 tasks = [
-                    asyncio.create_task(self._guarded(client, r, s, labels, limit, deadline, t0, context))
+                    asyncio.create_task(self._guarded(
+                        self._run_sample(client, r, s, labels, limit, deadline, t0, context), r, s, t0, context
+                    ))
                     for r, s in zip(requests, samples, strict=True)
                 ]
                 _, pending = await asyncio.wait(tasks, timeout=max(deadline - loop.time(), 0.0))
@@ -243,20 +245,12 @@ class VLMScorer:
     # -- one sample ------------------------------------------------------------
 
     async def _guarded(
-        self,
-        client,
-        request: VLMRequest,
-        sample: _Sample,
-        labels: list[str],
-        limit: asyncio.Semaphore,
-        deadline: float,
-        started: float,
-        context: dict,
+        self, run: Coroutine[Any, Any, None], request: VLMRequest, sample: _Sample, started: float, context: dict
     ) -> None:
-        """:meth:`_run_sample`, with any exception it lets out (a bug) turned into the
-        sample's recorded failure, named, instead of a task that dies unrecorded."""
+        """``run`` (a sample's :meth:`_run_sample`), with any exception it lets out (a bug)
+        turned into the sample's recorded failure, named, instead of a task that dies unrecorded."""
         try:
-            await self._run_sample(client, request, sample, labels, limit, deadline, started, context)
+            await run
         except Exception as exc:
             if sample.finished:  # only the record of a finished sample failed: nothing to add
                 raise
