@@ -375,6 +375,27 @@ def test_a_new_subgoal_is_not_given_up_for_where_the_robot_stalled_before(office
     assert run.stalled()
 
 
+def test_heading_for_the_goal_without_a_view_is_the_same_way_on_as_straight_on(office):
+    # a robot in a passage narrower than its radius allows (the local planner's coarser map
+    # drove it there) gets no planning view: the decision then heads for the goal itself,
+    # as straight on does, and alternating the two is one way on whose stall goes on
+    # counting (kth_50010535_PLAN1, dev-maps' first pair, swung between them until stuck)
+    result = EpisodeResult(planner="scripted", world="office", start=(3.0, 2.0), goal=(18.0, 8.0), seed=0,
+                           success=False, reason="", start_actual=(3.0, 2.0))
+    run = EpisodeRun(office, (18.0, 8.0), Scripted([]), S, None, (3.0, 2.0), result)
+    no_view = Decision(subgoal_xy=(18.0, 8.0), label="", source="fallback",
+                       fallback_reason="no planning view: robot (3, 2) has no room")
+    run.apply(run.submit(chosen("projection", "P"), "start", 0.0))
+    for _ in range(S.sim.stall_steps // 2):
+        run.steps += 1
+        run.apply(run.submit(no_view, "heading for the goal's projection", 0.0))
+        run.steps += 1
+        run.apply(run.submit(chosen("projection", "P"), "no candidate in view", 0.0))
+    run.recent = [(3.0, 2.0)] * (S.sim.stall_steps + 1)
+    assert run.stall_from == 0 and run.stalled()
+    assert run.trigger(office.truth_2d) == "no progress toward the subgoal"
+
+
 def test_the_frontier_beyond_the_window_is_driven_to_and_given_up_like_any_frontier(office):
     # with no candidate in its window the planner names the reachable frontier beyond it
     # (label ""). Asked again each cycle on the way there, it would hand the robot back to

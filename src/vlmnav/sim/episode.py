@@ -440,7 +440,10 @@ class EpisodeRun:
     def apply(self, pending: _Pending) -> None:
         """Make an arrived decision's subgoal the current one."""
         d = pending.decision
-        was_straight_on = self.subgoal_kind == "projection"
+        # straight on, or the goal itself when no view could be built or no candidate was
+        # in it: either way the robot heads for the goal (local_target), the same way on
+        heading_for_goal = (None, "projection")
+        was_straight_on = self.subgoal is not None and self.subgoal_kind in heading_for_goal
         self.subgoal = (float(d.subgoal_xy[0]), float(d.subgoal_xy[1]))
         self.subgoal_kind = d.subgoal.kind if d.subgoal is not None else None
         if d.subgoal is not None and d.subgoal.known_way_out:
@@ -451,7 +454,7 @@ class EpisodeRun:
             # frontier. Asking again each cycle on the way would let straight on, back in
             # view as the robot swings, pull it back to where it stalled.
             self.subgoal_kind = "frontier"
-        if not (was_straight_on and self.subgoal_kind == "projection"):
+        if not (was_straight_on and self.subgoal_kind in heading_for_goal):
             # a new subgoal (straight on again is the same way on): the robot has not
             # stalled on it yet, whatever it did before
             self.stall_from = self.steps
