@@ -139,7 +139,7 @@ def procedural_layout(
         For a floor smaller than 12 x 12 m (no room for a corridor with offices on
         both sides) or a resolution coarser than 0.2 m (a 0.8 m door would not stay open).
     """
-    rng, res, cells, shape, wall, outer = _floor("office", seed, width_m, height_m, resolution, MIN_SIZE_M["office"])
+    rng, res, cells, shape, wall, outer = _floor("office", seed, width_m, height_m, resolution)
     label = np.zeros(shape, np.int32)  # 0 solid, 1 corridor, 2 + i room i
     layout = OfficeLayout(int(seed), res, shape, wall)
 
@@ -157,15 +157,29 @@ def procedural_layout(
     return layout
 
 
-def _floor(kind: str, seed, width_m: float, height_m: float, resolution: float, min_m: float):
-    """Check a generator's arguments; its random stream, cell size, metres-to-cells
-    function, grid shape, wall and outer-wall thickness (cells)."""
+def check_floor(kind: str, seed, width_m: float, height_m: float) -> None:
+    """Raise :class:`ConfigError` unless a procedural ``kind`` (``"office"``, ``"house"``) can
+    be generated with this seed and size (:data:`MIN_SIZE_M`).
+
+    >>> check_floor("house", 3, 6.0, 20.0)
+    Traceback (most recent call last):
+    ...
+    vlmnav.errors.ConfigError: a procedural house needs at least 8 x 8 m, got 6.0 x 20.0 m
+    """
     if not (isinstance(seed, int | np.integer) and not isinstance(seed, bool)) or seed < 0:
-        raise ConfigError(f"the seed of a procedural {kind} must be an integer >= 0, got {seed!r}")
-    if not (math.isfinite(width_m) and math.isfinite(height_m)) or min(width_m, height_m) < min_m:
+        raise ConfigError(f"the seed must be >= 0 (an integer), got {seed!r}")
+    least = MIN_SIZE_M[kind]
+    if not (math.isfinite(width_m) and math.isfinite(height_m)) or min(width_m, height_m) < least:
         raise ConfigError(
-            f"a procedural {kind} needs at least {min_m:g} x {min_m:g} m, got {width_m} x {height_m} m"
+            f"a procedural {kind} needs at least {least:g} x {least:g} m, got {width_m} x {height_m} m"
         )
+
+
+def _floor(kind: str, seed, width_m: float, height_m: float, resolution: float):
+    """Check a generator's arguments (:func:`check_floor`, the resolution); its random
+    stream, cell size, metres-to-cells function, grid shape, wall and outer-wall
+    thickness (cells)."""
+    check_floor(kind, seed, width_m, height_m)
     if not (0 < resolution <= 0.2):
         raise ConfigError(f"procedural {kind} resolution must be in (0, 0.2] m, got {resolution}")
     rng = np.random.default_rng(int(seed))
@@ -487,7 +501,7 @@ def house_layout(
     >>> len(layout.rooms) >= 4, len(layout.doors) >= len(layout.rooms) + len(layout.corridors) - 1
     (True, True)
     """
-    rng, res, cells, shape, wall, outer = _floor("house", seed, width_m, height_m, resolution, MIN_SIZE_M["house"])
+    rng, res, cells, shape, wall, outer = _floor("house", seed, width_m, height_m, resolution)
     layout = OfficeLayout(int(seed), res, shape, wall)
     inside = Rect(outer, shape[0] - outer, outer, shape[1] - outer)
     pieces = [inside]

@@ -38,7 +38,7 @@ from vlmnav.maps.visibility import shortcut_path
 from vlmnav.perception.geodesic import GridGraph, polyline_length
 from vlmnav.perception.projection import flatten_band, passable_cells
 from vlmnav.settings import Settings
-from vlmnav.sim.procedural import MIN_SIZE_M, procedural_house, procedural_office
+from vlmnav.sim.procedural import check_floor, procedural_house, procedural_office
 
 _PROCEDURAL = re.compile(
     r"^procedural(-house)?:(-?\d+)(?::(\d+(?:\.\d+)?)x(\d+(?:\.\d+)?))?$"
@@ -82,11 +82,10 @@ def parse_procedural(text: str) -> tuple[str, int, tuple[float, float]]:
     kind = "house" if m.group(1) else "office"
     size = (float(m.group(3)), float(m.group(4))) if m.group(3) else _DEFAULT_SIZES_M[kind]
     seed = int(m.group(2))
-    if seed < 0:
-        raise MapError(f"bad procedural world {text!r}: the seed must be >= 0")
-    if min(size) < MIN_SIZE_M[kind]:
-        least = MIN_SIZE_M[kind]
-        raise MapError(f"bad procedural world {text!r}: a procedural {kind} needs at least {least:g} x {least:g} m")
+    try:
+        check_floor(kind, seed, *size)
+    except ConfigError as exc:
+        raise MapError(f"bad procedural world {text!r}: {exc}") from None
     return kind, seed, size
 
 
