@@ -31,6 +31,7 @@ from typing import Any, Literal
 
 from vlmnav.bench.store import ResultsError, ResultsWriter, latest_rows, read_rows
 from vlmnav.bench.suite import EpisodeSpec
+from vlmnav.bench.summary import pair_key
 from vlmnav.errors import ConfigError, VlmnavError, missing_extra
 
 RESULTS_FILE = "results.jsonl"
@@ -156,13 +157,13 @@ def pending_specs(specs: list[EpisodeSpec], rows: list[dict[str, Any]], retry_er
 
 
 def _places(item: dict[str, Any]) -> list[tuple]:
-    """The places of an episode in a results folder: its suite, world, start, goal, trial and
-    planner label, the world once by its name and once by its ``world_id`` (rows written
-    before there was one have only the first)."""
-    rest = (tuple(item.get("start") or ()), tuple(item.get("goal") or ()), item.get("trial"), item.get("planner"))
-    places = [(item.get("suite"), "name", item.get("world"), *rest)]
+    """The places of an episode in a results folder: its pair (suite, world, start, goal:
+    :func:`~vlmnav.bench.summary.pair_key`), trial and planner label, the world once by its
+    name and once by its ``world_id`` (rows written before there was one have only the first)."""
+    rest = (item.get("trial"), item.get("planner"))
+    places = [("name", *pair_key(item, by_id=False), *rest)]
     if item.get("world_id") is not None:
-        places.append((item.get("suite"), "id", item["world_id"], *rest))
+        places.append(("id", *pair_key(item, by_id=True), *rest))
     return places
 
 
