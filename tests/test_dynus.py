@@ -47,25 +47,18 @@ def densify(xy, step=0.005):
     )
 
 
-def min_clearance(grid, xy, cap=0.3):
-    """Smallest distance (m) from a polyline (sampled every 5 mm) to the square of an
-    occupied cell, or ``cap`` if no occupied square is that near."""
-    return points_clearance(grid, densify(xy), cap)
-
-
-def points_clearance(grid, xy, cap=0.3):
-    """Smallest distance (m) from points to the square of an occupied cell (at most ``cap``)."""
+def centre_clearance(grid, xy):
+    """Smallest distance (m) from points to the centre of an occupied cell (the rule by
+    which the optimum's map admits a cell centre: more than the robot's radius)."""
     occ = np.argwhere(grid.states == OCCUPIED)
-    r = grid.resolution
-    centres = np.asarray(grid.origin) + (occ + 0.5) * r
-    tree = cKDTree(centres)
-    best = cap
-    for p, near in zip(xy, tree.query_ball_point(xy, cap + r), strict=True):
-        if not near:
-            continue
-        gap = np.maximum(np.abs(centres[near] - p) - r / 2, 0.0)
-        best = min(best, float(np.hypot(gap[:, 0], gap[:, 1]).min()))
-    return best
+    centres = np.asarray(grid.origin) + (occ + 0.5) * grid.resolution
+    return float(cKDTree(centres).query(np.asarray(xy, float).reshape(-1, 2))[0].min())
+
+
+def away_from(xy, point, half_m):
+    """The points of ``xy`` outside the square of half-size ``half_m`` around ``point``."""
+    xy = np.asarray(xy, float)
+    return xy[np.max(np.abs(xy - np.asarray(point, float)), axis=1) > half_m]
 
 
 def test_projection_is_eight_metres_toward_the_target_or_the_target():
@@ -138,13 +131,15 @@ def test_a_09_m_door_stays_open_and_the_path_keeps_clearance(resolution):
     g = _room_with_door(0.9, resolution)
     plan = plan_local(g, (2.0, 1.5), (8.0, 1.5), S)
     assert plan.ok and plan.reached_target
-    # the path must pass the door: y within [2.55, 3.45] at x = 5.0..5.1
-    at_door = plan.executed_xy[np.abs(plan.executed_xy[:, 0] - 5.05) < 0.15]
-    assert len(at_door) and np.all(np.abs(at_door[:, 1] - 3.0) < 0.45)
-    # clearance: at least one coarse cell (0.2 m) from every wall square
-    assert min_clearance(g, plan.executed_xy) >= 0.2 - 1e-9
-    # at least the straight-line distance 2 * hypot(3, 1.5) = 6.71 m, within 10 % of it
-    assert 6.70 < plan.length_m < 1.1 * 6.71
+    # the path must pass the door (0.8 m at 0.1 m cells, round(4.5) = 4 cells a side;
+    # 0.9 m at 0.05 m): y within it where it crosses the wall x = 5.0..5.05 / 5.1
+    pts = densify(plan.executed_xy)
+    at_door = pts[np.abs(pts[:, 0] - (5.0 + resolution / 2)) <= resolution / 2]
+    assert len(at_door) and np.all(np.abs(at_door[:, 1] - 3.0) < 0.4)
+    # clearance: the whole robot (radius 0.3 m) stays off the walls, by the optimum's rule
+    assert centre_clearance(g, pts) > S.robot.radius_m
+    # at least the straight-line distance 2 * hypot(3, 1.5) = 6.71 m, within 5 % of it
+    assert 6.70 < plan.length_m < 1.05 * 6.71
 
 
 def test_a_05_m_gap_is_closed_and_the_failure_says_why():
@@ -164,7 +159,7 @@ def test_unknown_is_free_for_the_search_but_not_for_execution():
     plan = plan_local(g, (4.0, 1.5), (20.0, 1.5), S)
     # the subgoal is 8 m ahead, in unknown space; the path reaches it through unknown cells
     assert plan.subgoal_xy == pytest.approx((12.0, 1.5))
-    assert plan.path_xy[-1, 0] == pytest.approx(12.1)
+    assert plan.path_xy[-1, 0] == pytest.approx(12.05)  # the centre of the subgoal's 0.1 m cell
     # ... and the executed part ends a hair before the first unknown cell (x = 10 m)
     assert plan.executed_xy[-1, 0] == pytest.approx(10.0, abs=1e-5)
     assert plan.executed_xy[-1, 0] < 10.0
@@ -187,7 +182,7 @@ def test_subgoal_projected_into_a_wall_is_not_planned_through():
     assert len(crossing) and np.all((4.5 < crossing[:, 1]) & (crossing[:, 1] < 5.5))  # in the gap
     cells = sample_cells(g, plan.executed_xy)
     assert np.all(g.states[cells[:, 0], cells[:, 1]] == FREE)
-    assert min_clearance(g, plan.executed_xy) >= 0.2 - 1e-9
+    assert centre_clearance(g, densify(plan.executed_xy)) > S.robot.radius_m
 
 
 def test_target_inside_a_wall_is_a_failure_with_a_reason():
@@ -217,8 +212,7 @@ def test_speed_enlarges_the_local_map():
 )
 def test_executed_path_touches_only_known_free_cells(seed, unknown_frac):
     """Random blob worlds: whatever the search does, the executed part runs through FREE
-    cells only and keeps 0.2 m from every occupied cell (start and target are 1 m clear of
-    walls, so neither the robot's cell nor the box forced free around the target holds one)."""
+    cells only and, out of the robot's own cell, keeps the whole robot off every wall."""
     rng = np.random.default_rng(seed)
     n = 120
     occ = ndimage.binary_dilation(rng.random((n, n)) < 0.004, iterations=3)
@@ -232,12 +226,9 @@ def test_executed_path_touches_only_known_free_cells(seed, unknown_frac):
     assert np.all(g.states[cells[:, 0], cells[:, 1]] == FREE)
     # (a robot walled in by its own inflation backs out closer to a wall: tested below)
     if occ.any() and len(plan.executed_xy) > 1 and not plan.backed_out:
-        assert min_clearance(g, plan.executed_xy) > 0
-        # farther than the box around the subgoal (0.4 m, inflation lifted) plus a cell,
-        # the executed part keeps a coarse cell of clearance
-        pts = densify(plan.executed_xy)
-        away = np.max(np.abs(pts - np.asarray(plan.subgoal_xy)), axis=1) > 0.4 + 0.2
-        assert points_clearance(g, pts[away]) >= 0.2 - 1e-9
+        pts = away_from(densify(plan.executed_xy), plan.executed_xy[0], S.motion.local_resolution_m)
+        if len(pts):
+            assert centre_clearance(g, pts) > S.robot.radius_m
     assert plan.length_m == pytest.approx(polyline_length(plan.executed_xy))
 
 

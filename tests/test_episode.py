@@ -302,7 +302,9 @@ def test_a_stalled_subgoal_is_given_up_instead_of_oscillating_until_stuck():
     for stall in (None, 12):
         s = S.updated(sim={"stall_steps": stall})
         runs[stall] = run_episode(load_world("procedural:2029", s), start, goal, "greedy-frontier", s, seed=seed)
-    assert runs[None].reason.startswith("stuck: the robot stayed within 1 m of (25.10, 16.5")
+    assert runs[None].reason.startswith("stuck: the robot stayed within 1 m of (")
+    stuck_at = [float(v) for v in runs[None].reason.split("(")[1].split(")")[0].split(",")]
+    assert math.dist(stuck_at, (25.1, 16.5)) < 0.2
     log = runs[12].decision_log
     stalls = [i for i, d in enumerate(log) if d["trigger"] == "no progress toward the subgoal"]
     assert runs[12].success and len(stalls) == 1

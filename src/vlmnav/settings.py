@@ -196,8 +196,22 @@ class MotionSettings(_Section):
     max_acceleration: float = Field(3.0, gt=0)
     max_jerk: float = Field(4.0, gt=0)
     horizon_m: float = Field(8.0, gt=0, description="DYNUS projects the goal this far ahead.")
-    local_resolution_m: float = Field(0.2, gt=0, description="DYNUS local map resolution.")
-    local_inflation_m: float = Field(0.1, ge=0, description="DYNUS local map inflation.")
+    local_resolution_m: float = Field(
+        0.1,
+        gt=0,
+        description=(
+            "Local map resolution. DYNUS uses 0.2 m; that map cannot both keep a 0.3 m robot "
+            "off the walls and pass a 0.9 m door (sim/dynus.py), hence 0.1 m."
+        ),
+    )
+    local_inflation_m: float = Field(
+        0.0,
+        ge=0,
+        description=(
+            "Clearance the local planner keeps from believed walls beyond the robot's radius "
+            "(DYNUS: 0.1 m for a drone; 0 keeps the optimum's rule, so no path beats it)."
+        ),
+    )
     local_min_extent_m: float = Field(15.0, gt=0)
     local_margin_m: float = Field(3.0, ge=0)
     corner_deviation_m: float = Field(

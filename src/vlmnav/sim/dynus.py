@@ -4,36 +4,41 @@ What DYNUS does in goal mode, and what this module reproduces on a 2D map:
 
 1. **Projection.** Each replan the local subgoal is ``A + horizon * unit(target - A)``
    (``A``: the robot's position, ``horizon``: 8 m), or the target itself when it is
-   nearer (:func:`project_subgoal`). It is not snapped to free space: in a box of
-   ``subgoal_free_box_m`` (0.4 m) half-size around it the inflation is lifted before
-   the search (DYNUS forces the whole box free; keeping the walls in it stops the
-   search from planning through a thin wall the box straddles).
+   nearer (:func:`project_subgoal`). It is not snapped to free space: DYNUS forces a
+   box of ``subgoal_free_box_m`` (0.4 m) half-size around it free before the search;
+   here the search heads for the passable cell of that box nearest the subgoal, so
+   that neither a wall the box straddles nor the robot's clearance is given up.
 2. **Local map.** Per axis the local map spans
    ``max(extent of A, subgoal and last path + 2 (margin + |v|), min_extent)``
-   (3 m, 15 m), at ``local_resolution_m`` (0.2 m) (:func:`local_region`). The robot's
-   finer belief map is down-sampled by the integer factor ``k = round(0.2 m / r)``:
+   (3 m, 15 m), at ``local_resolution_m`` (0.1 m) (:func:`local_region`). The robot's
+   finer belief map is down-sampled by the integer factor ``k = round(0.1 m / r)``:
    a coarse cell is occupied if any of its fine cells is, known free if all are.
-3. **Search** on the inflated coarse map with **unknown treated as free**, with
-   :mod:`vlmnav.perception.geodesic` (exact sqrt 2 diagonals, no corner cutting);
-   the grid path is then pulled taut through passable cells
-   (:func:`~vlmnav.maps.visibility.shortcut_path`), as DYNUS turns its search path
-   into a smooth trajectory, so that its length is not the 8-connected staircase's.
+3. **Search** on the coarse cells that keep the robot clear of every believed wall
+   (below), with **unknown treated as free**, with :mod:`vlmnav.perception.geodesic`
+   (exact sqrt 2 diagonals, no corner cutting); the grid path is then pulled taut
+   through those cells (:func:`~vlmnav.maps.visibility.shortcut_path`), as DYNUS
+   turns its search path into a smooth trajectory, so that its length is not the
+   8-connected staircase's.
 4. **Execution.** Only the prefix of the path that runs through known-free cells of
    the fine belief map is executed: the path is cut where it first touches a cell
    that is not known free (:func:`known_free_prefix`, exact cell traversal).
 
-Inflation. Coarse obstacles are grown by ``robot.radius_m + local_inflation_m``
-minus half a coarse cell, measured between coarse cell centres. The "any fine cell
-occupied" rule already moves every wall outwards by between 0 and one coarse cell
-(half a cell on average), so subtracting half a cell keeps the mean clearance
-between the path and a wall at radius + inflation (0.4 m with the defaults), while
-a 0.9 m door (the Willow Garage office's) stays open: with 0.2 m cells the grown
-radius is 1.5 cells, one ring of cells around each obstacle cell. Away from the
-robot's own cell and the subgoal's box, a path point lies in a passable coarse cell,
-at least one whole coarse cell (0.2 m) from every cell holding a believed-occupied
-fine cell. Whatever the search returns, the known-free cut admits only cells observed
-free, so the executed path never touches an occupied cell of the belief, nor -- with a
-sensor that marks free only what its rays crossed -- one of the ground truth.
+Clearance. A coarse cell is passable when every point of it lies more than
+``robot.radius_m + local_inflation_m`` from every believed-occupied cell centre of
+the fine map, the rule by which the optimum's map admits a cell centre
+(:func:`~vlmnav.perception.projection.passable_cells`): its :attr:`CoarseMap.clearance_m`
+is measured on the fine map (Euclidean distance transform) less half a fine cell's
+diagonal. A path through passable cells, taut-pulled through them, therefore keeps
+the robot's whole body off every wall it believes in, and no executed path can be
+shorter than the optimum between the same points. DYNUS's own 0.2 m map, whose
+walls the "any fine cell" rule moves outwards by up to a cell, cannot both keep a
+0.3 m robot off the walls and pass a 0.9 m door (the Willow Garage office's), which is
+why the default resolution is 0.1 m and the inflation beyond the robot's radius 0.
+Only the robot's own cell is exempt (it may stand nearer a wall it has just seen),
+and in the rare escape of :func:`plan_local` the cells around it. The known-free cut
+admits only cells observed free, so
+the executed path never touches an occupied cell of the belief, nor -- with a sensor
+that marks free only what its rays crossed -- one of the ground truth.
 
 >>> import numpy as np
 >>> from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
@@ -42,7 +47,7 @@ sensor that marks free only what its rays crossed -- one of the ground truth.
 >>> s[50, :40] = OCCUPIED                        # a wall x = 5.0-5.1 m, y < 4 m
 >>> plan = plan_local(Grid2D(s, 0.1), (2.0, 2.0), (8.0, 2.0), Settings())
 >>> plan.ok, plan.reached_target, round(float(plan.executed_xy[:, 1].max()), 2)
-(True, True, 4.3)
+(True, True, 4.35)
 """
 
 from __future__ import annotations
@@ -52,12 +57,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from vlmnav.errors import MapError
 from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D, stacked_states
 from vlmnav.maps.visibility import segments_clear, shortcut_path
 from vlmnav.perception.geodesic import GridGraph, polyline_length
-from vlmnav.perception.projection import dilate_disk, disk_around
+from vlmnav.perception.projection import disk_around
 from vlmnav.perception.window import block_stack
 from vlmnav.settings import Settings
 
@@ -150,11 +156,16 @@ def coarse_factor(resolution: float, local_resolution_m: float) -> int:
 @dataclass(frozen=True, eq=False)
 class CoarseMap:
     """A block of the belief down-sampled by ``k``: ``occupied`` if any fine cell is,
-    ``known_free`` if all are. ``block0`` is the coarse index (on the lattice of
-    multiples of ``k`` from the map's corner) of ``occupied[0, 0]``."""
+    ``known_free`` if all are. ``clearance_m`` is, for each coarse cell, a lower bound on
+    the distance from any point of it to the nearest believed-occupied fine cell centre
+    (exact up to half a fine cell's diagonal; walls up to the ``reach_m`` that
+    :func:`downsample` was given beyond the block count; the map's edge is a wall).
+    ``block0`` is the coarse index (on the lattice of multiples of ``k`` from the map's
+    corner) of ``occupied[0, 0]``."""
 
     occupied: np.ndarray
     known_free: np.ndarray
+    clearance_m: np.ndarray
     k: int
     block0: tuple[int, int]
     resolution: float
@@ -174,17 +185,26 @@ class CoarseMap:
         return origin + (cells + 0.5) * self.resolution
 
 
-def downsample(grid: Grid2D, k: int, bounds: tuple[float, float, float, float] | None = None) -> CoarseMap:
+def downsample(
+    grid: Grid2D,
+    k: int,
+    bounds: tuple[float, float, float, float] | None = None,
+    reach_m: float = 0.0,
+) -> CoarseMap:
     """Down-sample ``grid`` by ``k`` over ``bounds`` (world, clipped to the map; default all).
 
     Blocks that stick out of the map are completed with occupied cells: the map's
-    edge is a wall.
+    edge is a wall. Clearances are measured on the fine map, counting walls up to
+    ``reach_m`` outside the block, so that a cell at the block's edge is not taken
+    for clear of a wall just beyond it.
 
     >>> from vlmnav.maps.grid import UNKNOWN
     >>> s = np.full((4, 4), FREE, np.uint8); s[0, 0] = OCCUPIED; s[3, 3] = UNKNOWN
     >>> c = downsample(Grid2D(s, 0.1), 2)
     >>> c.occupied.astype(int).tolist(), c.known_free.astype(int).tolist()
     ([[1, 0], [0, 0]], [[0, 1], [1, 0]])
+    >>> c.clearance_m.round(3).tolist()  # the map's edge, a wall 0.1 m off the cells' centres, less 0.071 m
+    [[0.0, 0.029], [0.029, 0.029]]
     """
     nx, ny = grid.shape
     r = grid.resolution
@@ -200,27 +220,31 @@ def downsample(grid: Grid2D, k: int, bounds: tuple[float, float, float, float] |
         by1 = min(math.ceil((y1 - oy) / (r * k)), nby)
         if bx1 <= bx0 or by1 <= by0:
             raise MapError(f"local map bounds {bounds} do not overlap the map {grid.extent}")
-    fine = grid.states[bx0 * k : bx1 * k, by0 * k : by1 * k]
-    want = ((bx1 - bx0) * k, (by1 - by0) * k)
-    if fine.shape != want:
-        fine = np.pad(
-            fine,
-            ((0, want[0] - fine.shape[0]), (0, want[1] - fine.shape[1])),
-            constant_values=OCCUPIED,
-        )
-    occupied, free_count = stacked_states(block_stack(fine, k))
+    # the block, grown by a margin of fine cells for the clearance, completed with walls
+    # where it leaves the map
+    m = math.ceil(reach_m / r) + 1
+    fx0, fx1, fy0, fy1 = bx0 * k - m, bx1 * k + m, by0 * k - m, by1 * k + m
+    fine = np.full((fx1 - fx0, fy1 - fy0), OCCUPIED, np.uint8)
+    sx0, sx1, sy0, sy1 = max(fx0, 0), min(fx1, nx), max(fy0, 0), min(fy1, ny)
+    fine[sx0 - fx0 : sx1 - fx0, sy0 - fy0 : sy1 - fy0] = grid.states[sx0:sx1, sy0:sy1]
+    walls = fine == OCCUPIED
+    # the margin always holds the map's edge or real cells; a block with no wall within
+    # it is clear to any distance that matters
+    distance = ndimage.distance_transform_edt(~walls) * r if walls.any() else np.full(walls.shape, np.inf)
+    inner = (slice(m, -m), slice(m, -m))
+    occupied, free_count = stacked_states(block_stack(fine[inner], k))
     known_free = ~occupied & (free_count == k * k)
-    return CoarseMap(occupied, known_free, k, (bx0, by0), r * k, grid.origin)
+    clearance = block_stack(distance[inner], k).min(axis=0) - r * math.sqrt(2.0) / 2.0
+    return CoarseMap(occupied, known_free, np.maximum(clearance, 0.0), k, (bx0, by0), r * k, grid.origin)
 
 
-def inflation_cells(settings: Settings, coarse_resolution: float) -> float:
-    """Obstacle growth radius in coarse cells (see the module docstring for why).
+def clearance_needed_m(settings: Settings) -> float:
+    """How far every point of a passable coarse cell lies from believed walls' cell centres.
 
-    >>> round(inflation_cells(Settings(), 0.2), 6)
-    1.5
+    >>> clearance_needed_m(Settings())
+    0.3
     """
-    grow_m = settings.robot.radius_m + settings.motion.local_inflation_m - coarse_resolution / 2
-    return max(grow_m, 0.0) / coarse_resolution
+    return settings.robot.radius_m + settings.motion.local_inflation_m
 
 
 def known_free_prefix(grid: Grid2D, polyline: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -338,9 +362,10 @@ def plan_local(
         points.append(np.asarray(last_path, float).reshape(-1, 2))
     bounds = local_region(np.concatenate(points), speed, m.local_margin_m, m.local_min_extent_m)
     k = coarse_factor(belief.resolution, m.local_resolution_m)
-    plan = _search(belief, downsample(belief, k, bounds), a, target, subgoal, settings)
+    reach = clearance_needed_m(settings) + k * belief.resolution
+    plan = _search(belief, downsample(belief, k, bounds, reach), a, target, subgoal, settings)
     if plan is None:
-        whole = downsample(belief, k)
+        whole = downsample(belief, k, reach_m=reach)
         plan = _search(belief, whole, a, target, target, settings, whole_map=True)
         if plan is None:
             plan = _search(belief, whole, a, target, target, settings, whole_map=True, escape=True)
@@ -380,7 +405,8 @@ def local_planner_reaches(grid: Grid2D, start_xy: Sequence[float], goal_xy: Sequ
     """
     a = (float(start_xy[0]), float(start_xy[1]))
     g = (float(goal_xy[0]), float(goal_xy[1]))
-    whole = downsample(grid, coarse_factor(grid.resolution, settings.motion.local_resolution_m))
+    k = coarse_factor(grid.resolution, settings.motion.local_resolution_m)
+    whole = downsample(grid, k, reach_m=clearance_needed_m(settings) + k * grid.resolution)
     return any(
         _search(grid, whole, a, g, g, settings, whole_map=True, escape=escape) is not None
         for escape in (False, True)
@@ -389,35 +415,55 @@ def local_planner_reaches(grid: Grid2D, start_xy: Sequence[float], goal_xy: Sequ
 
 def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=False, escape=False):
     """Search ``a -> subgoal`` on ``coarse``; ``None`` when the subgoal cannot be reached."""
-    passable = ~dilate_disk(coarse.occupied, inflation_cells(settings, coarse.resolution))
-    # DYNUS forces a box around its (unsnapped) subgoal free, so that a subgoal near a
-    # wall can be reached; here the box lifts the inflation but keeps the obstacles,
-    # so that a thin wall inside the box is not planned through. The robot's own cell
-    # is where the search starts, even when the robot is nearer a wall than the
-    # inflation. Neither lets the robot touch a wall: only the known-free prefix runs.
-    b = settings.motion.subgoal_free_box_m
-    gx0, gy0 = coarse.cell_of((subgoal[0] - b, subgoal[1] - b))
-    gx1, gy1 = coarse.cell_of((subgoal[0] + b, subgoal[1] + b))
-    box = (slice(gx0, gx1 + 1), slice(gy0, gy1 + 1))
-    passable[box] |= ~coarse.occupied[box]
+    need = clearance_needed_m(settings)
+    clear = coarse.clearance_m > need
+    passable = clear.copy()
     start = coarse.cell_of(a)
-    goal = coarse.cell_of(subgoal)
-    passable[start] = True
     if escape:
-        # the robot stands inside the inflation (it drove there before a wall beside it
-        # was seen): the cells around it that hold no obstacle are opened, so that it
-        # backs away instead of being walled in by its own safety margin
-        xs, ys, near = disk_around(passable.shape, start, inflation_cells(settings, coarse.resolution) + 1)
+        # the robot stands nearer a wall than its clearance (it drove there before the
+        # wall was seen): the cells around it that hold no obstacle are opened, so that
+        # it backs away instead of being walled in by its own safety margin
+        xs, ys, near = disk_around(passable.shape, start, need / coarse.resolution + 1)
         passable[xs, ys] |= near & ~coarse.occupied[xs, ys]
-    if subgoal == target and belief.states[belief.cell_of(target, "target")] != OCCUPIED:
-        passable[goal] = True  # its coarse cell may hold a wall beside a free target
+    # the search starts where the robot is, even when that is nearer a wall than the
+    # clearance; it never ends there
+    passable[start] = True
+    goal = coarse.cell_of(subgoal)
+    # DYNUS forces a box round its unsnapped subgoal free; here the search heads for the
+    # clear cell of that box nearest the subgoal, and ends at the target itself only
+    # when the target's own cell is clear
+    exact = subgoal == target and goal == coarse.cell_of(target) and bool(clear[goal])
+    if not clear[goal]:
+        goal = _nearest_clear_in_box(clear, coarse, subgoal, settings.motion.subgoal_free_box_m)
+        if goal is None:
+            return None
     found = GridGraph(passable).path(start, goal)
     if found is None:
         return None
-    polyline = _pull_taut(passable, coarse, found[0], a, target if subgoal == target else None)
+    polyline = _pull_taut(passable, coarse, found[0], a, target if exact else None)
     executed, cut = known_free_prefix(belief, polyline)
-    reached = (not cut) and subgoal == target
+    reached = (not cut) and exact
     return LocalPlan(target, subgoal, polyline, executed, reached, whole_map=whole_map, backed_out=escape)
+
+
+def _nearest_clear_in_box(clear: np.ndarray, coarse: CoarseMap, xy, half_m: float) -> tuple[int, int] | None:
+    """The ``clear`` cell of the box of half-size ``half_m`` around ``xy`` nearest ``xy``
+    that a straight line from ``xy`` reaches without crossing a believed wall; ``None``
+    if there is none, or ``xy`` lies in a wall."""
+    if coarse.occupied[coarse.cell_of(xy)]:
+        return None
+    x0, y0 = coarse.cell_of((xy[0] - half_m, xy[1] - half_m))
+    x1, y1 = coarse.cell_of((xy[0] + half_m, xy[1] + half_m))
+    cells = np.argwhere(clear[x0 : x1 + 1, y0 : y1 + 1]) + (x0, y0)
+    if not len(cells):
+        return None
+    origin = np.asarray(coarse.map_origin) + np.asarray(coarse.block0) * coarse.resolution
+    at = (np.asarray(xy, float) - origin) / coarse.resolution
+    cells = cells[segments_clear(~coarse.occupied, at, cells + 0.5)]
+    if not len(cells):
+        return None
+    best = cells[int(np.argmin(np.hypot(*(cells + 0.5 - at).T)))]
+    return (int(best[0]), int(best[1]))
 
 
 def _pull_taut(passable, coarse: CoarseMap, cells: np.ndarray, a, end) -> np.ndarray:

@@ -55,7 +55,13 @@ from vlmnav.perception.geodesic import polyline_length
 from vlmnav.perception.projection import flatten_band, nearest_true, reachable_map
 from vlmnav.planner.decision import Decision
 from vlmnav.settings import Settings
-from vlmnav.sim.dynus import LocalPlan, known_free_prefix, local_planner_reaches, plan_local
+from vlmnav.sim.dynus import (
+    LocalPlan,
+    clearance_needed_m,
+    known_free_prefix,
+    local_planner_reaches,
+    plan_local,
+)
 from vlmnav.sim.planners import DynusPlanner, SubgoalPlanner, make_sim_planner
 from vlmnav.sim.results import EpisodeResult
 from vlmnav.sim.sensor import BeliefMap, RangeSensor
@@ -133,9 +139,9 @@ def run_episode(
         m = settings.motion
         result.reason = (
             f"goal unreachable for the local planner: every way from ({start_actual[0]:g}, "
-            f"{start_actual[1]:g}) to ({goal[0]:g}, {goal[1]:g}) passes a gap that its "
-            f"{m.local_resolution_m:g} m map, walls grown by {settings.robot.radius_m + m.local_inflation_m:g} m, "
-            f"closes, though the optimum ({best[1]:.1f} m) fits a robot of radius {world.radius_m:g} m"
+            f"{start_actual[1]:g}) to ({goal[0]:g}, {goal[1]:g}) passes a gap in which its "
+            f"{m.local_resolution_m:g} m map has no cell wholly {clearance_needed_m(settings):g} m from the walls, "
+            f"though the optimum ({best[1]:.1f} m) fits a robot of radius {world.radius_m:g} m"
         )
         result.wall_time_s = time.perf_counter() - wall0
         return result
