@@ -18,7 +18,8 @@ by default) is the one of the issue's target; the paper route is reported beside
     python benchmarks/eval_offline.py --out runs/eval-offline [--jobs 2]
 
 Results are kept in ``OUT/<group>/results.jsonl``: a second run with the same
-arguments only prints the table (delete the folder to run again). The table gives,
+arguments only prints the table (delete the folder to run again); the tables count
+only this run's episodes, whatever else the folder holds. The table gives,
 per planner, success rate, mean +- std path length of successful episodes, ratio to
 the optimum, SPL, the excess-removal ratio against ``dynus``
 ``(sum L_dynus - sum L_p) / (sum L_dynus - sum L_opt)`` over the pairs both solve
@@ -117,7 +118,7 @@ def eval_rows(out: Path, jobs: int) -> tuple[dict[str, list[dict]], dict[str, li
     for group, expanded in sampled_groups().items():
         mine = [s for s in expanded if s.planner in ("dynus", "offline")]
         run_specs(mine, out / group, jobs=jobs, progress=False)
-        rows[group] = [r for r in finished_rows(out / group) if r["planner"] in ("dynus", "offline")]
+        rows[group] = finished_rows(out / group, mine)
         pairs[group] = [s.model_dump() for s in mine if s.planner == "dynus"]
     return rows, pairs
 
@@ -186,7 +187,7 @@ def main() -> None:
         summary = run_specs(specs, out / group, jobs=args.jobs, progress=args.progress)
         if summary.errors:
             print(f"{group}: {summary.errors} episodes raised:", *summary.error_reasons[:5], sep="\n  ")
-        rows[group] = finished_rows(out / group)
+        rows[group] = finished_rows(out / group, specs)
 
     for title, pooled in REPORTED_GROUPS:
         # the world named with its group, so that pairs never collide across groups

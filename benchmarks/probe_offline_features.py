@@ -251,7 +251,7 @@ def validation_rows(out: Path, first_seed: int, jobs: int) -> tuple[list[dict], 
             continue
         expanded = expand_suite(suite)
         run_specs(expanded, out / group, jobs=jobs, progress=False)
-        rows += finished_rows(out / group)
+        rows += finished_rows(out / group, expanded)
         pair_specs += [s.model_dump() for s in expanded if s.planner == "dynus"]
     return rows, pair_specs
 

@@ -8,14 +8,16 @@ procedural houses (``procedural-house:SEED:WxH``, 20 x 15, 16 x 12 or 24 x 16 m,
 at least 10 m apart), seeds from ``--first-seed`` on (at least 1000: evaluation uses
 office and house seeds 1..10 and the real maps, which tuning never sees;
 ``benchmarks/fit_offline.py`` fits on seeds 1000.., so validate on others, e.g.
-2000..), and on the Willow Garage paper route, the paper's own example.
+2000..). ``--paper`` adds the Willow Garage paper route, the paper's own example, as
+a check of a variant only: it is also the evaluation's route, so no choice may be made
+on it.
 
     python benchmarks/tune_offline.py --out runs/tune-offline --first-seed 2000 \
         [--offices 30] [--houses 30] [--jobs 2] --variant mine model=runs/fit/model.json
 
 Prints per variant and group (offices, houses, both) the success rate, the excess
 removed against ``dynus`` over the pairs both solve, the mean ratio to the optimum,
-and the paper route's ratio. Results are kept in ``OUT/<group>``: an episode already
+and, with ``--paper``, the paper route's ratio. Results are kept in ``OUT/<group>``: an episode already
 run (same settings) is not run again.
 """
 
@@ -132,17 +134,21 @@ def main() -> None:
         help=f"first procedural seed (at least {FIRST_TUNING_SEED}: lower ones are evaluation's)",
     )
     parser.add_argument("--no-baseline", action="store_true", help="leave out the default 'offline'")
-    parser.add_argument("--no-paper", action="store_true", help="skip the Willow paper route")
+    parser.add_argument(
+        "--paper", action="store_true",
+        help="also run the Willow paper route (the evaluation's: a check, never a choice)",
+    )
     args = parser.parse_args()
     variants = ({} if args.no_baseline else {"offline": {}}) | dict(parse_variant(v) for v in args.variant)
     rows = {}
     if args.first_seed < FIRST_TUNING_SEED:
         parser.error(f"--first-seed must be at least {FIRST_TUNING_SEED}")
     for group, suite in tuning_suites(variants, args.offices, args.houses, args.first_seed).items():
-        if group == "tune-paper" and args.no_paper:
+        if group == "tune-paper" and not args.paper:
             continue
-        run_specs(expand_suite(suite), Path(args.out) / group, jobs=args.jobs, progress=False)
-        rows[group] = finished_rows(Path(args.out) / group)
+        specs = expand_suite(suite)
+        run_specs(specs, Path(args.out) / group, jobs=args.jobs, progress=False)
+        rows[group] = finished_rows(Path(args.out) / group, specs)
     # the two procedural groups pooled, episodes keyed apart by world
     both = [r for g in ("tune-procedural", "tune-house") for r in rows.get(g, [])]
     last = args.first_seed + max(args.offices, args.houses) - 1

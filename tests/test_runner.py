@@ -251,6 +251,10 @@ def test_more_trials_planners_or_a_model_for_other_planners_extend_a_folder(tiny
     summary = run_specs(expand_suite(parse_suite(more), trials=3), out, jobs=2, progress=False)
     assert (summary.total, summary.skipped, summary.ran, summary.errors) == (9, 4, 5, 0)
     assert len(finished_rows(out)) == 13
+    # a later, smaller run's table counts its own episodes only, not the folder's others
+    original = tiny_run[0]
+    mine = finished_rows(out, original)
+    assert len(original) == 8 and sorted(r["id"] for r in mine) == sorted(s.id for s in original)
 
 
 # ---------------------------------------------------------------- killed and resumed

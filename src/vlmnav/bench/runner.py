@@ -23,7 +23,7 @@ import multiprocessing
 import os
 import time
 import traceback
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -403,7 +403,13 @@ class _ProgressBar:
             self._progress.__exit__(*exc_info)
 
 
-def finished_rows(out_dir: str | Path) -> list[dict[str, Any]]:
-    """The latest row of every episode in a benchmark folder, in file order."""
-    return list(latest_rows(read_rows(Path(out_dir) / RESULTS_FILE)).values())
+def finished_rows(out_dir: str | Path, specs: Iterable[EpisodeSpec] | None = None) -> list[dict[str, Any]]:
+    """The latest row of every episode in a benchmark folder, in file order; with
+    ``specs``, of those episodes only (a folder extended by an earlier, larger run holds
+    others, which a table of this run must not pool in)."""
+    rows = list(latest_rows(read_rows(Path(out_dir) / RESULTS_FILE)).values())
+    if specs is None:
+        return rows
+    ids = {s.id for s in specs}
+    return [r for r in rows if r.get("id") in ids]
 
