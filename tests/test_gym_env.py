@@ -11,7 +11,7 @@ gym = pytest.importorskip("gymnasium")
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
-from vlmnav.errors import BackendError, PoseError  # noqa: E402
+from vlmnav.errors import BackendError, ConfigError, PoseError  # noqa: E402
 from vlmnav.sim import gym_env  # noqa: E402
 
 WORLD = "procedural:3:24x16"
@@ -134,3 +134,33 @@ def test_the_step_that_ends_an_episode_observes_where_it_ended():
     assert np.array_equal(obs["map"], fresh.window.image().astype(np.uint8))
     assert obs["robot"].tolist() == list(fresh.robot_rc) and obs["goal"].tolist() == list(fresh.target.map_rc)
     assert not np.array_equal(obs["map"], first["map"])
+
+
+def test_stepping_an_ended_episode_asks_for_reset():
+    env = gym_env.SubgoalNavEnv(world=WORLD)
+    obs, _ = env.reset(seed=1)
+    total = 0.0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(int(obs["action_mask"].argmax()))
+        total += reward
+        if terminated or truncated:
+            break
+    episode = env.episode
+    assert terminated and episode.success and info["reason"] == "goal reached"
+    assert total == pytest.approx(10.0 - episode.path_length_m)  # the bonus, paid once
+    ended = (episode.reason, episode.path_length_m, episode.travel_time_s, len(episode.decision_log))
+    for _ in range(2):  # no second bonus, no second finish: an error that says what to do
+        with pytest.raises(gym.error.ResetNeeded, match=r"has ended \(goal reached\); call reset\(\)") as raised:
+            env.step(0)
+        assert isinstance(raised.value, ConfigError)  # vlmnav's own error class too
+    assert (episode.reason, episode.path_length_m, episode.travel_time_s, len(episode.decision_log)) == ended
+    # a truncated episode too, and reset() starts the next one
+    env = gym_env.SubgoalNavEnv(world=WORLD, max_decisions=1)
+    env.reset(seed=4)
+    assert env.step(0)[3]
+    with pytest.raises(gym.error.ResetNeeded, match="decision budget"):
+        env.step(0)
+    env.reset(seed=4)
+    assert env.step(0)[3]
+    with pytest.raises(gym.error.ResetNeeded, match=r"call reset\(\) before step\(\)"):
+        gym_env.SubgoalNavEnv(world=WORLD).step(0)  # before the first reset

@@ -345,3 +345,119 @@ def test_path_figures_draw_the_shortest_path_of_each_worlds_robot(two_robots_run
     assert shortest == {"thin": "7.6 m)", "wide": "7.8 m)"}
     optimal = {r["world"]: r["optimal_length_m"] for r in finished_rows(two_robots_run)}
     assert optimal == {"thin": pytest.approx(7.57, abs=0.01), "wide": pytest.approx(7.84, abs=0.01)}
+
+
+# ---------------------------------------------------------------- labels, failures, jittered starts
+
+
+def test_markdown_summary_keeps_labels_with_markup_line_breaks_or_html_literal():
+    label = "vlm <b>gpt</b>\n*$2* | [x]"
+    rows = [{**r, "planner": label} for r in ROWS[3:]]
+    lines = markdown_table(summarize(rows)).splitlines()
+    assert len(lines) == 3  # header, rule, one row: the line break did not end the row
+    cells = re.split(r"(?<!\\)\|", lines[2])[1:-1]  # the table's own, unescaped, pipes
+    assert len(cells) == len(lines[0].split("|")) - 2
+    assert cells[1].strip() == r"vlm \<b\>gpt\</b\> \*\$2\* \| \[x\] (offline)"
+    assert "<" not in lines[2].replace(r"\<", "")  # no raw tag
+
+
+def test_titles_with_dollars_are_drawn_as_text_not_mathtext():
+    import io as _io
+
+    from vlmnav.candidates.view import build_planning_view
+    from vlmnav.maps.grid import FREE, UNKNOWN, Grid2D
+    from vlmnav.render.figure import decision_figure
+    from vlmnav.scoring.base import CandidateScore
+    from vlmnav.sim.figures import path_figure
+    from vlmnav.sim.results import EpisodeResult
+
+    grid = Grid2D(np.full((50, 30), FREE, np.uint8), 0.1)
+    r = EpisodeResult("dynus", "demo", (0.5, 0.5), (4.5, 2.5), 0, True, "goal reached",
+                      trajectory={"t": [0, 1, 2], "xy": [[0.5, 0.5], [2, 1.5], [4.5, 2.5]], "speed": [0.0, 1.0, 0.0]})
+    # "cost_$x^$" is malformed mathtext: savefig raised ValueError on it
+    for title in ("vlm gpt-4.1 ($2 in, $8 out)", "price $1.5_$2", "cost_$x^$"):
+        fig = path_figure(grid, [r], title=title, optimal_xy=np.array([[0.5, 0.5], [4.5, 2.5]]))
+        fig.savefig(_io.BytesIO(), format="png")
+        ax = fig.axes[0]
+        assert ax.get_title() == title and not ax.title.get_parse_math()
+    # the legend too, with the dashed line's name given
+    fig = path_figure(grid, [r], optimal_xy=np.array([[0.5, 0.5], [4.5, 2.5]]), optimal_label="from $a_$")
+    fig.savefig(_io.BytesIO(), format="png")
+    legend = fig.axes[0].get_legend().get_texts()
+    assert [t.get_text() for t in legend] == ["from $a_$", "start", "goal"]
+    assert not any(t.get_parse_math() for t in legend)
+    s = np.full((200, 40), UNKNOWN, np.uint8)
+    s[:100, 5:35] = FREE
+    view = build_planning_view(Grid2D(s, 0.1), (2.0, 2.0), (12.0, 2.0))
+    fig = decision_figure(view, [CandidateScore(view.labels[0], belief=1.0, mad=0.0)])
+    drawn = [t for ax in fig.axes for t in ax.texts] + [fig._suptitle]
+    assert drawn and not any(t.get_parse_math() for t in drawn)
+
+
+def test_a_figure_that_fails_is_named_in_the_report_and_the_rest_is_written(small_run: Path, tmp_path: Path, capsys):
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(small_run, out, ignore=shutil.ignore_patterns("report"))
+    rows = finished_rows(out)
+    broken = next(r for r in rows if r["planner"] == "dynus")
+    (out / broken["log"]).write_text("{not json")  # a torn episode log
+    files = write_report(out)
+    assert [c.split(" — ")[1].split(":")[0] for _, c in files.path_figures] == ["offline"]
+    [(name, why)] = files.failed_figures
+    assert re.fullmatch(r"figures/paths-small-procedural-3-24x16-0-dynus-[0-9a-f]{8}[.]png", name)
+    assert why.startswith(f"small / {broken['world']} / {broken['pair_name']} — dynus: VlmnavError: episode log")
+    assert why.endswith("is not valid JSON: Expecting property name enclosed in double quotes: line 1 column 2 (char 1)")
+    assert not (files.folder / name).exists()
+    page = files.html.read_text()
+    assert "Figures that could not be drawn" in page and name in page and page.count("<img ") == 1
+    assert files.markdown.read_text().count("\n") == 4  # the tables are all there
+    from vlmnav.cli.main import main
+
+    assert main(["report", str(out)]) == 0
+    assert f"figure {name} not drawn: small / " in capsys.readouterr().err
+
+
+JITTERED = """
+name: jit
+trials: 4
+settings: {sim: {start_jitter_m: 0.5}, planner: {blocking: true}}
+worlds:
+  - procedural: {seed: 3, width_m: 24, height_m: 16}
+    pairs: [{name: B, start: [13.25, 8.05], goal: [5.65, 4.45]}]
+planners: [dynus]
+"""
+
+
+def test_path_caption_states_the_summary_over_every_trial_of_jittered_starts(tmp_path: Path):
+    import statistics
+
+    from vlmnav.bench.runner import error_row
+    from vlmnav.bench.store import dumps_line
+    from vlmnav.sim.worlds import load_world, optimal_path
+
+    specs = expand_suite(parse_suite(JITTERED))
+    run_specs(specs[:3], tmp_path, jobs=1, progress=False)
+    # the fourth trial raised: the row the runner writes for it
+    with open(tmp_path / "results.jsonl", "ab") as f:
+        f.write(dumps_line(error_row(specs[3], RuntimeError("boom"), 0.5)))
+    rows = finished_rows(tmp_path)
+    assert [r.get("error") is not None for r in rows] == [False, False, False, True]
+    ok = rows[:3]
+    assert all(r["success"] for r in ok)
+    world = load_world("procedural:3:24x16")
+    # each trial's shortest path from where its robot really began
+    optima = [optimal_path(world, r["start_actual"], r["goal"])[1] for r in ok]
+    nominal = optimal_path(world, [13.25, 8.05], [5.65, 4.45])[1]
+    assert f"{statistics.mean(optima):.1f}" != f"{nominal:.1f}"  # the jitter shows at 0.1 m
+    lengths = [r["path_length_m"] for r in ok]
+    files = write_report(tmp_path)
+    [(_, caption)] = files.path_figures
+    assert caption == (
+        f"jit / procedural:3:24x16 / B — dynus: 3/4 reached (1 err), "
+        f"{statistics.mean(lengths):.1f} ± {statistics.stdev(lengths):.1f} m "
+        f"(shortest {statistics.mean(optima):.1f} m)"
+    )
+    # the summary's row says the same
+    cells = dict(zip(*(lambda h, c: (h, c[0]))(*table_cells(files.summary)), strict=True))
+    assert cells["success"] == "3/4 (1 err)" and caption.endswith(f"(shortest {cells['optimal (m)']} m)")

@@ -195,6 +195,49 @@ def test_bag_round_trip(tmp_path, storage):
     assert [t for t, _ in read_bag_occupancy_grids(bag)] == [5, 1_000, 2_000_000_000]
 
 
+def _strip_to_humble_format(bag):
+    """Rewrite a rosbags-written sqlite3 bag into what ``ros2 bag record`` writes on Humble:
+    metadata version 5, db schema 3, no ``message_definitions`` table, no type hashes."""
+    import sqlite3
+
+    import yaml
+
+    [db] = bag.glob("*.db3")
+    con = sqlite3.connect(db)
+    con.execute("DROP TABLE message_definitions")
+    con.execute("UPDATE schema SET schema_version = 3")
+    con.commit()
+    con.close()
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]
+    info["version"] = 5
+    info.pop("ros_distro", None)
+    for topic in info["topics_with_message_count"]:
+        topic["topic_metadata"].pop("type_description_hash", None)
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+
+
+def test_humble_bag_without_message_definitions(tmp_path):
+    pytest.importorskip("rosbags")
+    from rosbags.highlevel import AnyReader
+
+    a = Grid2D(np.array([[X, F], [U, F]], np.uint8), 0.05, (0.0, 0.0))
+    b = Grid2D(np.array([[F, F, F], [X, U, X]], np.uint8), 0.1, (-4.0, 2.5))
+    bag = tmp_path / "humble"
+    _write_bag(bag, "sqlite3", [(1_000, a), (2_000_000_000, b)])
+    _strip_to_humble_format(bag)
+    # the bag really has no definitions left: rosbags alone cannot open it
+    with pytest.raises(Exception, match="no type definitions"), AnyReader([bag]):
+        pass
+
+    got = list(read_bag_occupancy_grids(bag, topic="/map"))
+    assert [t for t, _ in got] == [1_000, 2_000_000_000]
+    for (_, g), want in zip(got, (a, b), strict=True):
+        assert g.states.tolist() == want.states.tolist()
+        assert g.origin == want.origin and g.resolution == want.resolution
+    assert [t for t, _ in read_bag_occupancy_grids(bag)] == [5, 1_000, 2_000_000_000]
+
+
 def test_ros1_bag(tmp_path):
     pytest.importorskip("rosbags")
     from rosbags.rosbag1 import Writer

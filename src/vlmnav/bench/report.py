@@ -6,7 +6,9 @@
 * ``summary.md`` and ``summary.csv``: one row per suite and planner
   (:mod:`vlmnav.bench.summary`);
 * ``figures/paths-*.png``: for every start/goal pair, the paths of all trials of
-  each planner on the true map, coloured by speed (the paper's Fig. 3);
+  each planner on the true map, coloured by speed (the paper's Fig. 3); a figure
+  that cannot be drawn is named, with its error, on the page instead
+  (:attr:`ReportFiles.failed_figures`), and the rest of the report is still written;
 * ``figures/decision-<id>-<k>.png`` for a chosen episode: each decision's map,
   beliefs and MAD (the grid-world view); the episode is replayed from its seed to
   recover the maps it saw, and the replay is checked against the logged decisions;
@@ -61,6 +63,8 @@ class ReportFiles:
     html: Path
     path_figures: list[tuple[str, str]] = field(default_factory=list)
     decision_figures: list[tuple[str, str]] = field(default_factory=list)
+    #: Path figures that raised while drawing: file name (not written) and what went wrong.
+    failed_figures: list[tuple[str, str]] = field(default_factory=list)
 
 
 def _slug(text: str, identity: Any = None) -> str:
@@ -167,7 +171,12 @@ def write_report(
                 # the pair's index only reads well: pairs inserted by a later run share them
                 readable = f"{first.get('suite', '')}-{first.get('world', '')}-{first.get('pair', 0)}-{planner}"
                 name = f"{FIGURES_DIR}/paths-{_slug(readable, [*key, planner])}.png"
-                caption = draw_trials(out, trials, worlds, folder / name)
+                try:
+                    caption = draw_trials(out, trials, worlds, folder / name)
+                except Exception as exc:  # one bad figure (a broken log, say) loses only itself
+                    (folder / name).unlink(missing_ok=True)  # no half-written or stale file
+                    files.failed_figures.append((name, f"{_pair_title(first)} — {planner}: {_one_line(exc)}"))
+                    continue
                 if caption is not None:
                     files.path_figures.append((name, caption))
     if episode is not None:
@@ -195,9 +204,27 @@ class _WorldCache:
         return self._worlds[key]
 
 
+def _pair_title(row: dict[str, Any]) -> str:
+    return f"{row.get('suite', '')} / {row.get('world', '')} / {row.get('pair_name', row.get('pair', ''))}"
+
+
+def _one_line(exc: BaseException) -> str:
+    """``"ValueError: first line of the message"``."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
+
+
 def draw_trials(out: Path, rows: list[dict[str, Any]], worlds: _WorldCache, file: Path) -> str | None:
     """The paths of ``rows`` (trials of one planner on one pair) on the true map, coloured by
-    speed, with the shortest path dashed; the caption, or ``None`` when no trial has a log."""
+    speed, with the shortest path dashed; the caption, or ``None`` when no trial has a log.
+
+    The caption's numbers are the summary's (:func:`~vlmnav.bench.summary.summarize`), over
+    the pair's trials: ``k/m reached`` counts every trial, errored ones included (``e err``);
+    the length is the mean ± sample std over the trials that reached the goal; ``shortest``
+    is the mean of those trials' own optima (``optimal_length_m``, from each trial's jittered
+    start; over every trial that has one when none reached). The dashed line is the shortest
+    path from the pair's nominal start, so named in the legend when the starts were jittered.
+    """
     from vlmnav.sim.figures import save_path_figure
     from vlmnav.sim.results import load_episode_log
     from vlmnav.sim.worlds import optimal_path
@@ -209,11 +236,17 @@ def draw_trials(out: Path, rows: list[dict[str, Any]], worlds: _WorldCache, file
     first = logged[0]
     world = worlds.get(first)
     best = optimal_path(world, first["start"], first["goal"])
-    lengths = [e.path_length_m for e in episodes if e.success]
+    ok = [r for r in rows if r.get("success")]
+    lengths = [float(r["path_length_m"]) for r in ok]
+    errors = sum(1 for r in rows if r.get("error"))
     spread = f"{np.mean(lengths):.1f} ± {np.std(lengths, ddof=1) if len(lengths) > 1 else 0.0:.1f} m" if lengths else "–"
-    title = f"{first['planner']}: {len(lengths)}/{len(episodes)} reached, {spread}"
-    if best is not None:
-        title += f" (shortest {best[1]:.1f} m)"
+    title = f"{first['planner']}: {len(ok)}/{len(rows)} reached" + (f" ({errors} err)" if errors else "") + f", {spread}"
+    optima = [float(r["optimal_length_m"]) for r in (ok or rows) if r.get("optimal_length_m") is not None]
+    if optima:
+        title += f" (shortest {np.mean(optima):.1f} m)"
+    jittered = any(
+        e.start_actual is not None and not np.allclose(e.start_actual, e.start, rtol=0.0, atol=1e-9) for e in episodes
+    )
     save_path_figure(
         world.truth_2d,
         episodes,
@@ -221,8 +254,9 @@ def draw_trials(out: Path, rows: list[dict[str, Any]], worlds: _WorldCache, file
         title=title,
         max_speed=Settings.model_validate(first["settings"]).motion.max_velocity,
         optimal_xy=None if best is None else best[0],
+        optimal_label="shortest path from the nominal start" if jittered else "shortest path",
     )
-    return f"{first['suite']} / {first['world']} / {first['pair_name']} — {title}"
+    return f"{_pair_title(first)} — {title}"
 
 
 class _DecisionRecorder:
@@ -403,6 +437,10 @@ def render_html(rows: list[dict[str, Any]], files: ReportFiles) -> str:
             f'<figure><img src="{e(name)}" alt="{e(caption)}"><figcaption>{e(caption)}</figcaption></figure>'
             for name, caption in files.decision_figures
         ]
+    if files.failed_figures:
+        parts.append('<h2 class="failed">Figures that could not be drawn</h2>')
+        parts += ["<ul>", *(f'<li class="failed">{e(name)}: {e(why)}</li>' for name, why in files.failed_figures),
+                  "</ul>"]
     episode_header = [h for h, _, _ in _EPISODE_COLUMNS]
     parts += [
         "<h2>Episodes</h2>",

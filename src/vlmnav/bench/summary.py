@@ -30,6 +30,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
@@ -320,8 +321,24 @@ def table_cells(summary: list[SummaryRow]) -> tuple[list[str], list[list[str]]]:
     return [h for h, _ in TABLE_COLUMNS], [[f(r) for _, f in TABLE_COLUMNS] for r in summary]
 
 
+#: Characters of a label that Markdown (GitHub's, with its ``$`` math) would read as markup.
+_MARKDOWN_SPECIAL = re.compile(r"([\\`*_\[\]<>&~$|])")
+
+
+def markdown_text(text: str) -> str:
+    """``text`` as literal Markdown table-cell text: markup characters backslash-escaped
+    (HTML too, so a label cannot inject a tag), line breaks (which would end the table
+    row) turned into spaces.
+
+    >>> print(markdown_text("vlm <b>*gpt*</b> | $2\\nin"))
+    vlm \\<b\\>\\*gpt\\*\\</b\\> \\| \\$2 in
+    """
+    return _MARKDOWN_SPECIAL.sub(r"\\\1", " ".join(text.splitlines()))
+
+
 def markdown_table(summary: list[SummaryRow]) -> str:
-    """The summary as a GitHub Markdown table.
+    """The summary as a GitHub Markdown table; the suite and planner labels are literal text
+    (:func:`markdown_text`).
 
     >>> row = SummaryRow("paper", "dynus", "dynus", 15, 15, 0, 1.0, 41.2, 2.0, 35.5, 1.16, 0.86,
     ...                  50.0, 1.0, 0.0, None, 0.0, 0, 0.0, None, 0)
@@ -330,7 +347,9 @@ def markdown_table(summary: list[SummaryRow]) -> str:
     """
     header, cells = table_cells(summary)
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in cells]
+    # the text columns (suite, planner) come from the user; the others are numbers we format
+    lines += ["| " + " | ".join(markdown_text(c) if i < 2 else c.replace("|", "\\|") for i, c in enumerate(row)) + " |"
+              for row in cells]
     return "\n".join(lines) + "\n"
 
 

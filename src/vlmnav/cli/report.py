@@ -30,5 +30,7 @@ def register(subparsers) -> None:
 def main(args: argparse.Namespace) -> int:
     files = write_report(args.dir, episode=args.episode, figures=not args.no_figures)
     print_summary(files.summary)
+    for name, why in files.failed_figures:
+        print(f"figure {name} not drawn: {why}", file=sys.stderr)
     print(f"report: {files.html} (also {files.markdown.name}, {files.csv.name})", file=sys.stderr)
     return 0

@@ -285,7 +285,9 @@ def read_bag_occupancy_grids(
 
     Reads ROS 2 bags (sqlite3 or MCAP storage, the bag directory with its
     ``metadata.yaml``) and ROS 1 ``.bag`` files through ``rosbags`` (the optional extra
-    ``ros``). ``timestamp_ns`` is the time the bag recorded the message at.
+    ``ros``). ``timestamp_ns`` is the time the bag recorded the message at. ROS 2 bags
+    without stored message definitions (what ``ros2 bag record`` writes on Humble and
+    older) are decoded with the Humble message types.
 
     Parameters
     ----------
@@ -306,13 +308,19 @@ def read_bag_occupancy_grids(
     """
     try:
         from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
     except ImportError:
         raise missing_extra("rosbags", "ros") from None
     path = Path(bag_path)
     if not path.exists():
         raise MapError(f"bag {str(path)!r} does not exist")
     _check_thresholds(occupied_threshold, free_threshold)
-    with _bag_errors(path), AnyReader([path]) as reader:
+    # rosbag2 bags recorded on Humble and older store no message definitions (metadata
+    # version < 8, no message_definitions table); rosbags then needs a typestore to
+    # decode them. OccupancyGrid is the same in every ROS 2 distribution. Bags that do
+    # store their definitions (and ROS 1 bags, which always do) use their own.
+    typestore = get_typestore(Stores.ROS2_HUMBLE)
+    with _bag_errors(path), AnyReader([path], default_typestore=typestore) as reader:
         topics = {c.topic for c in reader.connections if c.msgtype == OCCUPANCY_GRID_TYPE}
         if topic is not None:
             topics &= {topic}
@@ -322,13 +330,18 @@ def read_bag_occupancy_grids(
             raise MapError(
                 f"bag {str(path)!r} has no {wanted} {OCCUPANCY_GRID_TYPE}; its topics: {found or 'none'}"
             )
-    return _bag_grids(AnyReader, path, topics, occupied_threshold, free_threshold)
+    return _bag_grids(AnyReader, typestore, path, topics, occupied_threshold, free_threshold)
 
 
 def _bag_grids(
-    reader_type: Any, path: Path, topics: set[str], occupied_threshold: int, free_threshold: int
+    reader_type: Any,
+    typestore: Any,
+    path: Path,
+    topics: set[str],
+    occupied_threshold: int,
+    free_threshold: int,
 ) -> Iterator[tuple[int, Grid2D]]:
-    with _bag_errors(path), reader_type([path]) as reader:
+    with _bag_errors(path), reader_type([path], default_typestore=typestore) as reader:
         connections = [
             c for c in reader.connections if c.msgtype == OCCUPANCY_GRID_TYPE and c.topic in topics
         ]

@@ -4,6 +4,7 @@ Left, the map exactly as the model saw it (:func:`~vlmnav.render.image.render_wi
 middle, one coloured square per candidate with its normalized median belief;
 right, the same with the median absolute deviation of the belief. The chosen
 candidate (highest belief, ties to the one nearer the robot) is framed in red.
+Labels are drawn as plain text (a ``$`` in one is not mathtext).
 
 The figure is a plain :class:`matplotlib.figure.Figure` on the Agg canvas: no
 pyplot, no window, no global state.
@@ -60,7 +61,7 @@ def _ordered(view: PlanningView, scores: list[CandidateScore]) -> list[Candidate
 def _squares(ax, scores, values, cmap_name: str, vmax: float, chosen: str | None, title: str) -> None:
     cmap = colormaps[cmap_name]
     norm = Normalize(0.0, vmax, clip=True)
-    ax.set_title(title)
+    ax.set_title(title, parse_math=False)
     # at least MIN_SLOTS rows, so that a few candidates do not give giant squares
     ax.set_xlim(-0.05, 1.05)
     ax.set_ylim(max(len(scores), MIN_SLOTS) - 0.5, -0.5)
@@ -74,7 +75,8 @@ def _squares(ax, scores, values, cmap_name: str, vmax: float, chosen: str | None
         r, g, b = face[:3]
         text_colour = "black" if 0.2126 * r + 0.7152 * g + 0.0722 * b > 0.45 else "white"
         ax.text(0.5, i, f"{s.label}\n{v:.2f}" if finite else f"{s.label}\n–",
-                ha="center", va="center", fontsize=10, color=text_colour, fontweight="bold")
+                ha="center", va="center", fontsize=10, color=text_colour, fontweight="bold",
+                parse_math=False)
 
 
 def decision_figure(view: PlanningView, scores: list[CandidateScore],
@@ -105,7 +107,7 @@ def decision_figure(view: PlanningView, scores: list[CandidateScore],
             ax.set_title(title)
             ax.axis("off")
             ax.text(0.5, 0.5, "no scores", ha="center", va="center", transform=ax.transAxes)
-    fig.suptitle(f"decision: {chosen}" if chosen else "no decision", fontsize=13)
+    fig.suptitle(f"decision: {chosen}" if chosen else "no decision", fontsize=13, parse_math=False)
     if path is not None:
         fig.savefig(Path(path), format="png")
     return fig

@@ -36,6 +36,7 @@ def path_figure(
     max_speed: float | None = None,
     optimal_xy: np.ndarray | None = None,
     crop_margin_m: float | None = 3.0,
+    optimal_label: str = "shortest path",
 ):
     """Draw ``episodes``' timed trajectories on ``grid``, coloured by speed.
 
@@ -47,13 +48,16 @@ def path_figure(
         One or more results with a ``trajectory`` (``xy`` and ``speed``); several are
         overlaid on one colour scale (trials of one route).
     title
-        Figure title; default: planner and world of the first episode.
+        Figure title; default: planner and world of the first episode. Drawn as plain
+        text: a ``$`` (a price in a planner's label, say) is not mathtext.
     max_speed
         Top of the colour scale (m/s); default: the fastest sample.
     optimal_xy
         The true shortest path, drawn as a thin dashed line when given.
     crop_margin_m
         Show only the paths' bounding box plus this margin (``None``: the whole map).
+    optimal_label
+        The legend's name of ``optimal_xy``.
 
     Returns
     -------
@@ -84,7 +88,7 @@ def path_figure(
               interpolation="nearest")
     if optimal_xy is not None and len(optimal_xy) > 1:
         o = np.asarray(optimal_xy, float)
-        ax.plot(o[:, 0], o[:, 1], "--", color="0.25", lw=0.9, label="shortest path")
+        ax.plot(o[:, 0], o[:, 1], "--", color="0.25", lw=0.9, label=optimal_label)
     line = None
     for xy, speed in tracks:
         if len(xy) < 2:
@@ -117,9 +121,11 @@ def path_figure(
     if title is None:
         lengths = ", ".join(f"{e.path_length_m:.1f}" for e in episodes)
         title = f"{first.planner} on {first.world}: {lengths} m"
-    ax.set_title(title)
+    ax.set_title(title, parse_math=False)
     # below the map, where it hides no part of a path
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=8, frameon=False)
+    legend = ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=8, frameon=False)
+    for text in legend.get_texts():
+        text.set_parse_math(False)
     return fig
 
 

@@ -20,6 +20,9 @@ the robot drives straight to it, ending the episode.
   goal is reached. ``terminated``: goal reached, or the robot cannot go on
   (the goal walled off in its map); ``truncated``: a budget ran out (steps,
   simulated time, stuck) or ``max_decisions`` decisions were made.
+* Stepping an episode that has ended (``terminated`` or ``truncated``) raises
+  :class:`ResetNeededError` (as stepping before the first ``reset()`` does): call
+  ``reset()`` to start the next one.
 * **render** ``render_mode="rgb_array"``: the rendered VLM map (legend colours,
   labels) as an ``(H, W, 3)`` ``uint8`` array.
 
@@ -57,6 +60,14 @@ from vlmnav.sim.sensor import RangeSensor
 from vlmnav.sim.worlds import World, load_world, optimal_path
 
 ENV_ID = "vlmnav/SubgoalNav-v0"
+
+
+class ResetNeededError(ConfigError, gymnasium.error.ResetNeeded):
+    """``step()`` before the first ``reset()`` or after the episode ended: call ``reset()``.
+
+    Both a :class:`~vlmnav.errors.ConfigError` and Gymnasium's ``ResetNeeded`` (what its
+    order-enforcing wrapper raises for a step before the first reset).
+    """
 
 
 class _Agent:
@@ -123,6 +134,7 @@ class SubgoalNavEnv(gymnasium.Env):
         self._run: EpisodeRun | None = None
         self._view: PlanningView | None = None
         self._trigger = "start"
+        self._ended = False  # the episode returned terminated or truncated
 
     # -- Gymnasium API ---------------------------------------------------------
 
@@ -144,12 +156,18 @@ class SubgoalNavEnv(gymnasium.Env):
         result = EpisodeResult("agent", self.world.name, start, goal, seed, False, "", optimal_length_m=best[1])
         self._run = EpisodeRun(self.world, goal, _Agent(), self.settings, sensor, start, result)
         self._run.takeoff()
+        self._ended = False
         self._trigger = "start"
         self._view = self._planning_view()
         return self._observation(), self._info(None)
 
     def step(self, action):
         run = self._require_run()
+        if self._ended:
+            # stepping on would pay the success bonus again and finish the result twice
+            raise ResetNeededError(
+                f"the episode has ended ({run.result.reason}); call reset() before step()"
+            )
         view = self._view
         before = polyline_length(np.asarray(run.driven))
         action = int(action)
@@ -181,6 +199,7 @@ class SubgoalNavEnv(gymnasium.Env):
             reason = f"decision budget: {self.max_decisions} decisions"
         if terminated or truncated:
             run.finish(reason)
+            self._ended = True
         # the observation of the state the step led to, the last one too (a truncated
         # episode's value is bootstrapped from it)
         self._view = self._planning_view()
@@ -200,7 +219,7 @@ class SubgoalNavEnv(gymnasium.Env):
 
     def _require_run(self) -> EpisodeRun:
         if self._run is None:
-            raise ConfigError("call reset() before step()")
+            raise ResetNeededError("call reset() before step()")
         return self._run
 
     def _drive_until_trigger(self) -> str | None:
