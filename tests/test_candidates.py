@@ -195,16 +195,92 @@ def test_labels_follow_reading_order_and_cap():
     assert len(capped.candidates) == 1
 
 
-def test_goal_outside_the_map_and_robot_in_a_wall():
+def test_robot_in_a_wall_or_off_the_map():
     g = corridor()
-    with pytest.raises(PoseError, match="goal .* outside the map"):
-        build_planning_view(g, (3.0, 5.0), (40.0, 5.0))
     with pytest.raises(PoseError, match="robot .* inside an obstacle"):
         build_planning_view(g, (3.05, 3.95), (10.0, 5.0))
     with pytest.raises(PoseError, match="robot .* outside the map"):
         build_planning_view(g, (-3.0, 5.0), (10.0, 5.0))
     with pytest.raises(PoseError, match="position must be finite"):
         build_planning_view(g, (float("nan"), 5.0), (10.0, 5.0))
+
+
+def _growing_corridor():
+    """A walled corridor (y 0.5 .. 3.5 m) seen from x = 3 to 11 m, open east, and a side wall
+    at x = 6 m from y = 0.5 to 2.5: a SLAM map of 12 x 4 m that has grown no farther."""
+    s = np.full((120, 40), UNKNOWN, np.uint8)
+    s[30:110, 5:35] = FREE
+    s[30:110, 4] = s[30:110, 35] = OCCUPIED
+    s[60, 5:25] = OCCUPIED
+    return s
+
+
+def _summary(view):
+    return (
+        view.target.label, view.target.map_rc, view.goal_rc, view.goal_reachable,
+        [(c.label, c.kind, c.map_rc, np.round(c.world, 9).tolist(), round(c.geodesic_m, 9))
+         for c in view.candidates],
+    )
+
+
+@pytest.mark.parametrize("mode", ["robot", "fit"])
+@pytest.mark.parametrize(
+    "goal, pad",
+    [
+        ((15.0, 3.0), ((0, 60), (0, 0))),    # east, in the window
+        ((60.0, 3.0), ((0, 500), (0, 0))),   # east, far beyond the window: P on its border
+        ((-5.0, 3.0), ((60, 0), (0, 0))),    # west (padded on the low side by 15 blocks of 4)
+        ((8.0, -6.0), ((0, 0), (80, 0))),    # south, past the corridor's wall
+        ((30.0, 30.0), ((0, 200), (0, 300))),  # north-east, both axes
+    ],
+)
+def test_a_goal_off_the_map_is_planned_for_as_on_the_map_padded_to_hold_it(mode, goal, pad):
+    # the same observations in an array padded with unknown cells that covers the goal
+    s = _growing_corridor()
+    settings = Settings().updated(window={"mode": mode})
+    padded = Grid2D(np.pad(s, pad), 0.1, (-pad[0][0] * 0.1, -pad[1][0] * 0.1))
+    off = build_planning_view(Grid2D(s, 0.1), (6.0, 3.0), goal, settings)
+    on = build_planning_view(padded, (6.0, 3.0), goal, settings)
+    assert _summary(off) == _summary(on)
+    assert off.candidates  # something to score, not a failure
+
+
+def test_a_goal_beyond_a_growing_map_gives_straight_on_at_its_known_end():
+    # the goal 3 m past the map's east edge (x = 12 m): nothing known reaches it; straight
+    # on is where the robot's line (y = 3.0 m) leaves the known corridor, in its last free
+    # column, x = 10.9 .. 11.0 m. The window (60 blocks of 0.4 m, centred on the robot and
+    # on the lattice of 4 cells) has its corner at (-6.0, -8.8) m, so the goal's block is
+    # column (15 + 6) / 0.4 = 52.5 -> 52, and (3 + 8.8) / 0.4 = 29.5 -> 29, row 59 - 29
+    view = build_planning_view(Grid2D(_growing_corridor(), 0.1), (6.0, 3.0), (15.0, 3.0))
+    assert view.target.label == "G" and not view.goal_reachable
+    assert view.window.cell0 == (-60, -88)
+    assert view.goal_cell == (150, 30) and view.goal_rc == (30, 52)
+    p = view.candidate("P")
+    assert p.kind == "projection" and p.world == pytest.approx((10.95, 3.05))
+    assert {c.kind for c in view.candidates} == {"frontier", "projection"}
+
+
+def test_bad_positions_are_pose_errors_naming_them():
+    g = corridor()
+    cases = [
+        (dict(robot_xy=None), "robot position must be two numbers"),
+        (dict(goal_xy="here"), "goal position must be two numbers"),
+        (dict(goal_xy=(float("inf"), 5.0)), "goal position must be finite"),
+        (dict(exclude_xy=[(9.0, 5.0, 1.5)]), r"exclude_xy\[0\] must be a point \(x, y\)"),
+        (dict(exclude_xy=(9.0, 5.0)), r"exclude_xy\[0\] must be a point"),  # one point, not a list
+        (dict(exclude_xy=5), "exclude_xy must be a sequence"),
+    ]
+    for change, message in cases:
+        args = dict(robot_xy=(3.0, 5.0), goal_xy=(12.0, 5.0), exclude_xy=()) | change
+        with pytest.raises(PoseError, match=message):
+            build_planning_view(g, args["robot_xy"], args["goal_xy"], exclude_xy=args["exclude_xy"])
+
+
+def test_exclude_xy_none_is_no_place_left_out():
+    g = twin_corridors()
+    none = build_planning_view(g, (6.0, 4.5), (18.0, 4.5), exclude_xy=None)
+    empty = build_planning_view(g, (6.0, 4.5), (18.0, 4.5))
+    assert none.excluded_xy == () and _summary(none) == _summary(empty)
 
 
 SCRIPT = """

@@ -53,7 +53,6 @@ ROBOT_GOAL = ["--robot", "30", "10", "--goal", "36", "42"]
     [
         (["nosuchmap", *ROBOT_GOAL], "no map file or bundled map named 'nosuchmap'"),
         (["willow", "--robot", "-50", "10", "--goal", "36", "42"], "robot (-50, 10) is outside"),
-        (["willow", "--robot", "30", "10", "--goal", "500", "42"], "goal (500, 42) is outside"),
         (["willow", *ROBOT_GOAL, "--observed-radius", "-1"], "--observed-radius must be positive"),
     ],
 )
@@ -62,6 +61,13 @@ def test_errors_are_one_line(capsys, argv, needle):
     err = capsys.readouterr().err
     assert err.startswith("vlmnav candidates: error:") and needle in err
     assert "Traceback" not in err and err.count("\n") == 1
+
+
+def test_a_goal_beyond_the_map_is_planned_for(capsys):
+    # willow spans x -0.6 .. 60.1 m: a goal at x = 500 m lies beyond it, in unknown space
+    assert main(["candidates", "willow", "--robot", "30", "10", "--goal", "500", "42"]) == 0
+    out = capsys.readouterr().out
+    assert "candidates; window 60 x 60 cells" in out
 
 
 def test_console_script_runs():

@@ -54,6 +54,28 @@ def test_a_band_of_many_fine_layers_counts_them_all():
     assert g.states[:, 0].tolist() == [FREE, FREE, UNKNOWN, OCCUPIED]
 
 
+def test_band_layers_beyond_the_voxel_array_count_as_unobserved():
+    # a 1.0-2.0 m band of 0.1 m voxels is 10 layers (centres 1.05 .. 1.95 m); the default
+    # fraction 0.5 needs 5 of them seen free, wherever the array ends
+    def column(top_layers, free_layers, origin_z=0.0):
+        s = np.full((1, 1, top_layers), UNKNOWN, np.uint8)
+        s[0, 0, free_layers] = FREE
+        return int(flatten_band(VoxelGrid(s, 0.1, (0.0, 0.0, origin_z)), 1.0, 2.0).states[0, 0])
+
+    assert column(11, slice(10, 11)) == UNKNOWN  # array to 1.1 m: 1 of 10 seen
+    assert column(30, slice(10, 11)) == UNKNOWN  # the same in an array to 3.0 m
+    assert column(14, slice(10, 14)) == UNKNOWN  # array to 1.4 m, all 4 seen: 4 of 10
+    assert column(15, slice(10, 15)) == FREE     # array to 1.5 m, all 5 seen: 5 of 10
+    assert column(16, slice(10, 16)) == FREE     # 6 of 10
+    # array from 1.5 m up (origin z 1.5): layers 0 .. 4 are the band's top 5 of 10
+    assert column(5, slice(0, 5), origin_z=1.5) == FREE
+    assert column(4, slice(0, 4), origin_z=1.5) == UNKNOWN
+    # occupied anywhere in the part of the band the array holds still blocks
+    s = np.full((1, 1, 12), FREE, np.uint8)
+    s[0, 0, 11] = OCCUPIED
+    assert int(flatten_band(VoxelGrid(s, 0.1), 1.0, 2.0).states[0, 0]) == OCCUPIED
+
+
 def test_band_outside_grid_is_an_error():
     with pytest.raises(MapError, match="height band"):
         flatten_band(room_with_table(), 5.0, 6.0)
@@ -239,3 +261,14 @@ def test_a_fitted_window_of_one_cell_is_an_error():
 def test_states_out_of_range_are_refused_not_wrapped(values):
     with pytest.raises(MapError, match=f"found {values[0]}"):
         Grid2D(np.array([values]), 0.1)
+
+
+def test_reachable_near_a_point_off_the_map():
+    # 2 x 2 m all free, no wall: a 0.3 m robot reaches every cell. Cell x 23, 0.35 m past
+    # the east edge, has reachable cells within the radius + 2 cells = 5 cells: the
+    # nearest is the edge cell x 19 on its row, 4 cells off, in a straight line through
+    # cells off the map, which are unknown, not walls; 2 m past the edge there is none
+    rm = reachable_map(Grid2D(np.full((20, 20), FREE, np.uint8), 0.1), (1.0, 1.0), 0.3)
+    assert rm.reachable_near((23, 10)) == (19, 10)
+    assert rm.reachable_near((40, 10)) is None
+    assert rm.reachable_near((-40, -40)) is None

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from maps_handmade import corridor, twin_corridors
 
-from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.planner.planner import Planner
 from vlmnav.scoring.base import CandidateScore, ScoreResult
 from vlmnav.scoring.greedy import GreedyFrontierScorer
+from vlmnav.settings import Settings
 
 
 class FixedScorer:
@@ -163,3 +164,152 @@ def test_a_nan_belief_sends_the_decision_to_the_fallback_whatever_its_place(nan_
     greedy = Planner(scorer=GreedyFrontierScorer()).decide(twin_corridors(), (6.0, 4.5), (18.0, 4.5))
     assert d.source == "fallback" and d.scorer == "greedy" and "custom returned no usable beliefs" in d.fallback_reason
     assert d.label == greedy.label
+
+
+def _corridor_free_to(ix):
+    """A corridor (y 0.5 .. 3.5 m) walled north and south, seen free from x = 3 m to ix / 10 m."""
+    s = np.full((120, 40), UNKNOWN, np.uint8)
+    s[30:ix, 5:35] = FREE
+    s[30:ix, 4] = s[30:ix, 35] = OCCUPIED
+    return Grid2D(s, 0.1)
+
+
+class Returns:
+    """A scorer that returns whatever it is given, to check what the planner does with it."""
+
+    name = "custom"
+
+    def __init__(self, make):
+        self.make = make
+
+    def score(self, view):
+        return self.make(view)
+
+
+@pytest.mark.parametrize(
+    "make, reason",
+    [
+        (lambda v: None, "custom returned NoneType, not a ScoreResult"),
+        (lambda v: ScoreResult(None, source="custom"), "custom returned scores NoneType, not a list of CandidateScore"),
+        (lambda v: ScoreResult([CandidateScore("P", None)], source="custom"),
+         "custom gave 'P' the belief None (NoneType), not a number"),
+        (lambda v: ScoreResult([CandidateScore("P", "0.9")], source="custom"),
+         "custom gave 'P' the belief '0.9' (str), not a number"),
+    ],
+)
+def test_a_scorer_answer_of_the_wrong_type_ends_in_the_fallback(make, reason):
+    planner = Planner(scorer=Returns(make), fallback=GreedyFrontierScorer())
+    g = corridor()  # open east, the goal beyond: one candidate, straight on (P)
+    for d in (planner.decide(g, (3.0, 5.0), (18.0, 5.0)),
+              asyncio.run(planner.adecide(g, (3.0, 5.0), (18.0, 5.0)))):
+        assert [c.label for c in d.candidates] == ["P"]
+        assert d.source == "fallback" and d.scorer == "greedy" and d.label == "P"
+        assert d.fallback_reason == reason
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), None, "here"])
+def test_a_goal_that_is_no_finite_point_holds_the_robot_still(bad):
+    d = Planner(scorer=GreedyFrontierScorer()).decide(corridor(), (3.0, 5.0), (bad, 5.0) if bad != "here" else bad)
+    assert d.source == "fallback" and d.label == ""
+    assert d.subgoal_xy == (3.0, 5.0) and "holding still" in d.fallback_reason
+
+
+def test_a_robot_position_that_is_no_finite_point_heads_for_the_goal():
+    for bad in [None, (float("nan"), 5.0), "here"]:
+        d = Planner(scorer=GreedyFrontierScorer()).decide(corridor(), bad, (12.0, 5.0))
+        assert d.source == "fallback" and d.subgoal_xy == (12.0, 5.0)
+        assert "robot position must be" in d.fallback_reason
+
+
+def test_neither_robot_nor_goal_a_finite_point_is_a_pose_error():
+    from vlmnav.errors import PoseError
+
+    with pytest.raises(PoseError, match="no subgoal"):
+        Planner().decide(corridor(), (float("nan"), 0.0), None)
+    with pytest.raises(PoseError, match="no subgoal"):
+        asyncio.run(Planner().adecide(corridor(), None, (float("inf"), 0.0)))
+
+
+@pytest.mark.parametrize(
+    "exclude, message",
+    [([(9.0, 5.0, 1.5)], "exclude_xy[0] must be a point (x, y)"), ([(1.0, 2.0), "ab"], "exclude_xy[1]")],
+)
+def test_bad_exclude_xy_gives_a_fallback_decision(exclude, message):
+    d = Planner(scorer=GreedyFrontierScorer()).decide(corridor(), (3.0, 5.0), (18.0, 5.0), exclude_xy=exclude)
+    assert d.source == "fallback" and message in d.fallback_reason and d.subgoal_xy == (18.0, 5.0)
+
+
+def test_exclude_xy_none_leaves_nothing_out():
+    planner = Planner(scorer=GreedyFrontierScorer())
+    a = planner.decide(twin_corridors(), (6.0, 4.5), (18.0, 4.5), exclude_xy=None)
+    b = planner.decide(twin_corridors(), (6.0, 4.5), (18.0, 4.5))
+    assert a.source == "greedy" and (a.label, a.subgoal_xy) == (b.label, b.subgoal_xy)
+
+
+def test_a_goal_off_the_map_is_scored_not_refused():
+    # the corridor is seen free to x = 11 m, the map ends at 12 m and the goal is at 15 m:
+    # greedy picks straight on, the corridor's east end on the robot's line
+    d = Planner(scorer=GreedyFrontierScorer()).decide(_corridor_free_to(110), (6.0, 2.0), (15.0, 2.0))
+    assert d.source == "greedy" and d.label == "P"
+    assert d.subgoal_xy == pytest.approx((10.95, 2.05))
+
+
+@pytest.mark.parametrize("case", ["direct", "scored", "beyond view", "no view"])
+def test_timings_have_the_same_keys_sync_and_async(case):
+    planner = Planner(scorer=GreedyFrontierScorer())
+    robot, goal = (3.0, 5.0), (18.0, 5.0)
+    g, exclude = corridor(), ()
+    if case == "direct":
+        g, goal = corridor(east_open=False), (12.0, 5.0)
+    elif case == "beyond view":
+        s = np.full((600, 40), UNKNOWN, np.uint8)
+        s[:500, 5:35] = FREE
+        s[:500, 4] = s[:500, 35] = OCCUPIED
+        g, robot, goal = Grid2D(s, 0.1), (2.0, 2.0), (55.0, 2.0)
+        exclude = [c.world for c in planner.decide(g, robot, goal).candidates]
+    elif case == "no view":
+        robot = (-5.0, 5.0)
+    a = planner.decide(g, robot, goal, exclude)
+    b = asyncio.run(planner.adecide(g, robot, goal, exclude))
+    assert a.source == b.source and a.beyond_view == b.beyond_view == (case == "beyond view")
+    assert sorted(a.timings) == sorted(b.timings) == ["perception_s", "scoring_s", "total_s"]
+    assert a.source == {"direct": "direct", "scored": "greedy"}.get(case, "fallback")
+
+
+def test_the_same_voxel_observations_in_a_shorter_array_give_the_same_decision():
+    # only the layer z 1.0-1.1 m of a 10 x 3 m area was observed free; the robot's band is
+    # 1.0-2.0 m, of which 1 layer in 10 is no evidence of free space: nothing is known
+    # free, so there is no frontier to go to, in an array to 3.0 m as in one to 1.1 m
+    tall = np.full((100, 30, 30), UNKNOWN, np.uint8)
+    tall[:, :, 10] = FREE
+    planner = Planner(scorer=GreedyFrontierScorer())
+    for top in (30, 11):
+        d = planner.decide(VoxelGrid(tall[:, :, :top].copy(), 0.1), (1.0, 1.5), (9.0, 1.5))
+        assert d.source == "fallback" and "no reachable frontier" in d.fallback_reason
+    # observed free over 5 of the 10 layers (1.0-1.5 m, an array to 1.5 m): free, and the
+    # goal 8 m along it is reachable
+    short = np.full((100, 30, 15), UNKNOWN, np.uint8)
+    short[:, :, 10:15] = FREE
+    assert planner.decide(VoxelGrid(short, 0.1), (1.0, 1.5), (9.0, 1.5)).source == "direct"
+
+
+@pytest.mark.parametrize(
+    "section, values",
+    [
+        ("candidates", {"straight_on_cell_m": 1e6, "straight_on_far_cell_m": 1e6}),
+        ("window", {"size_m": 200.0}),
+        ("robot", {"radius_m": 10.0}),
+    ],
+)
+def test_the_largest_settings_accepted_still_give_a_decision(section, values):
+    # the goal in the window, 1 m past the corridor's seen end: straight on is searched. A
+    # block of that search larger than the map is the whole map (not a block of 10^7 cells
+    # a side); a 10 m robot fits nowhere in a 2 m corridor: no planning view, a fallback
+    # toward the goal
+    d = Planner(Settings().updated(**{section: values}), scorer=GreedyFrontierScorer()).decide(
+        corridor(), (6.0, 5.0), (16.0, 5.0)
+    )
+    if section == "robot":
+        assert d.source == "fallback" and "no room" in d.fallback_reason and d.subgoal_xy == (16.0, 5.0)
+    else:
+        assert d.source == "greedy" and d.label in {c.label for c in d.candidates}

@@ -28,11 +28,12 @@ import numpy as np
 
 from vlmnav.candidates.frontier import frontier_clusters, frontier_mask
 from vlmnav.candidates.model import Candidate
-from vlmnav.errors import MapError
-from vlmnav.maps.grid import OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
+from vlmnav.errors import MapError, PoseError
+from vlmnav.maps.grid import OCCUPIED, UNKNOWN, Grid2D, VoxelGrid, finite_xy
 from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.projection import (
     bounding_box,
+    crop_padded,
     dilate_disk,
     flatten_band,
     nearest_true,
@@ -59,7 +60,8 @@ class PlanningView:
 
     ``distance_from_robot`` holds geodesic metres through known free space from the
     robot (``inf`` where unreachable or outside the searched region, which covers
-    the window with a margin).
+    the window with a margin). ``goal_cell`` may lie outside ``map`` (a map that has
+    not grown as far as the goal yet): cells outside the map are unknown.
     """
 
     map: Grid2D
@@ -155,8 +157,14 @@ def build_planning_view(
     ``candidates.exclude_radius_m`` of one are left out, so that the same
     unreachable subgoal is not chosen again and again.
 
+    The goal may lie outside the map (a growing SLAM map that does not reach it yet):
+    the view is then the one of the same map padded with unknown cells just far enough
+    to hold the goal (on the low sides by a multiple of the window's down-sampling
+    factor, which keeps its block lattice).
+
     Raises :class:`~vlmnav.errors.PoseError` when the robot is outside the map or in a
-    wall, or the goal is outside the map.
+    wall, when ``robot_xy`` or ``goal_xy`` is not a finite point ``(x, y)``, or when
+    ``exclude_xy`` is not a sequence of finite points ``(x, y)`` (``None``: none).
 
     Examples
     --------
@@ -174,10 +182,11 @@ def build_planning_view(
     [9.95, 2.05]
     """
     settings = settings or Settings()
+    robot_xy = finite_xy(robot_xy, "robot position")
+    goal_xy = finite_xy(goal_xy, "goal position")
+    excluded = _points(exclude_xy, "exclude_xy")
     grid = to_2d(occupancy, settings)
-    robot_xy = (float(robot_xy[0]), float(robot_xy[1]))
-    goal_xy = (float(goal_xy[0]), float(goal_xy[1]))
-    goal_cell = grid.cell_of(goal_xy, "goal")
+    goal_cell = grid.world_to_cell(goal_xy)  # may lie outside the map: unknown there
     rm = reachable_map(grid, robot_xy, settings.robot.radius_m)
     observed = grid  # as sensed (rm.grid shows free only what the robot's body can cover)
     grid, passable, robot_cell = rm.grid, rm.passable, rm.robot_cell
@@ -196,6 +205,15 @@ def build_planning_view(
     region = (
         slice(max(x0 - margin, 0), min(x0 + span + margin, grid.shape[0])),
         slice(max(y0 - margin, 0), min(y0 + span + margin, grid.shape[1])),
+    )
+    # A goal off the map is planned for as on the map padded with unknown cells just far
+    # enough to hold it (cells [pad_lo, pad_hi)): the searches for straight on, through
+    # space not seen occupied, run on that. Known space, and so the rest, lies in the map.
+    pad_lo = np.minimum(goal_cell, 0)
+    pad_hi = np.maximum(np.add(goal_cell, 1), grid.shape)
+    around = (
+        slice(max(x0 - margin, int(pad_lo[0])), min(x0 + span + margin, int(pad_hi[0]))),
+        slice(max(y0 - margin, int(pad_lo[1])), min(y0 + span + margin, int(pad_hi[1]))),
     )
     # The graph needs only the box of the robot's reachable cells in the region (its cost
     # grows with its area, and a growing map is mostly unknown): paths never leave it.
@@ -255,28 +273,31 @@ def build_planning_view(
         radius_cells = settings.robot.radius_m / r
 
         def way_on(part: tuple[slice, slice], toward, cell_m: float) -> tuple[int, int] | None:
-            """:func:`_way_on` on the map cut to ``part``, ending at the window's edge."""
+            """:func:`_way_on` on the map cut to ``part`` (unknown where ``part`` runs past the
+            map's edge, toward a goal off it), ending at the window's edge."""
             lo = (part[0].start, part[1].start)
             inside = np.zeros((part[0].stop - lo[0], part[1].stop - lo[1]), bool)
             inside[max(x0 - lo[0], 0) : max(x0 + span - lo[0], 0),
                    max(y0 - lo[1], 0) : max(y0 + span - lo[1], 0)] = True
             cell = _way_on(
-                observed.states[part], passable[part], (robot_cell[0] - lo[0], robot_cell[1] - lo[1]),
+                crop_padded(observed.states, part, UNKNOWN), crop_padded(passable, part, False),
+                (robot_cell[0] - lo[0], robot_cell[1] - lo[1]),
                 (toward[0] - lo[0], toward[1] - lo[1]), radius_cells, max(1, round(cell_m / r)), inside,
             )
             return None if cell is None else (cell[0] + lo[0], cell[1] + lo[1])
 
         toward = goal_cell if goal_in_window else target.cell
-        straight_on_cell = way_on(region, toward, settings.candidates.straight_on_cell_m)
+        straight_on_cell = way_on(around, toward, settings.candidates.straight_on_cell_m)
         if straight_on_cell is None:
             # seen walls block every way in the region: the way on leaves it (back along a
             # corridor, say), which DYNUS, searching its whole map, follows. Search the seen
             # part of the map with the goal and a margin (beyond it all is unknown, so the way
             # can go round), coarser, and stop where the way leaves the window if it is still
             # known there.
-            seen = np.argwhere(observed.states != UNKNOWN)
-            lo = np.maximum(np.minimum(seen.min(axis=0), goal_cell) - margin, 0)
-            hi = np.minimum(np.maximum(seen.max(axis=0), goal_cell) + margin + 1, grid.shape)
+            ends = np.array([goal_cell, robot_cell])
+            seen = np.concatenate([np.argwhere(observed.states != UNKNOWN), ends])
+            lo = np.maximum(seen.min(axis=0) - margin, pad_lo)
+            hi = np.minimum(seen.max(axis=0) + margin + 1, pad_hi)
             part = (slice(int(lo[0]), int(hi[0])), slice(int(lo[1]), int(hi[1])))
             straight_on_cell = way_on(part, goal_cell, settings.candidates.straight_on_far_cell_m)
 
@@ -322,7 +343,6 @@ def build_planning_view(
                 straight_on = None
         if straight_on is not None:
             special.append(straight_on)
-    excluded = [(float(x), float(y)) for x, y in exclude_xy]
     if excluded:
         radius = settings.candidates.exclude_radius_m
 
@@ -349,8 +369,23 @@ def build_planning_view(
         candidates=tuple(candidates),
         distance_from_robot=distance,
         settings=settings,
-        excluded_xy=tuple(excluded),
+        excluded_xy=excluded,
     )
+
+
+def _points(points, what: str) -> tuple[tuple[float, float], ...]:
+    """Finite ``(x, y)`` points of a sequence of them (``None``: none); :class:`PoseError`
+    naming ``what`` otherwise (a 3D point too: its z would be dropped unseen)."""
+    if points is None:
+        return ()
+    if isinstance(points, (str, bytes)) or not hasattr(points, "__iter__"):
+        raise PoseError(f"{what} must be a sequence of (x, y) points, got {points!r}")
+    out = []
+    for i, p in enumerate(points):
+        if isinstance(p, (str, bytes)) or not hasattr(p, "__len__") or len(p) != 2:
+            raise PoseError(f"{what}[{i}] must be a point (x, y), got {p!r}")
+        out.append(finite_xy(p, f"{what}[{i}]"))
+    return tuple(out)
 
 
 def frontier_beyond_view(view: PlanningView) -> tuple[float, float] | None:
@@ -458,6 +493,7 @@ def _way_on(
     """
     if not known[start]:
         return None
+    k = max(1, min(k, max(states.shape)))  # a block larger than the map is the whole map
     occupied, known_blocks = _pool(states == OCCUPIED, k), _pool(known, k)
     optimistic = ~dilate_disk(occupied, radius_cells / k) | known_blocks
     end = nearest_true(optimistic, (target[0] // k, target[1] // k), radius_cells / k + 2)

@@ -130,7 +130,7 @@ class Grid2D:
 
     def world_to_cell(self, xy: Sequence[float]) -> tuple[int, int]:
         """Cell ``(ix, iy)`` containing world point ``xy`` (may lie outside the grid)."""
-        x, y = _finite_xy(xy)
+        x, y = finite_xy(xy)
         return (
             math.floor((x - self.origin[0]) / self.resolution),
             math.floor((y - self.origin[1]) / self.resolution),
@@ -190,12 +190,26 @@ class VoxelGrid:
         """World z of the centre of layer ``iz``."""
         return self.origin[2] + (iz + 0.5) * self.resolution
 
-    def layers_in_band(self, z_min: float, z_max: float) -> slice:
-        """Layers whose centres lie in ``[z_min, z_max]``."""
-        nz = self.shape[2]
+    def band_layers(self, z_min: float, z_max: float) -> tuple[int, int]:
+        """Layers ``(lo, hi)``, ``lo <= iz < hi``, of this grid's lattice whose centres lie
+        in ``[z_min, z_max]``, not cut to the array: layers below 0 or from ``nz`` on are
+        part of the band the grid holds nothing of (unobserved).
+
+        >>> import numpy as np
+        >>> VoxelGrid(np.zeros((1, 1, 11), np.uint8), 0.1).band_layers(1.0, 2.0)
+        (10, 20)
+        """
+        _check_band(z_min, z_max)
         lo = math.ceil((z_min - self.origin[2]) / self.resolution - 0.5 - 1e-9)
         hi = math.floor((z_max - self.origin[2]) / self.resolution - 0.5 + 1e-9)
-        lo, hi = max(lo, 0), min(hi, nz - 1)
+        return lo, max(hi + 1, lo)
+
+    def layers_in_band(self, z_min: float, z_max: float) -> slice:
+        """Layers of the array whose centres lie in ``[z_min, z_max]`` (the part of
+        :meth:`band_layers` the array holds); :class:`MapError` when there is none."""
+        nz = self.shape[2]
+        lo, hi = self.band_layers(z_min, z_max)
+        lo, hi = max(lo, 0), min(hi, nz) - 1
         if hi < lo:
             raise MapError(
                 f"height band [{z_min:g}, {z_max:g}] m holds no voxel layer of this grid "
@@ -204,13 +218,30 @@ class VoxelGrid:
         return slice(lo, hi + 1)
 
 
-def _finite_xy(xy: Sequence[float]) -> tuple[float, float]:
+def _check_band(z_min: float, z_max: float) -> None:
+    if not (math.isfinite(z_min) and math.isfinite(z_max)):
+        raise MapError(f"a height band must be finite, got [{z_min:g}, {z_max:g}] m")
+
+
+def finite_xy(xy: Sequence[float], what: str = "a position") -> tuple[float, float]:
+    """``(x, y)`` of a point given as a sequence of numbers (more entries, a z, are ignored),
+    as floats; :class:`PoseError`, naming ``what``, when it is not one or not finite.
+
+    >>> finite_xy((1, 2.5))
+    (1.0, 2.5)
+    >>> finite_xy(None, "robot_xy")
+    Traceback (most recent call last):
+    ...
+    vlmnav.errors.PoseError: robot_xy must be two numbers (x, y), got None
+    """
     try:
+        if isinstance(xy, (str, bytes)):  # "12" would give (1.0, 2.0)
+            raise TypeError
         x, y = float(xy[0]), float(xy[1])
-    except (TypeError, ValueError, IndexError):
-        raise PoseError(f"a position must be two numbers (x, y), got {xy!r}") from None
+    except (TypeError, ValueError, IndexError, KeyError):
+        raise PoseError(f"{what} must be two numbers (x, y), got {xy!r}") from None
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise PoseError(f"a position must be finite, got {xy!r}")
+        raise PoseError(f"{what} must be finite, got {xy!r}")
     return x, y
 
 

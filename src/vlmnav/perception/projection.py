@@ -4,7 +4,8 @@ Two steps, each a plain function:
 
 1. :func:`flatten_band` -- a 2D cell is *occupied* if any voxel of the robot's
    height band is occupied, *free* if none is and at least ``min_free_fraction``
-   of the band was observed free, else *unknown*.
+   of the band was observed free, else *unknown*. Layers of the band above or
+   below the voxel array count as unobserved.
 2. :func:`reachable_map` -- the robot's centre may stand on *passable* cells:
    known free and farther than the robot radius from every occupied cell. The
    passable cells connected to the robot form its reachable region (4-connected,
@@ -32,6 +33,11 @@ def flatten_band(
 ) -> Grid2D:
     """Collapse the voxels whose centres lie in ``[z_min, z_max]`` to a 2D map.
 
+    The fraction ``min_free_fraction`` is of the whole band: its layers above or below
+    the array are unobserved, as they would be in the same grid made taller with
+    unknown voxels. :class:`~vlmnav.errors.MapError` when no layer of the array lies
+    in the band.
+
     Examples
     --------
     A table top at 0.8 m: a ground robot sweeping 0.0-0.5 m fits under it,
@@ -45,6 +51,14 @@ def flatten_band(
     True
     >>> int(flatten_band(v, 0.0, 1.2).states[0, 0]) == OCCUPIED
     True
+
+    The grid is 1.2 m tall: of a 0.0-2.0 m band (20 layers) it holds 12, more than
+    half, observed free in a column without the table; of a 0.0-3.0 m band (30)
+    too few:
+
+    >>> s[0, 0, 8] = FREE
+    >>> [int(flatten_band(v, 0.0, z).states[0, 0]) == FREE for z in (2.0, 3.0)]
+    [True, False]
     """
     # z first and contiguous: numpy reduces over a leading axis many times faster. Two
     # copies (the band's bytes of each column, then their transpose) beat one strided one.
@@ -52,7 +66,8 @@ def flatten_band(
     columns = np.ascontiguousarray(voxels.states[:, :, voxels.layers_in_band(z_min, z_max)])
     band = np.ascontiguousarray(columns.reshape(nx * ny, -1).T).reshape(-1, nx, ny)
     occupied, free_count = stacked_states(band)
-    free_enough = free_count >= min_free_fraction * band.shape[0] - 1e-9
+    lo, hi = voxels.band_layers(z_min, z_max)  # the whole band, the array's part or not
+    free_enough = free_count >= min_free_fraction * (hi - lo) - 1e-9
     states = np.full(occupied.shape, UNKNOWN, np.uint8)
     states[free_enough] = FREE
     states[occupied] = OCCUPIED
@@ -129,19 +144,25 @@ class ReachableMap:
         which the straight line to ``cell`` crosses no wall, or ``None``: where the robot
         can get to a point that lies too close to a wall for its centre (a goal by a wall,
         the projection K on one) -- not to one behind the wall."""
-        xs, ys, near = disk_around(self.passable.shape, cell, self.radius_m / self.grid.resolution + 2)
+        radius = self.radius_m / self.grid.resolution + 2
+        xs, ys, near = disk_around(self.passable.shape, cell, radius)
         found = np.argwhere(self.passable[xs, ys] & near)
         if not len(found):
             return None
-        local = np.asarray(cell) - (xs.start, ys.start)
+        # the lines are checked on the disk's whole box: ``cell`` may lie off the map
+        # (a goal beyond a growing map's edge), where nothing is a wall
+        half = _cached_disk(float(radius)).shape[0] // 2
+        box = tuple(slice(int(c) - half, int(c) + half + 1) for c in cell[:2])
+        found = found + (xs.start - box[0].start, ys.start - box[1].start)
+        local = np.array([half, half])
         d2 = ((found - local) ** 2).sum(axis=1)
         found = found[np.lexsort((found[:, 1], found[:, 0], d2))]
-        open_ = self.grid.states[xs, ys] != OCCUPIED
+        open_ = crop_padded(self.grid.states != OCCUPIED, box, True)
         clear = np.flatnonzero(segments_clear(open_, local + 0.5, found + 0.5))
         if not len(clear):
             return None
         x, y = found[clear[0]]
-        return int(x + xs.start), int(y + ys.start)
+        return int(x + box[0].start), int(y + box[1].start)
 
 
 def reachable_map(
@@ -241,9 +262,29 @@ def disk_around(shape, cell, radius_cells: float) -> tuple[slice, slice, np.ndar
     d = _cached_disk(float(radius_cells))
     r = d.shape[0] // 2
     x0, y0 = int(cell[0]) - r, int(cell[1]) - r
-    xs = slice(max(x0, 0), min(x0 + 2 * r + 1, shape[0]))
-    ys = slice(max(y0, 0), min(y0 + 2 * r + 1, shape[1]))
+    # ``cell`` may lie off the grid: the slices are then cut to it, empty if need be
+    xs = _cut(x0, x0 + 2 * r + 1, shape[0])
+    ys = _cut(y0, y0 + 2 * r + 1, shape[1])
     return xs, ys, d[xs.start - x0 : xs.stop - x0, ys.start - y0 : ys.stop - y0]
+
+
+def _cut(start: int, stop: int, n: int) -> slice:
+    start = min(max(start, 0), n)
+    return slice(start, min(max(stop, start), n))
+
+
+def crop_padded(array: np.ndarray, part: tuple[slice, slice], fill) -> np.ndarray:
+    """``array[part]`` of a 2D array for slices that may run past its edges (negative
+    starts count from 0, not from the end): ``fill`` where they do.
+
+    >>> crop_padded(np.arange(6).reshape(2, 3), (slice(-1, 2), slice(1, 5)), -1).tolist()
+    [[-1, -1, -1, -1], [1, 2, -1, -1], [4, 5, -1, -1]]
+    """
+    (x0, x1), (y0, y1) = (part[0].start, part[0].stop), (part[1].start, part[1].stop)
+    out = np.full((max(x1 - x0, 0), max(y1 - y0, 0)), fill, array.dtype)
+    xs, ys = _cut(x0, x1, array.shape[0]), _cut(y0, y1, array.shape[1])
+    out[xs.start - x0 : xs.stop - x0, ys.start - y0 : ys.stop - y0] = array[xs, ys]
+    return out
 
 
 @lru_cache(maxsize=64)
@@ -256,8 +297,9 @@ def _cached_disk(radius_cells: float) -> np.ndarray:
 def nearest_true(mask: np.ndarray, cell, max_cells: float) -> tuple[int, int] | None:
     """Nearest ``True`` cell of ``mask`` to ``cell`` within ``max_cells`` cells (ties: lowest index)."""
     r = int(np.ceil(max_cells)) + 1
-    x0, y0 = max(cell[0] - r, 0), max(cell[1] - r, 0)
-    sub = mask[x0 : cell[0] + r + 1, y0 : cell[1] + r + 1]
+    xs, ys = _cut(cell[0] - r, cell[0] + r + 1, mask.shape[0]), _cut(cell[1] - r, cell[1] + r + 1, mask.shape[1])
+    x0, y0 = xs.start, ys.start
+    sub = mask[xs, ys]
     xs, ys = np.nonzero(sub)
     if len(xs) == 0:
         return None

@@ -25,6 +25,10 @@ class Decision:
     goal (:func:`~vlmnav.candidates.view.frontier_beyond_view`; ``beyond_view`` is then
     true: a frontier to drive to, and to give up if the robot cannot get there), or,
     with none, the goal itself (what DYNUS alone would do; ask again as the map grows).
+    ``subgoal_xy`` is always a finite point; ``subgoal`` is the chosen candidate, ``None``
+    when none was (a direct drive to a goal outside the window, the two cases above, no
+    planning view: then the subgoal is the goal, or the robot's own position when the
+    goal is no finite point).
     ``model_latency_s`` is the model's share of the latency as a simulated clock counts
     it (see :class:`~vlmnav.scoring.base.ScoreResult`); ``timings`` the wall times;
     ``cost_usd`` ``None`` when the model has no price (tokens spent, cost unknown).

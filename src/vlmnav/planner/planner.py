@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import asyncio
 import math
+import numbers
 import time
 
 from vlmnav.candidates.view import PlanningView, build_planning_view, frontier_beyond_view
-from vlmnav.errors import VlmnavError
-from vlmnav.maps.grid import Grid2D, VoxelGrid
+from vlmnav.errors import PoseError, VlmnavError
+from vlmnav.maps.grid import Grid2D, VoxelGrid, finite_xy
 from vlmnav.planner.decision import Decision
 from vlmnav.scoring.base import Scorer, ScoreResult
 from vlmnav.scoring.factory import make_scorer, resolve_scorer_name
@@ -43,7 +44,12 @@ class Planner:
 
     ``decide`` never raises for what a map, a model or a network does: every problem
     ends in a :class:`Decision` whose ``source`` and ``fallback_reason`` say what
-    happened.
+    happened. With no planning view (the robot off the map or in a wall, a bad
+    position) the subgoal is the goal, or, when the goal is not a finite point, the
+    robot's own position (hold still). The one exception: when neither ``robot_xy``
+    nor ``goal_xy`` is a finite point there is no subgoal to give, and ``decide``
+    raises :class:`~vlmnav.errors.PoseError`. Every decision's ``timings`` hold
+    ``perception_s``, ``scoring_s`` and ``total_s``.
     """
 
     def __init__(
@@ -76,10 +82,12 @@ class Planner:
         """
         t0 = time.perf_counter()
         view_or_decision = self._view_or_failure(occupancy, robot_xy, goal_xy, exclude_xy)
-        if isinstance(view_or_decision, Decision):
-            return view_or_decision
         t1 = time.perf_counter()
-        decision = self.decide_view(view_or_decision)
+        if isinstance(view_or_decision, Decision):
+            decision = view_or_decision
+            decision.timings["scoring_s"] = 0.0
+        else:
+            decision = self.decide_view(view_or_decision)
         decision.timings["perception_s"] = t1 - t0
         decision.timings["total_s"] = time.perf_counter() - t0
         return decision
@@ -90,10 +98,12 @@ class Planner:
         """Like :meth:`decide`, awaiting the scorer (for asyncio robot stacks)."""
         t0 = time.perf_counter()
         view_or_decision = self._view_or_failure(occupancy, robot_xy, goal_xy, exclude_xy)
-        if isinstance(view_or_decision, Decision):
-            return view_or_decision
-        view = view_or_decision
         t1 = time.perf_counter()
+        if isinstance(view_or_decision, Decision):
+            decision = view_or_decision
+            decision.timings.update(perception_s=t1 - t0, scoring_s=0.0, total_s=t1 - t0)
+            return decision
+        view = view_or_decision
         early = self._without_scorer(view)
         if early is not None:
             decision = early
@@ -115,14 +125,13 @@ class Planner:
     def decide_view(self, view: PlanningView) -> Decision:
         """Decide on an already built planning view."""
         t0 = time.perf_counter()
-        early = self._without_scorer(view)
-        if early is not None:
-            return early
-        try:
-            result = self.scorer.score(view)
-        except Exception as exc:  # a scorer must never take the robot down
-            result = _failed(self.scorer, exc)
-        decision = self._finish(view, result)
+        decision = self._without_scorer(view)
+        if decision is None:
+            try:
+                result = self.scorer.score(view)
+            except Exception as exc:  # a scorer must never take the robot down
+                result = _failed(self.scorer, exc)
+            decision = self._finish(view, result)
         decision.timings["scoring_s"] = time.perf_counter() - t0
         return decision
 
@@ -131,13 +140,19 @@ class Planner:
     def _view_or_failure(self, occupancy, robot_xy, goal_xy, exclude_xy) -> PlanningView | Decision:
         try:
             return self.view(occupancy, robot_xy, goal_xy, exclude_xy)
-        except VlmnavError as exc:
-            return Decision(
-                subgoal_xy=(float(goal_xy[0]), float(goal_xy[1])),
-                label="",
-                source="fallback",
-                fallback_reason=f"no planning view: {exc}",
+        except (VlmnavError, MemoryError) as exc:
+            reason = f"no planning view: {exc}" if isinstance(exc, VlmnavError) else (
+                f"no planning view: {type(exc).__name__}: {exc}"
             )
+            try:
+                subgoal = finite_xy(goal_xy, "goal position")  # what DYNUS alone would do
+            except PoseError as bad_goal:
+                try:
+                    subgoal = finite_xy(robot_xy, "robot position")
+                except PoseError as bad_robot:
+                    raise PoseError(f"no subgoal: {bad_goal}, and {bad_robot}") from None
+                reason += "; holding still at the robot's position"
+            return Decision(subgoal_xy=subgoal, label="", source="fallback", fallback_reason=reason)
 
     def _without_scorer(self, view: PlanningView) -> Decision | None:
         # an excluded goal is one the robot's own planner found no way to, though the
@@ -172,15 +187,17 @@ class Planner:
         return None
 
     def _finish(self, view: PlanningView, result: ScoreResult) -> Decision:
-        if _usable(result, view):
+        result, problem = _checked(self.scorer, result, view)
+        if problem is None:
             return Decision.from_scores(view, result, result.source)
-        reason = result.fallback_reason or f"{self.scorer.name} returned no usable beliefs"
+        reason = result.fallback_reason or f"{self.scorer.name} {problem}"
         try:
             backup = self.fallback.score(view)
         except Exception as exc:
             backup = _failed(self.fallback, exc)
-        if not _usable(backup, view):
-            why = backup.fallback_reason or "no usable beliefs"
+        backup, problem = _checked(self.fallback, backup, view)
+        if problem is not None:
+            why = backup.fallback_reason or problem
             reason = f"{reason}; {self.fallback.name} failed too: {why}"
             backup = GreedyFrontierScorer().score(view)
         decision = Decision.from_scores(view, backup, "fallback", reason)
@@ -188,7 +205,7 @@ class Planner:
         decision.samples_requested = result.samples_requested
         decision.samples_ok = result.samples_ok
         decision.samples_failed = result.samples_failed
-        decision.failures = list(result.failures)
+        decision.failures = list(result.failures or [])
         decision.input_tokens = result.input_tokens
         decision.output_tokens = result.output_tokens
         decision.cost_usd = result.cost_usd
@@ -196,17 +213,41 @@ class Planner:
         return decision
 
 
-def _usable(result: ScoreResult, view: PlanningView) -> bool:
-    """Beliefs a choice can be made from: for candidates of the view only, each a finite
-    number >= 0 (a NaN compares neither way, and would win or lose by its place), some > 0."""
+def _checked(scorer: Scorer, result: object, view: PlanningView) -> tuple[ScoreResult, str | None]:
+    """``result`` as a :class:`ScoreResult` (an empty one, saying why, when it is something
+    else) and what makes it unusable (:func:`_problem`), ``None`` when nothing does."""
+    problem = _problem(result, view)
+    if isinstance(result, ScoreResult):
+        if not isinstance(result.fallback_reason, str):
+            result.fallback_reason = None
+        return result, problem
+    name = getattr(scorer, "name", type(scorer).__name__)
+    return ScoreResult(scores=[], source=name, fallback_reason=f"{name} {problem}"), problem
+
+
+def _problem(result: object, view: PlanningView) -> str | None:
+    """What keeps a choice from being made from ``result``'s beliefs, ``None`` when nothing
+    does. Usable beliefs are for candidates of the view only, each a finite number >= 0 (a
+    NaN compares neither way, and would win or lose by its place), some > 0."""
+    if not isinstance(result, ScoreResult):
+        return f"returned {type(result).__name__}, not a ScoreResult"
+    if not isinstance(result.scores, (list, tuple)):
+        return f"returned scores {type(result.scores).__name__}, not a list of CandidateScore"
+    for s in result.scores:
+        if not (hasattr(s, "label") and hasattr(s, "belief")):
+            return f"returned a score {type(s).__name__}, not a CandidateScore"
+        b = s.belief
+        if not isinstance(b, numbers.Real) or isinstance(b, bool):
+            return f"gave {s.label!r} the belief {b!r} ({type(b).__name__}), not a number"
     labels = set(view.labels)
-    beliefs = [s.belief for s in result.scores]
-    return (
+    beliefs = [float(s.belief) for s in result.scores]
+    usable = (
         bool(beliefs)
-        and {s.label for s in result.scores} <= labels
+        and all(isinstance(s.label, str) and s.label in labels for s in result.scores)
         and all(math.isfinite(b) and b >= 0 for b in beliefs)
         and any(b > 0 for b in beliefs)
     )
+    return None if usable else "returned no usable beliefs"
 
 
 def _failed(scorer: Scorer, exc: BaseException) -> ScoreResult:
