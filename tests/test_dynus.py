@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
 from vlmnav.perception.geodesic import polyline_length
+from vlmnav.perception.projection import passable_cells
 from vlmnav.settings import Settings
 from vlmnav.sim.dynus import (
     coarse_factor,
@@ -53,6 +54,22 @@ def centre_clearance(grid, xy):
     occ = np.argwhere(grid.states == OCCUPIED)
     centres = np.asarray(grid.origin) + (occ + 0.5) * grid.resolution
     return float(cKDTree(centres).query(np.asarray(xy, float).reshape(-1, 2))[0].min())
+
+
+def assert_keeps_the_optimum_clearance(grid, xy, skip_first_cell=False):
+    """Every cell a polyline passes (but the first, the robot's own, if asked) is one the
+    optimum's map admits, and no point of it is nearer a wall-cell centre than the robot's
+    radius less half a cell's diagonal."""
+    ok = passable_cells(grid, S.robot.radius_m)
+    cells = sample_cells(grid, xy)
+    if skip_first_cell:
+        cells = cells[np.any(cells != cells[0], axis=1)]
+    assert np.all(ok[cells[:, 0], cells[:, 1]])
+    pts = densify(xy)
+    if skip_first_cell:
+        pts = away_from(pts, xy[0], grid.resolution)
+    if len(pts):
+        assert centre_clearance(grid, pts) >= S.robot.radius_m - grid.resolution * math.sqrt(2) / 2 - 1e-9
 
 
 def away_from(xy, point, half_m):
@@ -136,10 +153,17 @@ def test_a_09_m_door_stays_open_and_the_path_keeps_clearance(resolution):
     pts = densify(plan.executed_xy)
     at_door = pts[np.abs(pts[:, 0] - (5.0 + resolution / 2)) <= resolution / 2]
     assert len(at_door) and np.all(np.abs(at_door[:, 1] - 3.0) < 0.4)
-    # clearance: the whole robot (radius 0.3 m) stays off the walls, by the optimum's rule
-    assert centre_clearance(g, pts) > S.robot.radius_m
-    # at least the straight-line distance 2 * hypot(3, 1.5) = 6.71 m, within 5 % of it
-    assert 6.70 < plan.length_m < 1.05 * 6.71
+    # clearance, by the optimum's rule: every cell the path passes has its centre more than
+    # the robot's radius from every wall-cell centre, and between centres the path comes at
+    # most half a cell's diagonal nearer
+    assert_keeps_the_optimum_clearance(g, plan.executed_xy)
+    # the robot's centre crosses the wall's centre line x_w at least the radius above the
+    # door's lower wall cell: no way is shorter than the two straight legs through that
+    # point, and the taut path through 0.1 / 0.05 m cells is within 2 % of it
+    x_w = 5.0 + resolution / 2
+    y_min = 3.0 - round(0.45 / resolution) * resolution - resolution / 2 + S.robot.radius_m
+    bound = math.hypot(x_w - 2.0, y_min - 1.5) + math.hypot(8.0 - x_w, y_min - 1.5)
+    assert bound <= plan.length_m < 1.02 * bound
 
 
 def test_a_05_m_gap_is_closed_and_the_failure_says_why():
@@ -182,7 +206,7 @@ def test_subgoal_projected_into_a_wall_is_not_planned_through():
     assert len(crossing) and np.all((4.5 < crossing[:, 1]) & (crossing[:, 1] < 5.5))  # in the gap
     cells = sample_cells(g, plan.executed_xy)
     assert np.all(g.states[cells[:, 0], cells[:, 1]] == FREE)
-    assert centre_clearance(g, densify(plan.executed_xy)) > S.robot.radius_m
+    assert_keeps_the_optimum_clearance(g, plan.executed_xy)
 
 
 def test_target_inside_a_wall_is_a_failure_with_a_reason():
@@ -226,25 +250,23 @@ def test_executed_path_touches_only_known_free_cells(seed, unknown_frac):
     assert np.all(g.states[cells[:, 0], cells[:, 1]] == FREE)
     # (a robot walled in by its own inflation backs out closer to a wall: tested below)
     if occ.any() and len(plan.executed_xy) > 1 and not plan.backed_out:
-        pts = away_from(densify(plan.executed_xy), plan.executed_xy[0], S.motion.local_resolution_m)
-        if len(pts):
-            assert centre_clearance(g, pts) > S.robot.radius_m
+        assert_keeps_the_optimum_clearance(g, plan.executed_xy, skip_first_cell=True)
     assert plan.length_m == pytest.approx(polyline_length(plan.executed_xy))
 
 
 def test_a_robot_walled_in_by_its_own_inflation_backs_out():
-    """A 0.6 m niche (walls at x = 2.0-2.1 and 2.7-2.8 m, closed at y = 5.0 m), with the
-    robot 0.3 m from either wall: every coarse cell around it lies within the 0.4 m
-    inflation, so the plain search finds no way out; the recovery search opens the
-    obstacle-free cells within the inflation radius of the robot, and the robot drives
+    """A 0.5 m niche (walls at x = 2.0-2.1 and 2.6-2.7 m, closed at y = 5.0 m), with the
+    robot 0.3 m from either wall's cell centres: no cell around it is farther than the
+    robot's radius from both, so the plain search finds no way out; the recovery search
+    opens the obstacle-free cells within that radius of the robot, and the robot drives
     out through the niche's mouth (y = 4.0 m) on known free cells only."""
     s = np.full((60, 60), FREE, np.uint8)
     s[0, :] = s[-1, :] = s[:, 0] = s[:, -1] = OCCUPIED
     s[20, 40:51] = OCCUPIED
-    s[27, 40:51] = OCCUPIED
-    s[20:28, 50] = OCCUPIED
+    s[26, 40:51] = OCCUPIED
+    s[20:27, 50] = OCCUPIED
     g = Grid2D(s, 0.1)
-    robot = (2.4, 4.3)
+    robot = (2.35, 4.3)
     plan = plan_local(g, robot, (1.0, 1.0), S)
     assert plan.ok and plan.whole_map and plan.backed_out
     assert plan.executed_xy[-1][1] < robot[1]
@@ -252,5 +274,5 @@ def test_a_robot_walled_in_by_its_own_inflation_backs_out():
     assert np.all(g.states[cells[:, 0], cells[:, 1]] == FREE)
     # deeper in the niche (0.6 m from its mouth) the recovery is not enough: a failure
     # that says why, not a path through the inflation of the whole niche
-    deep = plan_local(g, (2.4, 4.5), (1.0, 1.0), S)
+    deep = plan_local(g, (2.35, 4.5), (1.0, 1.0), S)
     assert not deep.ok and "walled off" in deep.failure

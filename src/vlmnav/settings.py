@@ -6,7 +6,9 @@ configuration of the paper's office world (flight band, 10 m sensor range,
 1.0 m/s, 3.0 m/s^2, 4.0 m/s^3). Each pipeline stage reads its own section.
 
 Settings load from YAML or TOML with :func:`load_settings`; unknown keys are
-rejected so that a typo in a config file is an error, not a silent default.
+rejected so that a typo in a config file is an error, not a silent default, and so
+are infinite and NaN numbers (``.inf`` in YAML, ``inf`` in TOML): every number is a
+finite one.
 
 >>> s = Settings()
 >>> (s.window.size_cells, s.window.size_m, s.vlm.samples)
@@ -18,28 +20,31 @@ rejected so that a typo in a config file is an error, not a silent default.
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from vlmnav.errors import ConfigError, yaml_problem
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: no section takes an infinite or NaN number (a window of .inf
+    # metres, a band without a top), nested in a tuple or a dict too
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class RobotSettings(_Section):
     """The robot's body: how big it is and which height band it occupies."""
 
-    radius_m: float = Field(0.3, gt=0, description="Obstacles are inflated by this radius.")
+    radius_m: float = Field(0.3, gt=0, le=10, description="Obstacles are inflated by this radius.")
     z_min_m: float = Field(1.0, description="Bottom of the height band the robot sweeps.")
     z_max_m: float = Field(2.0, description="Top of the height band the robot sweeps.")
     min_free_fraction: float = Field(
         0.5,
-        ge=0,
+        gt=0,
         le=1,
         description=(
             "A 2D cell is free only if at least this fraction of the voxels of its height "
@@ -58,7 +63,12 @@ class WindowSettings(_Section):
     """The map the VLM sees (paper eq. 1)."""
 
     size_cells: int = Field(60, ge=8, le=512, description="S_cells: cells per side.")
-    size_m: float = Field(24.0, gt=0, description="S_m: desired metres per side.")
+    size_m: float = Field(
+        24.0,
+        gt=0,
+        le=200,
+        description="S_m: desired metres per side (the paper's 24; at most 200, blocks of metres).",
+    )
     mode: Literal["robot", "fit"] = Field(
         "robot",
         description="'robot': centred on the robot (paper). 'fit': robot, goal and known map in view.",
@@ -139,7 +149,7 @@ class VLMSettings(_Section):
     )
     max_retries: int = Field(3, ge=0, description="Retries per request on 429 / 5xx / connection errors.")
     backoff_initial_s: float = Field(0.5, ge=0)
-    backoff_max_s: float = Field(8.0, ge=0)
+    backoff_max_s: float = Field(8.0, ge=0, description="At least backoff_initial_s.")
     max_concurrency: int = Field(8, ge=1, description="Requests in flight at once.")
     base_url: str | None = Field(None, description="Override of the provider's endpoint.")
     developer_role: Literal["auto", "developer", "system"] = Field(
@@ -152,7 +162,7 @@ class VLMSettings(_Section):
     )
     transcript: Path | None = Field(None, description="JSONL file every request and answer is appended to.")
     cache_dir: Path | None = Field(None, description="Content-addressed answer cache.")
-    prices_per_mtok: dict[str, tuple[float, float]] = Field(
+    prices_per_mtok: dict[str, tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]]] = Field(
         default_factory=lambda: {
             # USD per million (input, output) tokens, list prices when this was written.
             "gpt-4.1-2025-04-14": (2.0, 8.0),
@@ -175,6 +185,20 @@ class VLMSettings(_Section):
         ),
     )
 
+    @field_validator("transcript", "cache_dir")
+    @classmethod
+    def _home(cls, path: Path | None) -> Path | None:
+        return None if path is None else path.expanduser()
+
+    @model_validator(mode="after")
+    def _backoff_ordered(self) -> VLMSettings:
+        if self.backoff_max_s < self.backoff_initial_s:
+            raise ValueError(
+                f"backoff_max_s ({self.backoff_max_s}) must be at least backoff_initial_s "
+                f"({self.backoff_initial_s})"
+            )
+        return self
+
 
 class PlannerSettings(_Section):
     """When the high-level planner decides again (DESIGN.md, 'When to decide again')."""
@@ -196,12 +220,13 @@ class MotionSettings(_Section):
     max_acceleration: float = Field(3.0, gt=0)
     max_jerk: float = Field(4.0, gt=0)
     horizon_m: float = Field(8.0, gt=0, description="DYNUS projects the goal this far ahead.")
-    local_resolution_m: float = Field(
-        0.1,
+    local_resolution_m: float | None = Field(
+        None,
         gt=0,
         description=(
-            "Local map resolution. DYNUS uses 0.2 m; that map cannot both keep a 0.3 m robot "
-            "off the walls and pass a 0.9 m door (sim/dynus.py), hence 0.1 m."
+            "Local map resolution; None: the robot's map's own, on which the local planner "
+            "keeps the optimum's clearance rule. DYNUS uses 0.2 m, which cannot both keep a "
+            "0.3 m robot off the walls and pass a 0.9 m door (sim/dynus.py)."
         ),
     )
     local_inflation_m: float = Field(
@@ -209,7 +234,8 @@ class MotionSettings(_Section):
         ge=0,
         description=(
             "Clearance the local planner keeps from believed walls beyond the robot's radius "
-            "(DYNUS: 0.1 m for a drone; 0 keeps the optimum's rule, so no path beats it)."
+            "(DYNUS: 0.1 m for a drone; 0 keeps the optimum's rule, so it passes every gap "
+            "the optimum passes)."
         ),
     )
     local_min_extent_m: float = Field(15.0, gt=0)
@@ -227,7 +253,9 @@ class SensorSettings(_Section):
 
     range_m: float = Field(10.0, gt=0, description="DYNUS's LiDAR range.")
     rays: int = Field(720, ge=8, description="Rays per revolution (2D) or per ring (3D).")
-    vertical_fov_deg: tuple[float, float] = Field((-15.0, 15.0), description="3D LiDAR field of view.")
+    vertical_fov_deg: tuple[float, float] = Field(
+        (-15.0, 15.0), description="3D LiDAR field of view (lowest, highest), degrees in [-90, 90]."
+    )
     rings: int = Field(
         32,
         ge=1,
@@ -242,6 +270,15 @@ class SensorSettings(_Section):
         0.0, ge=0, description="Std. dev. of a return's range noise (returns never land behind a wall)."
     )
     dropout: float = Field(0.0, ge=0, le=1, description="Probability that a ray gives no return at all.")
+
+    @model_validator(mode="after")
+    def _fov_ordered(self) -> SensorSettings:
+        lo, hi = self.vertical_fov_deg
+        if not -90 <= lo < hi <= 90:
+            raise ValueError(
+                f"vertical_fov_deg ({lo:g}, {hi:g}) must be (lowest, highest) with -90 <= lowest < highest <= 90"
+            )
+        return self
 
 
 class SimSettings(_Section):
@@ -297,7 +334,7 @@ class OfflineScorerSettings(_Section):
     clearance_cell_m: float = Field(
         0.2, gt=0, description="Cell size, metres, of the map on which passage widths are measured."
     )
-    opening_widths_m: tuple[float, ...] = Field(
+    opening_widths_m: tuple[Annotated[float, Field(gt=0)], ...] = Field(
         (0.6, 0.9, 1.1, 1.3, 1.6, 2.0, 2.4), min_length=1, description="Passage widths tried, metres."
     )
     door_width_m: float = Field(
@@ -356,6 +393,11 @@ class Settings(_Section):
         for name, values in sections.items():
             if name not in data:
                 raise ConfigError(f"unknown settings section {name!r}")
+            if not isinstance(values, Mapping):
+                raise ConfigError(
+                    f"settings section {name!r} must be a mapping of fields to values, "
+                    f"got {type(values).__name__}"
+                )
             data[name].update(values)
         return validate_settings(data)
 
@@ -400,4 +442,6 @@ def load_settings(path: str | Path | None) -> Settings:
         raise ConfigError(f"cannot parse settings file {path}: {exc}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"settings file {path} must hold a mapping of sections")
+    # a section whose keys are all commented out ("robot:" and comments) reads as null
+    data = {name: {} if values is None else values for name, values in data.items()}
     return validate_settings(data)

@@ -6,39 +6,40 @@ What DYNUS does in goal mode, and what this module reproduces on a 2D map:
    (``A``: the robot's position, ``horizon``: 8 m), or the target itself when it is
    nearer (:func:`project_subgoal`). It is not snapped to free space: DYNUS forces a
    box of ``subgoal_free_box_m`` (0.4 m) half-size around it free before the search;
-   here the search heads for the passable cell of that box nearest the subgoal, so
-   that neither a wall the box straddles nor the robot's clearance is given up.
+   here the search heads for the passable cell of that box nearest the subgoal on its
+   side of any wall, so that neither a wall the box straddles nor the robot's
+   clearance is given up.
 2. **Local map.** Per axis the local map spans
    ``max(extent of A, subgoal and last path + 2 (margin + |v|), min_extent)``
-   (3 m, 15 m), at ``local_resolution_m`` (0.1 m) (:func:`local_region`). The robot's
-   finer belief map is down-sampled by the integer factor ``k = round(0.1 m / r)``:
-   a coarse cell is occupied if any of its fine cells is, known free if all are.
-3. **Search** on the coarse cells that keep the robot clear of every believed wall
-   (below), with **unknown treated as free**, with :mod:`vlmnav.perception.geodesic`
-   (exact sqrt 2 diagonals, no corner cutting); the grid path is then pulled taut
-   through those cells (:func:`~vlmnav.maps.visibility.shortcut_path`), as DYNUS
-   turns its search path into a smooth trajectory, so that its length is not the
-   8-connected staircase's.
+   (3 m, 15 m) (:func:`local_region`), at the belief's own resolution unless
+   ``local_resolution_m`` asks for a coarser one (DYNUS: 0.2 m): the belief is then
+   down-sampled by the integer factor ``k = round(local_resolution_m / r)``, a coarse
+   cell occupied if any of its fine cells is, known free if all are.
+3. **Search** on the local cells in which the robot keeps clear of every believed
+   wall (below), with **unknown treated as free**, with
+   :mod:`vlmnav.perception.geodesic` (exact sqrt 2 diagonals, no corner cutting); the
+   grid path is then pulled taut through those cells
+   (:func:`~vlmnav.maps.visibility.shortcut_path`), as DYNUS turns its search path
+   into a smooth trajectory, so that its length is not the 8-connected staircase's.
 4. **Execution.** Only the prefix of the path that runs through known-free cells of
    the fine belief map is executed: the path is cut where it first touches a cell
    that is not known free (:func:`known_free_prefix`, exact cell traversal).
 
-Clearance. A coarse cell is passable when every point of it lies more than
-``robot.radius_m + local_inflation_m`` from every believed-occupied cell centre of
-the fine map, the rule by which the optimum's map admits a cell centre
-(:func:`~vlmnav.perception.projection.passable_cells`): its :attr:`CoarseMap.clearance_m`
-is measured on the fine map (Euclidean distance transform) less half a fine cell's
-diagonal. A path through passable cells, taut-pulled through them, therefore keeps
-the robot's whole body off every wall it believes in, and no executed path can be
-shorter than the optimum between the same points. DYNUS's own 0.2 m map, whose
-walls the "any fine cell" rule moves outwards by up to a cell, cannot both keep a
-0.3 m robot off the walls and pass a 0.9 m door (the Willow Garage office's), which is
-why the default resolution is 0.1 m and the inflation beyond the robot's radius 0.
-Only the robot's own cell is exempt (it may stand nearer a wall it has just seen),
-and in the rare escape of :func:`plan_local` the cells around it. The known-free cut
-admits only cells observed free, so
-the executed path never touches an occupied cell of the belief, nor -- with a sensor
-that marks free only what its rays crossed -- one of the ground truth.
+Clearance. A local cell is passable when every fine cell centre in it lies more than
+``robot.radius_m + local_inflation_m`` (0.3 m) from every believed-occupied cell
+centre, measured on the fine map (:meth:`CoarseMap.clear`, by a Euclidean
+distance transform): at the belief's resolution that is the rule by which the
+optimum's map admits a cell (:func:`~vlmnav.perception.projection.passable_cells`),
+so the local planner passes every gap the optimum passes and keeps the robot as far
+from the walls as the optimum's own path does (between two cell centres a segment may
+come half a cell's diagonal nearer). DYNUS's 0.2 m map, whose walls the "any fine
+cell" rule moves outwards by up to a cell, cannot both keep a 0.3 m robot off the
+walls and pass a 0.9 m door, which is why it is not the default. Only the robot's own
+cell is exempt (it may stand nearer a wall it has just seen), and in the rare escape
+of :func:`plan_local` the cells around it. The known-free cut admits only cells
+observed free, so the executed path never touches an occupied cell of the belief,
+nor -- with a sensor that marks free only what its rays crossed -- one of the ground
+truth.
 
 >>> import numpy as np
 >>> from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D
@@ -144,28 +145,35 @@ def local_region(
     return (float(x0), float(x1), float(y0), float(y1))
 
 
-def coarse_factor(resolution: float, local_resolution_m: float) -> int:
-    """Integer down-sampling factor from the belief's resolution to the local one.
+def coarse_factor(resolution: float, local_resolution_m: float | None) -> int:
+    """Integer down-sampling factor from the belief's resolution to the local one
+    (``None``: the belief's own, 1).
 
     >>> coarse_factor(0.1, 0.2), coarse_factor(0.05, 0.2), coarse_factor(0.03, 0.2), coarse_factor(0.25, 0.2)
     (2, 4, 7, 1)
+    >>> coarse_factor(0.05, None)
+    1
     """
+    if local_resolution_m is None:
+        return 1
     return max(1, round(local_resolution_m / resolution))
 
 
 @dataclass(frozen=True, eq=False)
 class CoarseMap:
     """A block of the belief down-sampled by ``k``: ``occupied`` if any fine cell is,
-    ``known_free`` if all are. ``clearance_m`` is, for each coarse cell, a lower bound on
-    the distance from any point of it to the nearest believed-occupied fine cell centre
-    (exact up to half a fine cell's diagonal; walls up to the ``reach_m`` that
-    :func:`downsample` was given beyond the block count; the map's edge is a wall).
+    ``known_free`` if all are. ``wall_distance2`` is, for each coarse cell, the smallest
+    squared distance, in fine cells, from one of its fine cell centres to the nearest
+    believed-occupied fine cell centre (walls up to the ``reach_m`` that
+    :func:`downsample` was given beyond the block count; beyond the map's edge there
+    are none): an integer, so that :meth:`clear` draws the line exactly where
+    :func:`~vlmnav.perception.projection.passable_cells` does.
     ``block0`` is the coarse index (on the lattice of multiples of ``k`` from the map's
     corner) of ``occupied[0, 0]``."""
 
     occupied: np.ndarray
     known_free: np.ndarray
-    clearance_m: np.ndarray
+    wall_distance2: np.ndarray
     k: int
     block0: tuple[int, int]
     resolution: float
@@ -177,6 +185,13 @@ class CoarseMap:
         iy = math.floor((xy[1] - self.map_origin[1]) / self.resolution) - self.block0[1]
         nx, ny = self.occupied.shape
         return (min(max(ix, 0), nx - 1), min(max(iy, 0), ny - 1))
+
+    def clear(self, clearance_m: float) -> np.ndarray:
+        """The coarse cells all of whose fine cell centres lie more than ``clearance_m``
+        from every believed-occupied fine cell centre (the tolerance of
+        :func:`~vlmnav.perception.projection.disk`)."""
+        need = clearance_m / (self.resolution / self.k)
+        return (self.wall_distance2 > need * need + 1e-9) & ~self.occupied
 
     def centres(self, cells: np.ndarray) -> np.ndarray:
         """World centres of local coarse cells ``(N, 2)``."""
@@ -193,9 +208,9 @@ def downsample(
 ) -> CoarseMap:
     """Down-sample ``grid`` by ``k`` over ``bounds`` (world, clipped to the map; default all).
 
-    Blocks that stick out of the map are completed with occupied cells: the map's
-    edge is a wall. Clearances are measured on the fine map, counting walls up to
-    ``reach_m`` outside the block, so that a cell at the block's edge is not taken
+    Blocks that stick out of the map are completed with occupied cells: the robot
+    cannot leave the map. Clearances are measured on the fine map, counting walls up
+    to ``reach_m`` outside the block, so that a cell at the block's edge is not taken
     for clear of a wall just beyond it.
 
     >>> from vlmnav.maps.grid import UNKNOWN
@@ -203,8 +218,8 @@ def downsample(
     >>> c = downsample(Grid2D(s, 0.1), 2)
     >>> c.occupied.astype(int).tolist(), c.known_free.astype(int).tolist()
     ([[1, 0], [0, 0]], [[0, 1], [1, 0]])
-    >>> c.clearance_m.round(3).tolist()  # the map's edge, a wall 0.1 m off the cells' centres, less 0.071 m
-    [[0.0, 0.029], [0.029, 0.029]]
+    >>> c.wall_distance2.tolist()  # squared, in fine cells, from the wall at (0, 0)
+    [[0.0, 4.0], [4.0, 8.0]]
     """
     nx, ny = grid.shape
     r = grid.resolution
@@ -227,19 +242,26 @@ def downsample(
     fine = np.full((fx1 - fx0, fy1 - fy0), OCCUPIED, np.uint8)
     sx0, sx1, sy0, sy1 = max(fx0, 0), min(fx1, nx), max(fy0, 0), min(fy1, ny)
     fine[sx0 - fx0 : sx1 - fx0, sy0 - fy0 : sy1 - fy0] = grid.states[sx0:sx1, sy0:sy1]
-    walls = fine == OCCUPIED
-    # the margin always holds the map's edge or real cells; a block with no wall within
-    # it is clear to any distance that matters
-    distance = ndimage.distance_transform_edt(~walls) * r if walls.any() else np.full(walls.shape, np.inf)
+    # a block that sticks out of the map is occupied (the robot cannot leave it), but
+    # the clearance counts the map's own walls only, as the optimum's map does
+    walls = np.zeros(fine.shape, bool)
+    walls[sx0 - fx0 : sx1 - fx0, sy0 - fy0 : sy1 - fy0] = grid.states[sx0:sx1, sy0:sy1] == OCCUPIED
+    # a block with no wall within its margin is clear to any distance that matters; the
+    # squared distances between cell centres are integers, rounded off the float sqrt
+    if walls.any():
+        distance2 = np.rint(ndimage.distance_transform_edt(~walls) ** 2)
+    else:
+        distance2 = np.full(walls.shape, np.inf)
     inner = (slice(m, -m), slice(m, -m))
     occupied, free_count = stacked_states(block_stack(fine[inner], k))
     known_free = ~occupied & (free_count == k * k)
-    clearance = block_stack(distance[inner], k).min(axis=0) - r * math.sqrt(2.0) / 2.0
-    return CoarseMap(occupied, known_free, np.maximum(clearance, 0.0), k, (bx0, by0), r * k, grid.origin)
+    nearest2 = block_stack(distance2[inner], k).min(axis=0)
+    return CoarseMap(occupied, known_free, nearest2, k, (bx0, by0), r * k, grid.origin)
 
 
 def clearance_needed_m(settings: Settings) -> float:
-    """How far every point of a passable coarse cell lies from believed walls' cell centres.
+    """How far every fine cell centre of a passable local cell lies from believed walls'
+    cell centres, at least.
 
     >>> clearance_needed_m(Settings())
     0.3
@@ -387,12 +409,15 @@ def local_planner_reaches(grid: Grid2D, start_xy: Sequence[float], goal_xy: Sequ
     find a way from ``start_xy`` to ``goal_xy``?
 
     On the ground truth this says whether a start/goal pair is feasible for the
-    simulated robot at all: the optimum (:func:`~vlmnav.sim.worlds.optimal_path`) is
-    searched on the fine map with the robot's radius, the local planner on its
-    coarser, inflated map, which closes gaps a little wider than the robot.
+    simulated robot at all. The optimum (:func:`~vlmnav.sim.worlds.optimal_path`) is
+    searched on the fine map with the robot's radius; with its default local map (the
+    belief's own resolution, no inflation beyond the radius) the local planner passes
+    the same gaps, but a coarser ``local_resolution_m`` or an inflation closes gaps a
+    little wider than the robot.
 
-    A corridor 1 m wide passes; one 0.65 m wide, where a robot of radius 0.3 m fits on
-    the 5 cm map, does not:
+    A corridor 1 m wide passes; so does a gap of 0.65 m across it (wall-cell centres
+    0.7 m apart: a robot of radius 0.3 m fits on the 5 cm map), but not on DYNUS's
+    0.2 m local map:
 
     >>> from vlmnav.maps.grid import OCCUPIED
     >>> s = np.full((200, 40), OCCUPIED, np.uint8)
@@ -401,6 +426,9 @@ def local_planner_reaches(grid: Grid2D, start_xy: Sequence[float], goal_xy: Sequ
     True
     >>> s[100:102, 10:30] = OCCUPIED; s[100:102, 14:27] = FREE  # a 0.65 m gap across it
     >>> local_planner_reaches(Grid2D(s, 0.05), (1.0, 1.0), (9.0, 1.0), Settings())
+    True
+    >>> dynus_map = Settings().updated(motion={"local_resolution_m": 0.2})
+    >>> local_planner_reaches(Grid2D(s, 0.05), (1.0, 1.0), (9.0, 1.0), dynus_map)
     False
     """
     a = (float(start_xy[0]), float(start_xy[1]))
@@ -416,7 +444,7 @@ def local_planner_reaches(grid: Grid2D, start_xy: Sequence[float], goal_xy: Sequ
 def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=False, escape=False):
     """Search ``a -> subgoal`` on ``coarse``; ``None`` when the subgoal cannot be reached."""
     need = clearance_needed_m(settings)
-    clear = coarse.clearance_m > need
+    clear = coarse.clear(need)
     passable = clear.copy()
     start = coarse.cell_of(a)
     if escape:

@@ -140,7 +140,8 @@ def run_episode(
         result.reason = (
             f"goal unreachable for the local planner: every way from ({start_actual[0]:g}, "
             f"{start_actual[1]:g}) to ({goal[0]:g}, {goal[1]:g}) passes a gap in which its "
-            f"{m.local_resolution_m:g} m map has no cell wholly {clearance_needed_m(settings):g} m from the walls, "
+            f"{m.local_resolution_m or world.truth_2d.resolution:g} m map has no cell wholly "
+            f"{clearance_needed_m(settings):g} m from the walls, "
             f"though the optimum ({best[1]:.1f} m) fits a robot of radius {world.radius_m:g} m"
         )
         result.wall_time_s = time.perf_counter() - wall0
