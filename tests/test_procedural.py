@@ -133,8 +133,8 @@ def test_sample_start_goal_gives_pairs_that_need_a_detour():
 def two_rooms_through_a_narrow_gap() -> Grid2D:
     """20 x 8 m at 5 cm: two rooms side by side, the wall between them (x = 10 m) open
     only by a 0.65 m gap at y = 4 m, where a robot of radius 0.3 m fits on this map but
-    the local planner's 0.2 m map, walls grown by 0.4 m, is closed; in each room a wall
-    stub from the south wall up to y = 5 m, so that pairs inside one room need a detour."""
+    a 0.2 m local map (DYNUS's) is closed; in each room a wall stub from the south wall up
+    to y = 5 m, so that pairs inside one room need a detour."""
     s = np.full((400, 160), OCCUPIED, np.uint8)
     s[4:396, 4:156] = FREE
     s[198:202, :] = OCCUPIED
@@ -145,11 +145,17 @@ def two_rooms_through_a_narrow_gap() -> Grid2D:
 
 
 def test_sample_start_goal_gives_no_pair_the_local_planner_cannot_reach():
-    world = world_from_map("two rooms", two_rooms_through_a_narrow_gap(), Settings())
+    coarse = Settings().updated(motion={"local_resolution_m": 0.2})
+    world = world_from_map("two rooms", two_rooms_through_a_narrow_gap(), coarse)
+    crossing = 0
     for seed in range(8):
-        start, goal = sample_start_goal(world, np.random.default_rng(seed), min_geodesic_m=6.0)
+        start, goal = sample_start_goal(world, np.random.default_rng(seed), min_geodesic_m=6.0, settings=coarse)
         # the gap is the only way between the rooms: every pair stays in one of them
         assert (start[0] < 10.0) == (goal[0] < 10.0), (seed, start, goal)
+        start, goal = sample_start_goal(world, np.random.default_rng(seed), min_geodesic_m=6.0)
+        crossing += (start[0] < 10.0) != (goal[0] < 10.0)
+    # the default local map passes the gap, as the optimum does: pairs cross it
+    assert crossing > 0
 
 
 @pytest.fixture(scope="module", params=SEEDS)

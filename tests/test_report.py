@@ -309,9 +309,13 @@ def test_excess_removed_matches_the_episodes_of_a_renamed_world(tmp_path: Path):
     base = next(r for r in rows if r["planner"] == "dynus")
     other = next(r for r in rows if r["planner"] == "offline")
     assert (base["seed"], base["start"], base["goal"]) == (other["seed"], other["start"], other["goal"])
-    expected = (base["path_length_m"] - other["path_length_m"]) / (base["path_length_m"] - base["optimal_length_m"])
     offline = {s.planner: s for s in summarize(rows)}["offline"]
-    assert (offline.excess_removed, offline.excess_pairs) == (pytest.approx(expected), 1)
+    assert offline.excess_pairs == 1
+    excess = base["path_length_m"] - base["optimal_length_m"]
+    if excess > 1e-9:
+        assert offline.excess_removed == pytest.approx((base["path_length_m"] - other["path_length_m"]) / excess)
+    else:  # the baseline drove the optimum: no excess to remove
+        assert offline.excess_removed is None
 
 
 TWO_ROBOTS = routes_suite({"thin": "A", "wide": "A"}, "[dynus, offline]").replace(
