@@ -244,7 +244,12 @@ class MotionSettings(_Section):
         0.1, gt=0, description="Time parameterization: how far a corner may be cut; sets corner speeds."
     )
     subgoal_free_box_m: float = Field(
-        0.4, ge=0, description="DYNUS forces a box of this half-size around its local subgoal free."
+        0.4,
+        ge=0,
+        description=(
+            "DYNUS forces a box of this half-size around its local subgoal free; here the search "
+            "heads for the box's clear cell nearest the subgoal, on its side of any wall."
+        ),
     )
 
 
