@@ -61,10 +61,10 @@ import numpy as np
 from scipy import ndimage
 
 from vlmnav.errors import MapError
-from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D, stacked_states
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, stacked_states
 from vlmnav.maps.visibility import segments_clear, shortcut_path
 from vlmnav.perception.geodesic import GridGraph, polyline_length
-from vlmnav.perception.projection import disk_around
+from vlmnav.perception.projection import crop_padded, disk_around
 from vlmnav.perception.window import block_stack
 from vlmnav.settings import Settings
 
@@ -235,17 +235,13 @@ def downsample(
         by1 = min(math.ceil((y1 - oy) / (r * k)), nby)
         if bx1 <= bx0 or by1 <= by0:
             raise MapError(f"local map bounds {bounds} do not overlap the map {grid.extent}")
-    # the block, grown by a margin of fine cells for the clearance, completed with walls
-    # where it leaves the map
+    # the block, grown by a margin of fine cells for the clearance; where it leaves the
+    # map it is occupied (the robot cannot leave the map), but the clearance counts the
+    # map's own walls only, as the optimum's map does
     m = math.ceil(reach_m / r) + 1
-    fx0, fx1, fy0, fy1 = bx0 * k - m, bx1 * k + m, by0 * k - m, by1 * k + m
-    fine = np.full((fx1 - fx0, fy1 - fy0), OCCUPIED, np.uint8)
-    sx0, sx1, sy0, sy1 = max(fx0, 0), min(fx1, nx), max(fy0, 0), min(fy1, ny)
-    fine[sx0 - fx0 : sx1 - fx0, sy0 - fy0 : sy1 - fy0] = grid.states[sx0:sx1, sy0:sy1]
-    # a block that sticks out of the map is occupied (the robot cannot leave it), but
-    # the clearance counts the map's own walls only, as the optimum's map does
-    walls = np.zeros(fine.shape, bool)
-    walls[sx0 - fx0 : sx1 - fx0, sy0 - fy0 : sy1 - fy0] = grid.states[sx0:sx1, sy0:sy1] == OCCUPIED
+    box = (slice(bx0 * k - m, bx1 * k + m), slice(by0 * k - m, by1 * k + m))
+    fine = crop_padded(grid.states, box, OCCUPIED)
+    walls = crop_padded(grid.states, box, UNKNOWN) == OCCUPIED
     # a block with no wall within its margin is clear to any distance that matters; the
     # squared distances between cell centres are integers, rounded off the float sqrt
     if walls.any():
