@@ -276,3 +276,33 @@ def test_a_robot_walled_in_by_its_own_inflation_backs_out():
     # that says why, not a path through the inflation of the whole niche
     deep = plan_local(g, (2.35, 4.5), (1.0, 1.0), S)
     assert not deep.ok and "walled off" in deep.failure
+
+
+def test_a_robot_beside_unknown_cells_on_its_way_looks_around():
+    """A 6 x 6 m room seen but for a 1.9 x 4 m patch (x 2.1-4.0, y 1.0-5.0 m) between the
+    robot and the target: driving east, the robot stops a hair before the patch, and the
+    way on enters it at once. It then drives 1 m (look_around_m) through known free space
+    along the patch (1 m there, about 3.8 m on through the patch: cheaper than 1 m back
+    west and 4.4 m on, or some 6 m round the patch), where a sensor blind near the robot
+    sees the patch from farther off."""
+    s = np.full((60, 60), FREE, np.uint8)
+    s[0, :] = s[-1, :] = s[:, 0] = s[:, -1] = OCCUPIED
+    s[21:40, 10:50] = UNKNOWN
+    g = Grid2D(s, 0.1)
+    target = (5.5, 3.05)
+    first = plan_local(g, (1.0, 3.05), target, S)
+    robot = tuple(first.executed_xy[-1])
+    assert robot[0] == pytest.approx(2.1, abs=1e-5) and not first.looked_around
+    plan = plan_local(g, robot, target, S)
+    assert plan.ok and plan.looked_around and not plan.reached_target
+    end = plan.executed_xy[-1]
+    assert 0.9 < plan.length_m < 1.2
+    assert end[0] > 1.7 and abs(end[1] - 3.05) > 0.7
+    cells = sample_cells(g, plan.executed_xy)
+    assert np.all(g.states[cells[:, 0], cells[:, 1]] == FREE)
+    assert_keeps_the_optimum_clearance(g, plan.executed_xy)
+    # the searched way on is still the optimistic one, through the patch
+    assert plan.path_xy[-1][0] > 5.0
+    # without it, the robot stands
+    stands = plan_local(g, robot, target, S.updated(motion={"look_around_m": None}))
+    assert stands.ok and not stands.looked_around and stands.length_m < 1e-6

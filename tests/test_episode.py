@@ -250,11 +250,16 @@ def test_a_5_cm_map_extruded_to_3d_takes_off_seeing_its_own_column():
     world = load_world("houseexpo_5c4be780", s3)
     assert world.is_3d and world.truth.resolution == 0.05
     r = run_episode(world, (18.275, 10.825), (8.025, 5.775), "dynus", s3, seed=901914641)
-    # it drives most of the 17 m; this pair's last metres run through the LiDAR's vertical
-    # blind zone (cells near the robot never seen from farther away stay unknown), where
-    # the robot on its own map's cells stops 2.4 m short (README, "The simulator")
-    assert r.path_length_m > 0.8 * r.optimal_length_m, r.reason
+    # this pair's last metres run through the LiDAR's vertical blind zone: 2.4 m short of
+    # the goal the way on entered cells beside the robot that no scan from farther off had
+    # seen, and the robot, which drives known-free cells only, stood there until "stuck".
+    # It now looks around (motion.look_around_m) and sees them.
+    assert r.success, r.reason
+    assert r.path_length_m < 1.15 * r.optimal_length_m
     assert crossed_occupied(world.truth_2d, r.path_xy) == 0
+    stands = s3.updated(motion={"look_around_m": None})
+    r = run_episode(world, (18.275, 10.825), (8.025, 5.775), "dynus", stands, seed=901914641)
+    assert r.reason.startswith("stuck") and math.dist(r.path_xy[-1], (8.025, 5.775)) > 2.0
 
 
 def test_a_goal_only_the_fine_optimum_reaches_fails_at_once_with_its_reason():

@@ -251,6 +251,16 @@ class MotionSettings(_Section):
             "heads for the box's clear cell nearest the subgoal, on its side of any wall."
         ),
     )
+    look_around_m: float | None = Field(
+        1.0,
+        gt=0,
+        description=(
+            "When the way on enters unknown cells right beside the robot (a 3D LiDAR's "
+            "vertical blind zone), so that it cannot drive any of it, it drives this far "
+            "through known free space, the way that costs least on to the target, to see "
+            "them from farther off. None: it stands (until stuck)."
+        ),
+    )
 
 
 class SensorSettings(_Section):

@@ -23,7 +23,11 @@ What DYNUS does in goal mode, and what this module reproduces on a 2D map:
    into a smooth trajectory, so that its length is not the 8-connected staircase's.
 4. **Execution.** Only the prefix of the path that runs through known-free cells of
    the fine belief map is executed: the path is cut where it first touches a cell
-   that is not known free (:func:`known_free_prefix`, exact cell traversal).
+   that is not known free (:func:`known_free_prefix`, exact cell traversal). When that
+   leaves nothing to drive (the way on enters unknown cells right beside the robot, as
+   in a 3D LiDAR's vertical blind zone), the robot drives ``look_around_m`` through
+   known free space instead, the way that costs least on to the target, so that its
+   sensor sees those cells from farther off (DYNUS itself plans into unknown space).
 
 Clearance. A local cell is passable when every fine cell centre in it lies more than
 ``robot.radius_m + local_inflation_m`` (0.3 m) from every believed-occupied cell
@@ -84,7 +88,9 @@ class LocalPlan:
     ``whole_map``: the search ran on the whole belief map; ``backed_out``: it also
     opened the inflation around the robot (see :func:`plan_local`), so near the
     robot the path keeps less than the usual clearance (it still touches known-free
-    cells only).
+    cells only); ``looked_around``: the known-free prefix of ``path_xy`` was empty, and
+    ``executed_xy`` is the way through known free space of :func:`plan_local`'s
+    ``look_around_m`` instead.
     """
 
     target_xy: tuple[float, float]
@@ -95,6 +101,7 @@ class LocalPlan:
     failure: str | None = None
     whole_map: bool = False
     backed_out: bool = False
+    looked_around: bool = False
 
     @property
     def ok(self) -> bool:
@@ -466,8 +473,41 @@ def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=F
         return None
     polyline = _pull_taut(passable, coarse, found[0], a, target if exact else None)
     executed, cut = known_free_prefix(belief, polyline)
+    looked_around = False
+    # a cut a hair from the robot leaves it standing as surely as no prefix at all
+    if cut and polyline_length(executed) < 1e-3 * belief.resolution and settings.motion.look_around_m is not None:
+        aside = _look_around(belief, coarse, passable, start, goal, a, settings.motion.look_around_m)
+        if aside is not None:
+            executed, looked_around = aside, True
     reached = (not cut) and exact
-    return LocalPlan(target, subgoal, polyline, executed, reached, whole_map=whole_map, backed_out=escape)
+    return LocalPlan(
+        target, subgoal, polyline, executed, reached,
+        whole_map=whole_map, backed_out=escape, looked_around=looked_around,
+    )
+
+
+def _look_around(belief, coarse: CoarseMap, passable, start, goal, a, distance_m: float) -> np.ndarray | None:
+    """Where the robot drives when the way to ``goal`` enters unknown cells right beside
+    it: a path through known-free passable cells to the cell at least ``distance_m``
+    (geodesic) away that costs least, driven there and then on to ``goal`` with unknown
+    space as free; ``None`` when there is no such cell.
+
+    A sensor that sees nothing close by (a 3D LiDAR's blind zone) never reveals those
+    cells while the robot stands beside them; from farther off it does. DYNUS itself
+    plans into unknown space; this simulator drives known-free cells only.
+    """
+    known = passable & coarse.known_free
+    known[start] = True
+    graph = GridGraph(known)
+    from_robot = graph.distances([start])
+    cost = from_robot + GridGraph(passable).distances([goal])
+    cost[from_robot * coarse.resolution < distance_m] = np.inf
+    if not np.isfinite(cost).any():
+        return None
+    best = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    cells, _ = graph.path(start, best)
+    executed, _ = known_free_prefix(belief, _pull_taut(known, coarse, cells, a, None))
+    return executed if len(executed) > 1 else None
 
 
 def _nearest_clear_in_box(clear: np.ndarray, coarse: CoarseMap, xy, half_m: float) -> tuple[int, int] | None:
