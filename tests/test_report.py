@@ -422,6 +422,35 @@ def test_a_figure_that_fails_is_named_in_the_report_and_the_rest_is_written(smal
     assert f"figure {name} not drawn: small / " in capsys.readouterr().err
 
 
+def test_a_decision_figure_that_fails_is_named_and_the_others_are_drawn(small_run: Path, tmp_path: Path, monkeypatch):
+    import shutil
+
+    from vlmnav.render import figure
+
+    out = tmp_path / "run"
+    shutil.copytree(small_run, out, ignore=shutil.ignore_patterns("report"))
+    offline = next(r for r in finished_rows(out) if r["planner"] == "offline")
+    draw, calls = figure.decision_figure, []
+
+    def first_fails(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ValueError("cannot draw this one")
+        return draw(*args, **kwargs)
+
+    monkeypatch.setattr(figure, "decision_figure", first_fails)
+    files = write_report(out, episode=offline["id"], figures=False)
+    [(name, why)] = files.failed_figures
+    assert name == f"figures/decision-{offline['id']}-001.png" and not (files.folder / name).exists()
+    assert why == f"episode {offline['id']}, decision 1/{len(calls)}: ValueError: cannot draw this one"
+    assert [n for n, _ in files.decision_figures] == [
+        f"figures/decision-{offline['id']}-{k:03d}.png" for k in range(2, len(calls) + 1)
+    ]
+    assert len(calls) >= 2  # the replay's check goes with the first figure drawn
+    assert "same path as the logged run" in files.decision_figures[0][1]
+    assert name in files.html.read_text()
+
+
 JITTERED = """
 name: jit
 trials: 4

@@ -11,7 +11,8 @@
   (:attr:`ReportFiles.failed_figures`), and the rest of the report is still written;
 * ``figures/decision-<id>-<k>.png`` for a chosen episode: each decision's map,
   beliefs and MAD (the grid-world view); the episode is replayed from its seed to
-  recover the maps it saw, and the replay is checked against the logged decisions;
+  recover the maps it saw, and the replay is checked against the logged decisions (a
+  figure that cannot be drawn is named on the page, as above);
 * ``index.html``: all of it on one page that opens from the disk, offline (the
   figures are files next to it, no script, no external resource).
 """
@@ -181,7 +182,8 @@ def write_report(
                     files.path_figures.append((name, caption))
     if episode is not None:
         row = find_episode(rows, episode)
-        files.decision_figures = draw_decisions(row, folder, f"{FIGURES_DIR}/decision-{row['id']}")
+        files.decision_figures, failed = draw_decisions(row, folder, f"{FIGURES_DIR}/decision-{row['id']}")
+        files.failed_figures += failed
     files.html.write_text(render_html(rows, files), encoding="utf-8")
     return files
 
@@ -303,23 +305,31 @@ def replay_decisions(row: dict[str, Any]) -> tuple[list, Any]:
     return recorder.decisions, result
 
 
-def draw_decisions(row: dict[str, Any], folder: Path, stem: str) -> list[tuple[str, str]]:
+def draw_decisions(
+    row: dict[str, Any], folder: Path, stem: str
+) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
     """One grid-world figure (map, beliefs, MAD) per scored decision of the episode of ``row``,
-    replayed (:func:`replay_decisions`); file names and captions. The first caption says
-    whether the replay matched the logged run."""
+    replayed (:func:`replay_decisions`): file names and captions of those drawn, and file
+    names and errors of those that could not be. The first caption says whether the
+    replay matched the logged run."""
     from vlmnav.render.figure import decision_figure
 
     decisions, replay = replay_decisions(row)
     scored = [d for d in decisions if d.view is not None]
     same = math.isclose(replay.path_length_m, row.get("path_length_m") or 0.0, abs_tol=1e-6)
-    out = []
+    out, failed = [], []
     for k, d in enumerate(scored, start=1):
         name = f"{stem}-{k:03d}.png"
-        decision_figure(d.view, d.scores, folder / name)
+        try:
+            decision_figure(d.view, d.scores, folder / name)
+        except Exception as exc:  # one figure that cannot be drawn loses only itself
+            (folder / name).unlink(missing_ok=True)
+            failed.append((name, f"episode {row['id']}, decision {k}/{len(scored)}: {_one_line(exc)}"))
+            continue
         caption = f"decision {k}/{len(scored)}: {d.label or 'goal'} ({d.source})"
         if d.fallback_reason:
             caption += f", fallback: {d.fallback_reason}"
-        if k == 1:
+        if not out:  # the first figure drawn
             caption += (
                 f" — episode {row['id']} replayed from seed {row['seed']}: "
                 + ("same path as the logged run" if same else
@@ -327,7 +337,7 @@ def draw_decisions(row: dict[str, Any], folder: Path, stem: str) -> list[tuple[s
                    "(decision latencies are measured, so a replay may drift)")
             )
         out.append((name, caption))
-    return out
+    return out, failed
 
 
 def find_episode(rows: list[dict[str, Any]], prefix: str) -> dict[str, Any]:
