@@ -259,7 +259,12 @@ class EpisodeRun:
                 self._idle()
                 return None
             return f"stopped: {plan.failure}"
-        self._drive(plan, self.settings.sim.step_m)
+        step = self.settings.sim.step_m
+        if plan.looked_around:
+            # the whole look-around before the next scan: half of it, driven back the next
+            # cycle, would leave the robot as near the cells it cannot see as before
+            step = max(step, self.settings.motion.look_around_m)
+        self._drive(plan, step)
         self.sense(self.pos)
         return None
 
