@@ -206,6 +206,29 @@ def test_lidar_on_willow_never_sees_through_the_truth():
     assert cast.hit.mean() > 0.5  # indoors most rays end on a wall or the floor
 
 
+def test_lidar_in_a_grid_of_more_than_64_layers_sees_what_it_sees_in_a_shorter_one():
+    # Willow (0.1 m) with free layers added on top, to 6 m (60 layers: one 64-bit word per
+    # column) and to 10 m (100 layers: each voxel looked up). From 1.5 m, +-15 degrees over
+    # 10 m reach at most 1.5 + 10 sin 15 = 4.1 m, so both must see exactly the same voxels.
+    truth = load_map("willow")
+    nz = truth.states.shape[2]
+    assert nz < 42
+
+    def tall(layers):
+        s = np.full((*truth.states.shape[:2], layers), FREE, np.uint8)
+        s[:, :, :nz] = truth.states
+        return VoxelGrid(s, truth.resolution, truth.origin)
+
+    short, high = tall(60), tall(100)
+    a = lidar_scan_3d(short, (30.0, 10.0, 1.5), 10.0, 360, 16, (-15.0, 15.0))
+    b = lidar_scan_3d(high, (30.0, 10.0, 1.5), 10.0, 360, 16, (-15.0, 15.0))
+    assert (a.n_seen == b.n_seen).all() and (a.hit == b.hit).all() and a.hit.mean() > 0.5
+    seen_a = observe_3d(short, (30.0, 10.0, 1.5), 10.0, 360, 16, (-15.0, 15.0)).states
+    seen_b = observe_3d(high, (30.0, 10.0, 1.5), 10.0, 360, 16, (-15.0, 15.0)).states
+    assert (seen_b[:, :, :60] == seen_a).all() and (seen_b[:, :, 42:] == UNKNOWN).all()
+    assert (seen_a == OCCUPIED).sum() > 1000
+
+
 def test_segments_and_shortcuts_never_cross_walls():
     # An L-shaped corridor: the grid path turns the corner, the shortcut keeps to it.
     free = np.zeros((30, 30), bool)

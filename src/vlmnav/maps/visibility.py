@@ -13,8 +13,9 @@ voxel, and between two steps the column beside the corner it passes, when it
 moves diagonally); in height a step's layer is where the ray is at the step
 (half a voxel of horizontal travel apart). All
 rings of an azimuth visit the same columns, and each column's voxels are
-packed into one 32- or 64-bit word (grids of up to 64 layers), so a ray's step is a
-bit test. All rays of a scan are processed at once with numpy.
+packed into one 32- or 64-bit word (grids of up to 64 layers; taller ones look each
+voxel up, more slowly), so a ray's step is a bit test. All rays of a scan are processed at
+once with numpy.
 
 Positions are in **cell units** in the ``*_cells`` functions: cell ``(i, j)``
 covers ``[i, i + 1) x [j, j + 1)``, so its centre is ``(i + 0.5, j + 0.5)``.
@@ -356,7 +357,8 @@ def cast_rays_3d(
     less than half a voxel's horizontal travel.
 
     The blocking voxels of each column are packed into one 32- or 64-bit word, so a ray's
-    step is a bit test, and a scan is one pass per ring over all azimuths.
+    step is a bit test (a window of more than 64 layers looks each voxel up instead), and a
+    scan is one pass per ring over all azimuths.
 
     Parameters
     ----------
@@ -372,8 +374,6 @@ def cast_rays_3d(
     rays, rings = _positive_int(rays, "rays"), _positive_int(rings, "rings")
     lo_deg, hi_deg = _check_fov(vertical_fov_deg)
     lo, shape = _window(o, R, blocking.shape)
-    if shape[2] > 64:
-        raise MapError(f"3D ray casting supports up to 64 voxel layers, the grid has {shape[2]}")
     local = o - lo
     theta = 2 * np.pi * (np.arange(rays) + 0.5) / rays
     elevation = np.radians(
@@ -400,15 +400,26 @@ def cast_rays_3d(
     )  # (rays, rings)
 
     window = blocking[lo[0] : lo[0] + shape[0], lo[1] : lo[1] + shape[1], :]
-    word = _word(shape[2])
-    column_bits = _pack_columns(window)[column]  # (rays, steps): blocking layers of each column
-    layer_bits = np.left_shift(word(1), layer.astype(word))  # (rings, steps)
+    if shape[2] <= 64:
+        word = _word(shape[2])
+        column_bits = _pack_columns(window)[column]  # (rays, steps): blocking layers of each column
+        layer_bits = np.left_shift(word(1), layer.astype(word))  # (rings, steps)
+
+        def blocked_steps(r: int, end: int) -> np.ndarray:
+            return (column_bits[:, :end] & layer_bits[r, :end]).astype(bool)
+    else:
+        # more layers than a word holds: each step's voxel is looked up itself (slower)
+        flat, first_voxel = window.reshape(-1), column * shape[2]
+
+        def blocked_steps(r: int, end: int) -> np.ndarray:
+            return flat[first_voxel[:, :end] + layer[r, :end]]
+
     first_block = np.full((rays, rings), n_steps, np.int64)
     azimuths = np.arange(rays)
     for r in range(rings):  # one pass per ring, each over all azimuths and steps at once
         end = int(n_valid[:, r].max())  # no ray of this ring is valid beyond
         if end:
-            blocked = (column_bits[:, :end] & layer_bits[r, :end]).astype(bool)
+            blocked = blocked_steps(r, end)
             first = np.argmax(blocked, axis=1)
             first_block[:, r] = np.where(blocked[azimuths, first], first, n_steps)
     hit = first_block < n_valid
