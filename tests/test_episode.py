@@ -262,6 +262,20 @@ def test_a_5_cm_map_extruded_to_3d_takes_off_seeing_its_own_column():
     assert r.reason.startswith("stuck") and math.dist(r.path_xy[-1], (8.025, 5.775)) > 2.0
 
 
+def test_a_frontier_reached_and_still_unseen_beyond_is_not_chosen_again():
+    # houseexpo_20ec9ec7 extruded to 3D: greedy-frontier reached a frontier 0.6 m from
+    # where it then turned for the goal, whose cells beyond lay in the LiDAR's blind zone;
+    # each cycle it chose that frontier again and swung back to it, until "stuck" (31.5 m
+    # for an optimum of 9.6 m). A frontier reached that is still a frontier is left out.
+    s3 = S.updated(sim={"extrude_height_m": 2.5})
+    world = load_world("houseexpo_20ec9ec7", s3)
+    r = run_episode(world, (22.425, 8.075), (26.825, 2.125), "greedy-frontier", s3, seed=2856642192)
+    assert r.success, r.reason
+    assert r.path_length_m < 1.5 * r.optimal_length_m
+    triggers = [d["trigger"] for d in r.decision_log]
+    assert "frontier reached and still unseen beyond" in triggers
+
+
 def test_a_goal_only_the_fine_optimum_reaches_fails_at_once_with_its_reason():
     # willow_garage (2D, 5 cm): this pair's only way passes a gap a robot of radius
     # 0.3 m fits through on the fine map (the optimum, 31 m) but a 0.2 m local map (DYNUS's;

@@ -9,12 +9,14 @@ Each cycle of :func:`run_episode`:
    so: no subgoal yet, the subgoal reached, no longer a frontier, no longer
    reachable (the local search cannot reach it, or the robot stalls on the way:
    ``sim.stall_steps`` steps within ``sim.stuck_radius_m``; later decisions leave out
-   candidates near it), or ``planner.redecide_period_s`` elapsed. When the goal is reachable
+   candidates near it, as they do a frontier reached that is still a frontier: standing
+   on it showed nothing beyond), or ``planner.redecide_period_s`` elapsed. When the goal is reachable
    through known free space the robot heads straight for it, with no scorer call (a
    ``"direct"`` decision);
 3. **plan** -- the DYNUS-like local planner (:func:`~vlmnav.sim.dynus.plan_local`)
    toward the current subgoal (``dynus``: always the terminal goal);
-4. **drive** ``sim.step_m`` along the executed (known-free) part of the local plan.
+4. **drive** ``sim.step_m`` along the executed (known-free) part of the local plan
+   (a look-around, :func:`~vlmnav.sim.dynus.plan_local`, whole).
 
 Decisions and time. In non-blocking mode (the default) a decision is computed on
 the map of the moment it is asked, and *arrives* its latency later on the
@@ -400,6 +402,11 @@ class EpisodeRun:
             return "heading for the goal's projection"
         if math.dist(self.pos, self.subgoal) <= p.subgoal_reached_m:
             self.subgoal_done = True
+            if self.subgoal_kind == "frontier" and _near_frontier(grid, self.subgoal):
+                # standing on it showed nothing beyond (a 3D LiDAR's blind zone): choosing
+                # it again would only swing the robot back to it
+                self.unreachable.append(self.subgoal)
+                return "frontier reached and still unseen beyond"
             return "subgoal reached"
         if self.subgoal_kind == "frontier" and not _near_frontier(grid, self.subgoal):
             return "subgoal no longer a frontier"
