@@ -468,7 +468,8 @@ def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=F
         goal = _nearest_clear_in_box(clear, coarse, subgoal, settings.motion.subgoal_free_box_m)
         if goal is None:
             return None
-    found = GridGraph(passable).path(start, goal)
+    searched = GridGraph(passable)
+    found = searched.path(start, goal)
     if found is None:
         return None
     polyline = _pull_taut(passable, coarse, found[0], a, target if exact else None)
@@ -476,7 +477,7 @@ def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=F
     looked_around = False
     # a cut a hair from the robot leaves it standing as surely as no prefix at all
     if cut and polyline_length(executed) < 1e-3 * belief.resolution and settings.motion.look_around_m is not None:
-        aside = _look_around(belief, coarse, passable, start, goal, a, settings.motion.look_around_m)
+        aside = _look_around(belief, coarse, searched, start, goal, a, settings.motion.look_around_m)
         if aside is not None:
             executed, looked_around = aside, True
     reached = (not cut) and exact
@@ -486,21 +487,22 @@ def _search(belief, coarse: CoarseMap, a, target, subgoal, settings, whole_map=F
     )
 
 
-def _look_around(belief, coarse: CoarseMap, passable, start, goal, a, distance_m: float) -> np.ndarray | None:
+def _look_around(belief, coarse: CoarseMap, searched: GridGraph, start, goal, a, distance_m: float) -> np.ndarray | None:
     """Where the robot drives when the way to ``goal`` enters unknown cells right beside
     it: a path through known-free passable cells to the cell at least ``distance_m``
     (geodesic) away that costs least, driven there and then on to ``goal`` with unknown
-    space as free; ``None`` when there is no such cell.
+    space as free; ``None`` when there is no such cell. ``searched`` is the graph of the
+    passable cells the search ran on.
 
     A sensor that sees nothing close by (a 3D LiDAR's blind zone) never reveals those
     cells while the robot stands beside them; from farther off it does. DYNUS itself
     plans into unknown space; this simulator drives known-free cells only.
     """
-    known = passable & coarse.known_free
+    known = searched.passable & coarse.known_free
     known[start] = True
     graph = GridGraph(known)
     from_robot = graph.distances([start])
-    cost = from_robot + GridGraph(passable).distances([goal])
+    cost = from_robot + searched.distances([goal])
     cost[from_robot * coarse.resolution < distance_m] = np.inf
     if not np.isfinite(cost).any():
         return None
