@@ -149,12 +149,20 @@ class RangeSensor:
         n_seen, hit = cast.n_seen.copy(), cast.hit.copy()
         if s.range_noise_m > 0:
             # Move each return to the cell at its measured range, never past the true return.
-            distance = cast.step_distance()
             rays = np.nonzero(hit)
-            true_range = distance[(*rays, n_seen[rays] - 1)]
+            # a ray's row of distances: its own in 2D, its ring's in 3D
+            row = rays[0] if cast.layers is None else rays[1]
+            reached = n_seen[rays]
+            true_range = cast.distance[row, reached - 1]
             noise = self._rng.normal(0.0, s.range_noise_m / resolution, true_range.shape)
             measured = np.minimum(true_range + noise, true_range)
-            reached = np.count_nonzero(distance[rays] <= measured[:, None], axis=1)
+            # Steps reached = those within the measured range; distances grow along a ray,
+            # so step back from the true return while the step lies beyond it.
+            back = np.arange(reached.size)
+            while back.size:
+                back = back[reached[back] > 0]
+                back = back[cast.distance[row[back], reached[back] - 1] > measured[back]]
+                reached[back] -= 1
             # A return inside the sensor's own cell is below a LiDAR's minimum range: none.
             reached[reached < 2] = 0
             n_seen[rays] = reached
