@@ -111,6 +111,35 @@ def test_same_seed_same_scans_other_seed_other_scans(willow_2d):
     assert not ((a.free == c.free).all() and (a.occupied == c.occupied).all())
 
 
+@pytest.mark.parametrize("name", ["willow", "willow-2d"])
+def test_a_noisy_return_is_the_last_step_within_its_measured_range(name):
+    # The definition, computed the slow way on the same draws: each return moves to the
+    # last step of its ray whose distance is within the measured range (never past the
+    # true return), a return in the sensor's own cell is none, then returns drop out.
+    truth = load_map(name)
+    settings = SensorSettings(range_noise_m=0.1, dropout=0.05)
+    res = truth.resolution
+    for seed, pose in enumerate([(30.0, 10.0), (20.0, 25.0), (36.0, 40.0)]):
+        sensor = RangeSensor(settings, seed=seed)
+        cast = sensor.cast(truth, pose)
+        noisy = sensor._corrupt(cast, res)
+        rng = np.random.default_rng(seed)
+        distance = cast.step_distance()
+        rays = np.nonzero(cast.hit)
+        true_range = distance[(*rays, cast.n_seen[rays] - 1)]
+        measured = np.minimum(true_range + rng.normal(0.0, 0.1 / res, true_range.shape), true_range)
+        steps = np.arange(cast.n_steps) < cast.n_seen[rays][:, None]
+        reached = np.count_nonzero(steps & (distance[rays] <= measured[:, None]), axis=1)
+        reached[reached < 2] = 0
+        n_seen = cast.n_seen.copy()
+        n_seen[rays] = reached
+        n_seen[rng.random(n_seen.shape) < 0.05] = 0
+        assert (noisy.n_seen == n_seen).all()
+        assert (noisy.hit == (cast.hit & (n_seen > 0))).all()
+        moved = rays[0].size - np.count_nonzero(noisy.n_seen[rays] == cast.n_seen[rays])
+        assert moved > 0.3 * rays[0].size  # half the draws fall short; some stay in the cell
+
+
 def test_heavy_range_noise_never_reveals_what_is_behind_a_wall():
     s = np.full((60, 20), FREE, np.uint8)
     s[30, :] = OCCUPIED
