@@ -306,3 +306,19 @@ def test_a_robot_beside_unknown_cells_on_its_way_looks_around():
     # without it, the robot stands
     stands = plan_local(g, robot, target, S.updated(motion={"look_around_m": None}))
     assert stands.ok and not stands.looked_around and stands.length_m < 1e-6
+
+
+def test_a_look_around_cut_at_once_is_no_look_around():
+    """On a 0.2 m local map of a 0.05 m belief, the robot's own block counts as known
+    free though some of its cells are unknown, so the look-around's way out of it is cut
+    a hair from the robot: the plan says it stands, not that it looked around."""
+    s = np.full((60, 60), FREE, np.uint8)
+    s[0, :] = s[-1, :] = s[:, 0] = s[:, -1] = OCCUPIED
+    for x0, y0, w, h, v in [(45, 21, 24, 3, UNKNOWN), (16, 9, 5, 24, OCCUPIED), (38, 30, 12, 5, UNKNOWN), (33, 41, 5, 5, UNKNOWN)]:
+        s[x0 : x0 + w, y0 : y0 + h] = v
+    g = Grid2D(s, 0.05)
+    target = (1.325, 2.075)
+    coarse = S.updated(motion={"look_around_m": 1.0, "local_resolution_m": 0.2})
+    robot = tuple(float(v) for v in plan_local(g, (2.225, 2.575), target, coarse).executed_xy[-1])
+    plan = plan_local(g, robot, target, coarse)
+    assert plan.ok and plan.length_m < 1e-6 and not plan.looked_around

@@ -509,7 +509,9 @@ def _look_around(belief, coarse: CoarseMap, searched: GridGraph, start, goal, a,
     best = np.unravel_index(int(np.argmin(cost)), cost.shape)
     cells, _ = graph.path(start, best)
     executed, _ = known_free_prefix(belief, _pull_taut(known, coarse, cells, a, None))
-    return executed if len(executed) > 1 else None
+    # on a local map coarser than the belief, the robot's own block counts as known free
+    # even when some of its cells are not, and the way out of it may be cut at once
+    return executed if polyline_length(executed) >= 1e-3 * belief.resolution else None
 
 
 def _nearest_clear_in_box(clear: np.ndarray, coarse: CoarseMap, xy, half_m: float) -> tuple[int, int] | None:
