@@ -403,8 +403,9 @@ class EpisodeRun:
         if math.dist(self.pos, self.subgoal) <= p.subgoal_reached_m:
             self.subgoal_done = True
             if self.subgoal_kind == "frontier" and _near_frontier(grid, self.subgoal):
-                # standing on it showed nothing beyond (a 3D LiDAR's blind zone): choosing
-                # it again would only swing the robot back to it
+                # standing on it showed nothing beyond (a 3D LiDAR's blind zone; in 2D,
+                # unknown cells behind a staircase wall that no ray reaches): choosing it
+                # again would only swing the robot back to it
                 self.unreachable.append(self.subgoal)
                 return "frontier reached and still unseen beyond"
             return "subgoal reached"
