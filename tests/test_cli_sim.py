@@ -7,7 +7,7 @@ import pytest
 from vlmnav.cli.main import main
 from vlmnav.sim.results import load_episode_log
 
-# aws_small_house (0.05 m cells): a route the sampler picked, about 10.9 m through two rooms
+# aws_small_house (0.05 m cells): a route the sampler picked, about 10.6 m through two rooms
 ROUTE = ["--world", "aws_small_house", "--start", "5.775", "-3.175", "--goal", "4.075", "4.575"]
 KEYS = {"success", "path_length_m", "optimal_length_m", "travel_time_s", "spl", "decisions", "vlm_calls", "wait_time_s"}
 
@@ -23,8 +23,8 @@ def test_json_has_the_metrics(capsys):
     assert code == 0
     assert KEYS <= set(d)
     assert d["success"] is True and d["decisions"] == 0 and d["vlm_calls"] == 0
-    assert d["optimal_length_m"] == pytest.approx(10.9, abs=0.3)
-    assert d["path_length_m"] >= 0.98 * d["optimal_length_m"]
+    assert d["optimal_length_m"] == pytest.approx(10.6, abs=0.3)
+    assert d["path_length_m"] >= d["optimal_length_m"]  # no driven path beats the optimum
     assert d["spl"] == pytest.approx(d["optimal_length_m"] / max(d["path_length_m"], d["optimal_length_m"]))
     # at most 1 m/s: the travel time is at least the path length in seconds
     assert d["travel_time_s"] >= d["path_length_m"]

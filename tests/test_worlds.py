@@ -8,7 +8,8 @@ import pytest
 from vlmnav.errors import MapError, PoseError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.maps.load import load_map
-from vlmnav.maps.visibility import segments_clear
+from vlmnav.maps.visibility import shortcut_path
+from vlmnav.perception.geodesic import polyline_length
 from vlmnav.settings import Settings
 from vlmnav.sim.worlds import extrude_2d, load_world, optimal_path, validate_pose, world_from_map
 
@@ -28,19 +29,27 @@ def test_willow_is_the_3d_office_with_its_band_map_and_attribution(willow):
     assert willow.describe()["kind"] == "3d"
 
 
-def test_paper_route_optimal_length_is_35_5_m(willow):
-    # The Willow README: (30, 10) -> (36, 42), 0.3 m inflation, shortest 2D path 35.46 m
-    # (the paper's 35.5 m). The 8-connected grid path alone is 37.6 m (diagonal bias);
-    # pulled taut it is the Euclidean shortest path.
+def test_paper_route_optimal_length_is_35_2_m(willow):
+    # The Willow README: (30, 10) -> (36, 42), 0.3 m inflation, shortest 2D path 35.49 m
+    # (the paper's 35.5 m), measured along the grid path pulled taut, which bends at cell
+    # centres. Bending at the corners of the cells the robot fits on, it is 35.20 m.
     path, length = optimal_path(willow, (30.0, 10.0), (36.0, 42.0), 0.3)
-    assert length == pytest.approx(35.5, abs=1.0)
+    assert length == pytest.approx(35.2, abs=0.05)
     assert tuple(path[0]) == (30.0, 10.0) and tuple(path[-1]) == (36.0, 42.0)
     assert length >= math.dist((30.0, 10.0), (36.0, 42.0))  # 32.56 m straight line
-    # Every segment stays on cells where the robot fits.
     grid = willow.truth_2d
+    s, g = (grid.cell_of(xy) for xy in ((30.0, 10.0), (36.0, 42.0)))
+    taut = grid.origin + (shortcut_path(willow.passable, willow.graph.path(s, g)[0]) + 0.5) * grid.resolution
+    taut[0], taut[-1] = (30.0, 10.0), (36.0, 42.0)
+    assert polyline_length(taut) == pytest.approx(35.49, abs=0.01)
+    assert length < polyline_length(taut) - 0.2
+    # No point of it lies inside a cell where the robot does not fit (it may touch one).
     units = (path - grid.origin) / grid.resolution
     for a, b in zip(units[:-1], units[1:], strict=True):
-        assert segments_clear(willow.passable, a, b[None])[0]
+        points = a + np.linspace(0, 1, 2001)[:, None] * (b - a)
+        cells = np.floor(points).astype(int)
+        inside = ((points - cells) > 1e-9).all(axis=1)
+        assert willow.passable[cells[inside, 0], cells[inside, 1]].all()
 
 
 def test_less_inflation_gives_a_shorter_path(willow):

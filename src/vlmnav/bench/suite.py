@@ -577,15 +577,15 @@ def world_fields(settings: Settings) -> str:
 def _check_pairs(suite: Suite, world: WorldEntry, pairs: list[Pair], loaded, first: int = 0) -> None:
     """Raise :class:`ConfigError` unless the robot of ``loaded`` fits at both ends of every pair
     and some path joins them; ``first`` is the index of ``pairs[0]`` among the world's pairs."""
-    from vlmnav.sim.worlds import optimal_path
+    from vlmnav.sim.worlds import reachable
 
     for p, pair in enumerate(pairs, start=first):
         name = pair.name or f"{world.label}#{p}"
         try:
-            found = optimal_path(loaded, pair.start, pair.goal)
+            found = reachable(loaded, pair.start, pair.goal)
         except PoseError as exc:
             raise ConfigError(f"suite {suite.name!r}, pair {name!r}: {exc}") from None
-        if found is None:
+        if not found:
             raise ConfigError(
                 f"suite {suite.name!r}, pair {name!r}: no path from start to goal for a robot of "
                 f"radius {loaded.radius_m:g} m in world {world.label!r}"

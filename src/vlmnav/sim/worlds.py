@@ -35,6 +35,7 @@ import numpy as np
 from vlmnav.errors import ConfigError, MapError, PoseError
 from vlmnav.maps.grid import FREE, OCCUPIED, Grid2D, VoxelGrid
 from vlmnav.maps.visibility import shortcut_path
+from vlmnav.perception.euclidean import shortest_path_euclidean
 from vlmnav.perception.geodesic import GridGraph, polyline_length
 from vlmnav.perception.projection import flatten_band, passable_cells
 from vlmnav.settings import Settings
@@ -261,12 +262,14 @@ def optimal_path(
 ) -> tuple[np.ndarray, float] | None:
     """Shortest path on the true 2D map inflated by ``radius_m`` (default: the world's).
 
-    The grid's shortest path (8-connected, exact sqrt(2) diagonals, no corner
-    cutting: :mod:`vlmnav.perception.geodesic`) is pulled taut through passable
-    cells (:func:`~vlmnav.maps.visibility.shortcut_path`), so its length
-    approximates the true Euclidean shortest path rather than the 8-connected
-    one, which runs up to 8 % longer; the polyline starts at ``start`` and ends
-    at ``goal`` exactly.
+    The exact Euclidean shortest path from ``start`` to ``goal`` that enters no cell
+    nearer a wall than the radius (:func:`~vlmnav.perception.euclidean.shortest_path_euclidean`,
+    bending at those cells' corners), so no path the simulated robot drives is
+    shorter. The grid's shortest path (8-connected: :mod:`vlmnav.perception.geodesic`)
+    pulled taut through passable cells (:func:`~vlmnav.maps.visibility.shortcut_path`)
+    bounds its search; that path, a few per cent longer, is the optimum only where
+    the search would take too long (walls so ragged that millions of segments
+    between their corners would be tested; no bundled map comes near).
 
     Returns
     -------
@@ -286,9 +289,27 @@ def optimal_path(
     found = world.graph.path(s, g)
     if found is None:
         return None
-    cells = shortcut_path(world.passable, found[0])
     grid = world.truth_2d
-    xy = grid.origin + (cells + 0.5) * grid.resolution
-    xy = np.vstack([[float(start[0]), float(start[1])], xy[1:-1], [float(goal[0]), float(goal[1])]])
+    ends = np.array([start, goal], float)
+    taut = grid.origin + (shortcut_path(world.passable, found[0]) + 0.5) * grid.resolution
+    taut = np.vstack([ends[0], taut[1:-1], ends[1]])
+    in_cells = (ends - grid.origin) / grid.resolution
+    exact = shortest_path_euclidean(world.passable, in_cells[0], in_cells[1], upper=polyline_length(taut) / grid.resolution)
+    if exact is None:  # a search too long for the map's ragged walls (or a rounding)
+        return taut, polyline_length(taut)
+    xy = grid.origin + exact[1] * grid.resolution
     return xy, polyline_length(xy)
+
+
+def reachable(world: World, start: Sequence[float], goal: Sequence[float]) -> bool:
+    """Whether a robot of the world's radius can go from ``start`` to ``goal`` on the truth.
+
+    Raises
+    ------
+    PoseError
+        As :func:`validate_pose`.
+    """
+    s = validate_pose(world, start, "start")
+    g = validate_pose(world, goal, "goal")
+    return bool(np.isfinite(world.graph.distances([s])[g]))
 
