@@ -352,3 +352,15 @@ def test_a_killed_worker_ends_the_bench_with_one_line_and_keeps_the_rows(tmp_pat
     assert 1 <= len(rows) < 12 and all((out / r["log"]).is_file() for r in rows)
     pending = pending_specs(expand_suite(parse_suite(suite_file.read_text())), rows)
     assert len(pending) == 12 - len(rows)  # what a rerun does
+
+
+@pytest.mark.parametrize("command", [["demo", "--trials", "1"], ["bench", "paper", "--trials", "1"]])
+def test_a_vlm_without_its_key_stops_the_run_before_any_episode(command, tmp_path: Path, capsys, monkeypatch):
+    from vlmnav.cli.main import main
+
+    monkeypatch.delenv("OPENAI_API_KEY", raising=False)
+    out = tmp_path / "run"
+    assert main([*command, "--model", "openai:gpt-4.1-2025-04-14", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith(f"vlmnav {command[0]}: error: OPENAI_API_KEY is not set")
+    assert not (out / RESULTS_FILE).exists()

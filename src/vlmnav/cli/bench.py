@@ -28,7 +28,6 @@ def register(subparsers) -> None:
     add_run_arguments(parser)
     parser.add_argument("--planners", nargs="+", metavar="LABEL", help="run only these planners of the suite")
     parser.add_argument("--trials", type=int, metavar="N", help="trials per pair instead of the suite's")
-    parser.add_argument("--retry-errors", action="store_true", help="run again the episodes that raised")
     parser.set_defaults(func=main)
 
 
@@ -43,6 +42,27 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, metavar="FILE",
                         help="settings file (YAML or TOML) applied over the suite's settings")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--retry-errors", action="store_true", help="run again the episodes that raised")
+
+
+def check_vlm_planners(specs) -> None:
+    """Build each VLM planner of ``specs`` once, so that what stops every one of its
+    episodes (no API key, an SDK extra not installed) stops the run before it starts.
+
+    Raises
+    ------
+    BackendError, ConfigError
+        As :func:`vlmnav.sim.planners.make_sim_planner`.
+    """
+    from vlmnav.sim.planners import make_sim_planner
+
+    built = set()
+    for spec in specs:
+        settings = spec.settings_model()
+        if spec.planner_name != "vlm" or settings.vlm.model in built:
+            continue
+        make_sim_planner("vlm", settings)
+        built.add(settings.vlm.model)
 
 
 def settings_overrides(config: Path | None, model: str | None) -> dict:
@@ -69,6 +89,7 @@ def print_run_summary(summary: RunSummary, stream=sys.stderr) -> None:
 def main(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite)
     specs = expand_suite(suite, overrides=settings_overrides(args.config, args.model), planners=args.planners, trials=args.trials)
+    check_vlm_planners(specs)
     summary = run_specs(
         specs,
         args.out,

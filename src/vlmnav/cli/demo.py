@@ -19,7 +19,12 @@ from pathlib import Path
 from vlmnav.bench.report import paper_reference_markdown, print_summary, write_report
 from vlmnav.bench.runner import run_specs
 from vlmnav.bench.suite import expand_suite, load_suite
-from vlmnav.cli.bench import add_run_arguments, print_run_summary, settings_overrides
+from vlmnav.cli.bench import (
+    add_run_arguments,
+    check_vlm_planners,
+    print_run_summary,
+    settings_overrides,
+)
 
 
 def register(subparsers) -> None:
@@ -47,9 +52,10 @@ def main(args: argparse.Namespace) -> int:
     else:
         print("high-level planner: the offline structural scorer (no VLM model configured; "
               "pass --model PROVIDER:NAME to use one)", file=sys.stderr)
+    check_vlm_planners(specs)
     out = args.out or default_out(model)
     summary = run_specs(specs, out, jobs=args.jobs, executor=args.executor, address=args.address,
-                        progress=not args.quiet)
+                        retry_errors=args.retry_errors, progress=not args.quiet)
     print_run_summary(summary)
     files = write_report(out)
     print_summary(files.summary)
