@@ -195,7 +195,7 @@ def main() -> None:
         if mine:
             print(table(mine, title))
             print()
-    print(table(rows["paper"], f"paper route, Willow Garage 3D (30, 10) -> (36, 42), optimum ~{PAPER_OPTIMAL_M} m"))
+    print(table(rows["paper"], f"paper route, Willow Garage 3D (30, 10) -> (36, 42), the paper's optimum {PAPER_OPTIMAL_M} m"))
     paper = {p: planner_rows(rows["paper"], p) for p in PLANNERS}
     for p, rs in paper.items():
         for r in rs:

@@ -634,8 +634,8 @@ def sample_start_goal(
     default the world's robot radius) in one connected region; the geodesic between
     them is at least ``min_geodesic_m`` and at least ``min_detour_ratio`` times the
     straight line, and the straight line passes through an occupied cell. The geodesic
-    is the grid's (8-connected, sqrt(2) diagonals), up to 8 % longer than the taut
-    optimum of :func:`~vlmnav.sim.worlds.optimal_path`. The local
+    is the grid's (8-connected, sqrt(2) diagonals), up to 8 % longer than the
+    Euclidean optimum of :func:`~vlmnav.sim.worlds.optimal_path`. The local
     planner (with ``settings``, default the paper's) can reach the goal on the true map:
     a pair only the fine map's optimum passes would measure nothing
     (:func:`~vlmnav.sim.dynus.local_planner_reaches`).
