@@ -121,6 +121,12 @@ class World:
         return isinstance(self.truth, VoxelGrid)
 
     @cached_property
+    def _optima(self) -> dict[tuple[float, ...], tuple[np.ndarray, float] | None]:
+        # optimal_path's results by (start, goal): a benchmark worker runs every planner
+        # of a pair on the same world, and the exact search can take seconds
+        return {}
+
+    @cached_property
     def passable(self) -> np.ndarray:
         """Cells of ``truth_2d`` where the robot's centre fits (inflated by ``radius_m``)."""
         return passable_cells(self.truth_2d, self.radius_m)
@@ -286,6 +292,14 @@ def optimal_path(
         world = World(world.name, world.truth, world.truth_2d, float(radius_m), world.source, world.license)
     s = validate_pose(world, start, "start")
     g = validate_pose(world, goal, "goal")
+    key = (float(start[0]), float(start[1]), float(goal[0]), float(goal[1]))
+    if key not in world._optima:
+        world._optima[key] = _optimal_path(world, s, g, start, goal)
+    best = world._optima[key]
+    return None if best is None else (best[0].copy(), best[1])
+
+
+def _optimal_path(world: World, s, g, start, goal) -> tuple[np.ndarray, float] | None:
     found = world.graph.path(s, g)
     if found is None:
         return None
