@@ -208,4 +208,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:  # finished episodes are kept: run the command again to go on
+        raise SystemExit(130) from None
