@@ -275,7 +275,8 @@ def optimal_path(
     pulled taut through passable cells (:func:`~vlmnav.maps.visibility.shortcut_path`)
     bounds its search; that path, a few per cent longer, is the optimum only where
     the search would take too long (walls so ragged that millions of segments
-    between their corners would be tested; no bundled map comes near).
+    between their corners would be tested; the bundled suites' pairs test at most
+    about 460 000).
 
     Returns
     -------
@@ -312,6 +313,7 @@ def _optimal_path(world: World, s, g, start, goal) -> tuple[np.ndarray, float] |
     if exact is None:  # a search too long for the map's ragged walls (or a rounding)
         return taut, polyline_length(taut)
     xy = grid.origin + exact[1] * grid.resolution
+    xy[0], xy[-1] = ends  # exactly, not through cell units and back
     return xy, polyline_length(xy)
 
 
