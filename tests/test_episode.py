@@ -485,3 +485,23 @@ def test_stuck_means_the_robot_stayed_within_the_radius_from_the_first_cycle_on(
     settings = Settings().updated(sim={"stuck_steps": 3, "stuck_radius_m": 1.0})
     r = run_episode(world, (1.0, 2.0), (18.0, 2.0), "dynus", settings, seed=0)
     assert r.success and r.path_length_m == pytest.approx(17.0, abs=0.01)
+
+
+def test_a_goal_walled_off_by_a_noisy_scan_is_scanned_again_before_the_robot_gives_up():
+    """willow-routes' benchmark-route-1 with the offline scorer: at (26.79, 24.64), a noisy
+    return closes the robot's map round the goal for a scan. Scanning again from where it
+    stands opens it; told to give up at once (walled_off_scans 1), it stops there."""
+    from vlmnav.bench.suite import expand_suite, load_suite
+
+    spec = next(
+        s for s in expand_suite(load_suite("willow-routes"), planners=["default"], trials=1)
+        if s.pair_name == "benchmark-route-1"
+    )
+    settings = spec.settings_model()
+    world = load_world(spec.world_spec, settings)
+    at_once = settings.updated(sim={"walled_off_scans": 1})
+    gave_up = run_episode(world, spec.start, spec.goal, make_sim_planner("offline", at_once), at_once, spec.seed)
+    assert not gave_up.success and gave_up.reason.startswith("stopped: no path from (26.79, 24.64)")
+    assert "walled off" in gave_up.reason and gave_up.reason.endswith("(1 scan)")
+    result = run_episode(world, spec.start, spec.goal, make_sim_planner("offline", settings), settings, spec.seed)
+    assert result.success and result.path_length_m >= result.optimal_length_m

@@ -317,6 +317,12 @@ class SimSettings(_Section):
         60, ge=2, description="End the episode when the robot stayed within stuck_radius_m this many steps."
     )
     stuck_radius_m: float = Field(1.0, gt=0)
+    walled_off_scans: int = Field(
+        10,
+        ge=1,
+        description="When the robot's map walls the goal off, it stands and scans this many times "
+        "before the episode stops (a noisy return can close a door for a scan or two).",
+    )
     stall_steps: int | None = Field(
         12,
         ge=2,

@@ -227,6 +227,7 @@ class EpisodeRun:
         # subgoals the local planner found no way to, or stalled on: left out of later decisions
         self.unreachable: list[tuple[float, float]] = []
         self.stall_from = 0  # the step of the last stall reported or new subgoal applied
+        self.walled_off = 0  # cycles in a row the robot's map has walled the goal off
 
     # -- the loop --------------------------------------------------------------
 
@@ -260,7 +261,16 @@ class EpisodeRun:
                 self.unreachable.append(target)
                 self._idle()
                 return None
-            return f"stopped: {plan.failure}"
+            # the goal walled off: stand and scan again, as a noisy return may have closed
+            # a door that the next scans open
+            self.walled_off += 1
+            if self.walled_off < self.settings.sim.walled_off_scans:
+                self._idle()
+                self.sense(self.pos)
+                return None
+            scans = "1 scan" if self.walled_off == 1 else f"{self.walled_off} scans in a row"
+            return f"stopped: {plan.failure} ({scans})"
+        self.walled_off = 0
         step = self.settings.sim.step_m
         if plan.looked_around:
             # the whole look-around before the next scan: half of it, driven back the next
