@@ -17,20 +17,8 @@ import time
 import numpy as np
 
 from vlmnav.bench.suite import expand_suite, load_suite
-from vlmnav.maps.visibility import shortcut_path
-from vlmnav.perception.geodesic import polyline_length
 from vlmnav.settings import Settings
-from vlmnav.sim.worlds import load_world, optimal_path, validate_pose
-
-
-def taut_length(world, start, goal) -> float:
-    """The grid path pulled taut through cell centres (the optimum of earlier releases)."""
-    s, g = validate_pose(world, start, "start"), validate_pose(world, goal, "goal")
-    grid = world.truth_2d
-    cells = shortcut_path(world.passable, world.graph.path(s, g)[0])
-    xy = grid.origin + (cells + 0.5) * grid.resolution
-    xy[0], xy[-1] = start, goal
-    return polyline_length(xy)
+from vlmnav.sim.worlds import load_world, optimal_path, taut_path
 
 
 def main() -> None:
@@ -44,7 +32,7 @@ def main() -> None:
             worlds[name] = load_world(name, settings)
         world = worlds[name]
         t = time.perf_counter()
-        taut = taut_length(world, start, goal)
+        _, taut = taut_path(world, start, goal)
         taut_s.append(time.perf_counter() - t)
         world._optima.clear()  # time the search, not the cache
         t = time.perf_counter()

@@ -301,19 +301,42 @@ def optimal_path(
 
 
 def _optimal_path(world: World, s, g, start, goal) -> tuple[np.ndarray, float] | None:
+    taut = _taut_path(world, s, g, start, goal)
+    if taut is None:
+        return None
+    grid = world.truth_2d
+    ends = np.array([start, goal], float)
+    in_cells = (ends - grid.origin) / grid.resolution
+    exact = shortest_path_euclidean(world.passable, in_cells[0], in_cells[1], upper=taut[1] / grid.resolution)
+    if exact is None:  # a search too long for the map's ragged walls (or a rounding)
+        return taut
+    xy = grid.origin + exact[1] * grid.resolution
+    xy[0], xy[-1] = ends  # exactly, not through cell units and back
+    return xy, polyline_length(xy)
+
+
+def taut_path(world: World, start: Sequence[float], goal: Sequence[float]) -> tuple[np.ndarray, float] | None:
+    """The grid's shortest path pulled taut through passable cells' centres, from ``start``
+    to ``goal`` exactly: ``(path_xy, length_m)``, or ``None`` when the goal cannot be
+    reached. A few per cent longer than :func:`optimal_path`, which it bounds.
+
+    Raises
+    ------
+    PoseError
+        As :func:`validate_pose`.
+    """
+    s = validate_pose(world, start, "start")
+    g = validate_pose(world, goal, "goal")
+    return _taut_path(world, s, g, start, goal)
+
+
+def _taut_path(world: World, s, g, start, goal) -> tuple[np.ndarray, float] | None:
     found = world.graph.path(s, g)
     if found is None:
         return None
     grid = world.truth_2d
-    ends = np.array([start, goal], float)
-    taut = grid.origin + (shortcut_path(world.passable, found[0]) + 0.5) * grid.resolution
-    taut = np.vstack([ends[0], taut[1:-1], ends[1]])
-    in_cells = (ends - grid.origin) / grid.resolution
-    exact = shortest_path_euclidean(world.passable, in_cells[0], in_cells[1], upper=polyline_length(taut) / grid.resolution)
-    if exact is None:  # a search too long for the map's ragged walls (or a rounding)
-        return taut, polyline_length(taut)
-    xy = grid.origin + exact[1] * grid.resolution
-    xy[0], xy[-1] = ends  # exactly, not through cell units and back
+    xy = grid.origin + (shortcut_path(world.passable, found[0]) + 0.5) * grid.resolution
+    xy = np.vstack([np.asarray(start, float), xy[1:-1], np.asarray(goal, float)])
     return xy, polyline_length(xy)
 
 
