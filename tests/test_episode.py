@@ -307,6 +307,10 @@ def test_episode_log_round_trips(office, tmp_path, suffix):
     assert len(back.trajectory["t"]) == len(back.trajectory["speed"]) == len(back.trajectory["xy"])
     # SPL by hand: success * optimal / max(actual, optimal)
     assert back.spl == pytest.approx(r.optimal_length_m / max(r.path_length_m, r.optimal_length_m))
+    # the optimum's vertices, from the start to the goal, as long as its length
+    best = np.asarray(back.optimal_xy)
+    assert best[0] == pytest.approx(r.start_actual) and best[-1] == pytest.approx(r.goal)
+    assert np.linalg.norm(np.diff(best, axis=0), axis=1).sum() == pytest.approx(r.optimal_length_m)
 
 
 def test_fixed_simulated_latency_applies_to_every_decision(office):

@@ -6,6 +6,7 @@ import csv
 import io
 import math
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -349,6 +350,30 @@ def test_path_figures_draw_the_shortest_path_of_each_worlds_robot(two_robots_run
     assert shortest == {world: f"{length:.1f} m)" for world, length in optimal.items()}
     # the wider robot keeps farther from the walls: 7.5 and 7.7 m
     assert optimal == {"thin": pytest.approx(7.50, abs=0.02), "wide": pytest.approx(7.74, abs=0.02)}
+
+
+def test_path_figures_draw_the_logged_optimum_without_searching_again(two_robots_run, tmp_path, monkeypatch):
+    import vlmnav.sim.figures
+    import vlmnav.sim.worlds
+    from vlmnav.sim.results import load_episode_log
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("the report searched for an optimum its logs hold")
+
+    drawn = []
+    save = vlmnav.sim.figures.save_path_figure
+    monkeypatch.setattr(vlmnav.sim.worlds, "optimal_path", no_search)
+    monkeypatch.setattr(
+        vlmnav.sim.figures, "save_path_figure", lambda *a, **k: drawn.append(k["optimal_xy"]) or save(*a, **k)
+    )
+    out = tmp_path / "run"
+    shutil.copytree(two_robots_run, out)  # no start jitter: each log's optimum is the pair's
+    files = write_report(out)
+    assert not files.failed_figures and len(files.path_figures) == len(drawn) == 4
+    logged = {(r["world"], r["planner"]): load_episode_log(out / r["log"]).optimal_xy for r in finished_rows(out)}
+    assert sorted(map(str, drawn)) == sorted(map(str, logged.values()))
+    assert logged["thin", "dynus"] != logged["wide", "dynus"] and len(logged["thin", "dynus"]) >= 2
+
 
 
 # ---------------------------------------------------------------- labels, failures, jittered starts

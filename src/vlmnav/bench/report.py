@@ -237,7 +237,6 @@ def draw_trials(out: Path, rows: list[dict[str, Any]], worlds: _WorldCache, file
     episodes = [load_episode_log(out / r["log"]) for r in logged]
     first = logged[0]
     world = worlds.get(first)
-    best = optimal_path(world, first["start"], first["goal"])
     ok = [r for r in rows if r.get("success")]
     lengths = [float(r["path_length_m"]) for r in ok]
     errors = sum(1 for r in rows if r.get("error"))
@@ -249,13 +248,18 @@ def draw_trials(out: Path, rows: list[dict[str, Any]], worlds: _WorldCache, file
     jittered = any(
         e.start_actual is not None and not np.allclose(e.start_actual, e.start, rtol=0.0, atol=1e-9) for e in episodes
     )
+    if episodes[0].optimal_xy and not jittered:
+        best_xy = episodes[0].optimal_xy
+    else:  # from the nominal start, or a log written before episodes kept their optimum
+        best = optimal_path(world, first["start"], first["goal"])
+        best_xy = None if best is None else best[0]
     save_path_figure(
         world.truth_2d,
         episodes,
         file,
         title=title,
         max_speed=Settings.model_validate(first["settings"]).motion.max_velocity,
-        optimal_xy=None if best is None else best[0],
+        optimal_xy=best_xy,
         optimal_label="shortest path from the nominal start" if jittered else "shortest path",
     )
     return f"{_pair_title(first)} — {title}"

@@ -71,13 +71,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         from vlmnav.sim.figures import save_path_figure
         from vlmnav.sim.results import save_episode_log
-        from vlmnav.sim.worlds import optimal_path
 
         log = save_episode_log(result, args.out / "episode.json")
-        best = optimal_path(world, result.start_actual or result.start, result.goal)
-        figure = save_path_figure(
-            world.truth_2d, [result], args.out / "path.png", optimal_xy=None if best is None else best[0]
-        )
+        figure = save_path_figure(world.truth_2d, [result], args.out / "path.png", optimal_xy=result.optimal_xy or None)
         summary["files"] = {"episode_log": str(log), "path_figure": str(figure)}
     if args.json:
         json.dump(summary, sys.stdout, allow_nan=False)

@@ -136,7 +136,7 @@ def run_episode(
         )
         result.wall_time_s = time.perf_counter() - wall0
         return result
-    result.optimal_length_m = best[1]
+    result.optimal_xy, result.optimal_length_m = best[0].tolist(), best[1]
     if not local_planner_reaches(world.truth_2d, start_actual, goal, settings):
         m = settings.motion
         result.reason = (

@@ -54,7 +54,8 @@ class EpisodeResult:
     ``decisions`` counts every subgoal decision, ``vlm_calls`` those that asked the
     VLM. ``path_xy`` is the executed path, every vertex the robot drove through;
     ``trajectory`` holds its timed samples ``t``, ``xy``, ``speed``;
-    ``poses`` the robot's ``[t, x, y]`` at every step; ``decision_log`` one dict per
+    ``poses`` the robot's ``[t, x, y]`` at every step; ``optimal_xy`` the vertices of the
+    shortest path from ``start_actual`` (empty when unreachable); ``decision_log`` one dict per
     decision (:meth:`vlmnav.planner.decision.Decision.to_dict` without the view,
     plus when it was asked, when it arrived, why, and where the robot was).
     """
@@ -82,6 +83,7 @@ class EpisodeResult:
     steps: int = 0
     wall_time_s: float = 0.0
     path_xy: list[list[float]] = field(default_factory=list)
+    optimal_xy: list[list[float]] = field(default_factory=list)
     trajectory: dict = field(default_factory=dict)
     poses: list[list[float]] = field(default_factory=list)
     decision_log: list[dict] = field(default_factory=list)
@@ -158,7 +160,7 @@ def save_episode_log(result: EpisodeResult, path: str | Path) -> Path:
     d = result.to_dict()
     if path.suffix.lower() == ".jsonl":
         decisions = d.pop("decision_log")
-        trajectory = {"path_xy": d.pop("path_xy"), **d.pop("trajectory")}
+        trajectory = {"path_xy": d.pop("path_xy"), "optimal_xy": d.pop("optimal_xy"), **d.pop("trajectory")}
         lines = [{"type": "episode", **d}, {"type": "trajectory", **trajectory}]
         lines += [{"type": "decision", **x} for x in decisions]
         text = "".join(json.dumps(line, allow_nan=False) + "\n" for line in lines)
@@ -191,7 +193,10 @@ def load_episode_log(path: str | Path) -> EpisodeResult:
             d = {k: v for k, v in episode.items() if k != "type"}
             trajectory = next((r for r in records if r.get("type") == "trajectory"), {})
             d["path_xy"] = trajectory.get("path_xy", [])
-            d["trajectory"] = {k: v for k, v in trajectory.items() if k not in ("type", "path_xy")}
+            d["optimal_xy"] = trajectory.get("optimal_xy", [])
+            d["trajectory"] = {
+                k: v for k, v in trajectory.items() if k not in ("type", "path_xy", "optimal_xy")
+            }
             d["decision_log"] = [
                 {k: v for k, v in r.items() if k != "type"} for r in records if r.get("type") == "decision"
             ]
