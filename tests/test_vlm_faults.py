@@ -2,6 +2,7 @@
 deadline with a valid subgoal, the failures counted and the reason recorded."""
 
 import asyncio
+import json
 import socket
 import threading
 import time
@@ -83,6 +84,11 @@ FAULTS = {
     "timeout": ([hang()], "timeout"),
     "reset": ([reset()], "connection error"),
     "trickle": ([trickle({"C1": 0.1, "P": 0.8, "C2": 0.1}, trickle_s=0.05)], "timeout"),
+    # a runaway generation: objects nested 900 deep, twelve times over (65 kB), each
+    # brace a start the parser might try; parsed on the event loop, which the deadline
+    # cannot interrupt, every try reads on to the end
+    "runaway_nesting": ([raw(('{"a":' * 900 + "1" + "}" * 900) * 12)], "malformed_json"),
+    "too_long": ([raw("x" * 100_000 + " " + answer_text({"C1": 0.1, "P": 0.8, "C2": 0.1}))], "too_long"),
 }
 
 
@@ -322,3 +328,94 @@ def test_any_exception_of_the_parser_is_a_named_recorded_failure(chat_server, fa
     records = read_transcript(path)
     assert len(records) == 3 and all(r["final"] and "parser bug" in r["failure"] for r in records)
     assert all(r["text"] is not None for r in records)  # the answer that broke it is kept
+
+
+def test_an_answer_cut_by_the_output_limit_says_so(chat_server, fake_keys):
+    chat_server.script = [Behaviour("answer", '{"analysis": "the corridor', finish_reason="length")]
+    decision, _ = decide(chat_server)
+    assert decision.source == "fallback"
+    assert all("cut short by the output limit (finish reason 'length'): malformed_json" in f for f in decision.failures)
+
+
+def test_a_sample_waiting_for_a_request_slot_is_named_never_sent(chat_server, fake_keys):
+    # one slot, answers in 0.8 s, a 2 s deadline: samples 0 and 1 answer, sample 2 is cut
+    # in flight, sample 3 never leaves
+    chat_server.script = [answer({"C1": 0.1, "P": 0.8, "C2": 0.1}, delay_s=0.8)]
+    decision, _ = decide(chat_server, samples=4, max_concurrency=1)
+    assert (decision.samples_ok, decision.samples_failed) == (2, 2) and len(chat_server.requests) == 3
+    assert decision.failures == [
+        "sample 2: deadline: no answer within 2 s (cut during attempt 1)",
+        "sample 3: deadline: no answer within 2 s (never sent: waiting for one of vlm.max_concurrency's 1 slots)",
+    ]
+
+
+def test_usage_that_is_no_count_costs_no_answer(chat_server, fake_keys):
+    # the SDK passes usage on unchecked: a string, a negative number
+    chat_server.script = [
+        answer({"C1": 0.1, "P": 0.8, "C2": 0.1}, input_tokens="abc", output_tokens=-10**9),
+        answer({"C1": 0.1, "P": 0.8, "C2": 0.1}),
+    ]
+    decision, _ = decide(chat_server, samples=2)
+    assert decision.source == "vlm" and (decision.samples_ok, decision.samples_failed) == (2, 0)
+    assert (decision.input_tokens, decision.output_tokens) == (1000, 200)  # the second answer's
+    assert decision.cost_usd == pytest.approx((1000 * 2.0 + 200 * 8.0) / 1e6)  # gpt-4.1's list price
+
+
+def test_an_answer_that_echoes_the_key_is_redacted_everywhere(chat_server, fake_keys, tmp_path):
+    from vlm_servers import OPENAI_TEST_KEY
+
+    text = answer_text({"C1": 0.1, "P": 0.8, "C2": 0.1}, analysis="you sent {credentials}")
+    chat_server.script = [Behaviour("answer", text.replace("why P", "why P, {credentials}"), echo_credentials=True)]
+    transcript, cache = tmp_path / "t.jsonl", tmp_path / "cache"
+    decision, _ = decide(chat_server, transcript=str(transcript), cache_dir=str(cache))
+    assert decision.source == "vlm" and decision.label == "P"
+    assert "you sent Bearer [redacted]" in decision.analysis
+    written = [transcript.read_text(), *(f.read_text() for f in cache.rglob("*.json"))]
+    assert len(written) == 4  # the transcript and one cached answer per sample
+    assert not [w for w in [*written, json.dumps(decision.to_dict())] if OPENAI_TEST_KEY in w]
+
+
+def test_rejected_answers_are_not_cached(chat_server, fake_keys, tmp_path):
+    good = answer({"C1": 0.1, "P": 0.8, "C2": 0.1})
+    chat_server.script = [good, good, raw('{"analysis": "cut')]
+    first, _ = decide(chat_server, cache_dir=str(tmp_path))
+    assert (first.samples_ok, first.samples_failed) == (2, 1)
+    asked = len(chat_server.requests)
+    chat_server.play([good])
+    again, _ = decide(chat_server, cache_dir=str(tmp_path))
+    assert (again.samples_ok, again.samples_failed) == (3, 0)
+    assert len(chat_server.requests) == asked + 1  # only the rejected sample was asked again
+
+
+@pytest.mark.parametrize("hang_one", [False, True])
+def test_a_transcript_that_cannot_be_written_costs_no_answer(hang_one, chat_server, fake_keys, tmp_path):
+    good = answer({"C1": 0.1, "P": 0.8, "C2": 0.1})
+    chat_server.script = [good, good, hang() if hang_one else good]
+    with pytest.warns(RuntimeWarning, match="vlm.transcript: record not written"):
+        decision, _ = decide(chat_server, transcript=str(tmp_path))  # a folder: every write fails
+    assert decision.source == "vlm" and decision.label == "P"
+    assert decision.samples_ok == (2 if hang_one else 3)
+
+
+def test_a_500_is_retried_when_its_record_cannot_be_written(chat_server, fake_keys, tmp_path):
+    chat_server.script = [status(500), answer({"C1": 0.1, "P": 0.8, "C2": 0.1})]
+    with pytest.warns(RuntimeWarning, match="vlm.transcript"):
+        decision, _ = decide(chat_server, samples=1, transcript=str(tmp_path))
+    assert decision.source == "vlm" and len(chat_server.requests) == 2
+
+
+def test_cancelling_a_decision_cancels_its_samples(chat_server, fake_keys, tmp_path):
+    chat_server.script = [answer({"C1": 0.1, "P": 0.8, "C2": 0.1}, delay_s=1.0)]
+    path = tmp_path / "t.jsonl"
+    s = fault_settings(chat_server, transcript=str(path))
+    planner = Planner(s, scorer=VLMScorer(s))
+
+    async def give_up():
+        with pytest.raises(TimeoutError):
+            await asyncio.wait_for(planner.adecide(junction_map(), ROBOT, GOAL), 0.4)
+        left = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+        await asyncio.sleep(1.0)  # long enough for an uncancelled sample to answer and be recorded
+        return left
+
+    assert asyncio.run(give_up()) == []
+    assert not path.exists() or read_transcript(path) == []

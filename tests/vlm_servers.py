@@ -13,6 +13,7 @@ Fixtures that start and stop these servers live in ``conftest_vlm.py``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import socket
 import struct
@@ -33,9 +34,12 @@ class Behaviour:
     ``kind``: ``answer`` (a 200 with ``text`` as the model's output), ``favour``
     (all belief to the label ``text``, for the labels of the request's schema), ``status``
     (an error ``status`` with ``headers``; with ``echo_credentials`` its message
-    repeats the credential header it received, as careless servers do), ``hang`` (say nothing until the server
+    repeats the credential header it received, as careless servers do, and an answer
+    puts it in place of ``{credentials}`` in its text), ``hang`` (say nothing until the server
     stops), ``reset`` (drop the connection with a TCP RST), ``trickle`` (a 200 whose
     body arrives one byte every ``trickle_s``). ``delay_s`` waits before acting.
+    ``finish_reason`` is a Chat Completions answer's; the token counts are sent as
+    given, even when they are no numbers.
     """
 
     kind: str = "answer"
@@ -49,6 +53,7 @@ class Behaviour:
     echo_credentials: bool = False
     message: str = ""
     content: object = None
+    finish_reason: str = "stop"
 
 
 def answer_text(beliefs: dict, analysis: str = "The corridor leads on.") -> str:
@@ -113,6 +118,11 @@ class Recorded:
     t_done: float | None = None
 
 
+def _total(*counts) -> object:
+    """A usage body's total, when its counts are numbers."""
+    return sum(counts) if all(isinstance(c, int) for c in counts) else None
+
+
 def _wire_body(protocol: str, b: Behaviour, n: int) -> dict:
     """A success body as the provider sends it."""
     if protocol == "chat":
@@ -125,14 +135,14 @@ def _wire_body(protocol: str, b: Behaviour, n: int) -> dict:
                 {
                     "index": 0,
                     "message": {"role": "assistant", "content": b.text, "refusal": None},
-                    "finish_reason": "stop",
+                    "finish_reason": b.finish_reason,
                     "logprobs": None,
                 }
             ],
             "usage": {
                 "prompt_tokens": b.input_tokens,
                 "completion_tokens": b.output_tokens,
-                "total_tokens": b.input_tokens + b.output_tokens,
+                "total_tokens": _total(b.input_tokens, b.output_tokens),
             },
         }
     if protocol == "responses":
@@ -295,6 +305,9 @@ class VLMServer:
             if h.path != self.PATHS[self.protocol]:
                 self._send(h, 404, {"error": {"message": f"no route {h.path}"}})
             elif b.kind == "answer":
+                if b.echo_credentials:
+                    echo = h.headers.get("authorization") or h.headers.get("x-api-key") or ""
+                    b = dataclasses.replace(b, text=b.text.replace("{credentials}", echo))
                 self._send(h, 200, _wire_body(self.protocol, b, n))
             elif b.kind == "favour":
                 labels = _schema_labels(self.protocol, body)

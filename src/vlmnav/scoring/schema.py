@@ -12,7 +12,7 @@ beliefs and renormalizes them (a model answering in percent is read the same).
 A schema cannot make beliefs sum to 1, so :func:`parse_answer` renormalizes
 every answer and rejects what cannot be renormalized honestly: beliefs that are
 negative, NaN or infinite, not numbers, or all zero; labels missing, extra or
-given twice; malformed or empty text. Each rejection is an :class:`AnswerError` with a short
+given twice; malformed, empty or runaway (over 100 000 characters) text. Each rejection is an :class:`AnswerError` with a short
 machine-readable ``reason`` for compliance counts.
 
 >>> schema = answer_schema(["C1", "G"])
@@ -29,6 +29,7 @@ A model that answers in percent, 20 and 60, is renormalized to 20/80 and 60/80:
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import asdict, dataclass
@@ -38,9 +39,19 @@ from vlmnav.errors import VlmnavError
 #: Name of the schema, for APIs that want one (OpenAI's ``json_schema.name``).
 SCHEMA_NAME = "candidate_beliefs"
 
+#: Longest answer parsed, in characters. The schema's answer for 26 candidates fits in a
+#: few thousand; a text a hundred times longer is a runaway generation, and parsing it
+#: (on the event loop, which the decision deadline cannot interrupt) would cost seconds.
+MAX_ANSWER_CHARS = 100_000
+
+#: How many of the text's ``{`` are tried as the start of the answer. Each try may scan
+#: the rest of the text, so an unbounded count is quadratic in a degenerate answer.
+MAX_ANSWER_STARTS = 32
+
 #: Every reason an answer can be rejected for.
 REASONS = (
     "empty",
+    "too_long",
     "not_text",
     "malformed_json",
     "not_object",
@@ -171,11 +182,12 @@ def _first_answer(text: str, labels: list[str]) -> ParsedAnswer:
     """The first JSON value in ``text`` that is a valid answer: the whole text, else the
     object that starts at one of its ``{``, in order (non-strict backends wrap the JSON
     in prose, which may have braces of its own, or in fences, after an example of the
-    format). When none is, the reason the first attempt at an answer was rejected, else
-    why the whole text is not JSON."""
+    format), up to :data:`MAX_ANSWER_STARTS` of them. When none is, the reason the first
+    attempt at an answer was rejected, else why the whole text is not JSON."""
     rejection: AnswerError | None = None
     syntax: Exception | None = None
-    starts = [None, *(i for i, c in enumerate(text) if c == "{")]
+    braces = (i for i, c in enumerate(text) if c == "{")
+    starts = [None, *itertools.islice(braces, MAX_ANSWER_STARTS)]
     for start in starts:
         try:
             value = _DECODER.decode(text) if start is None else _DECODER.raw_decode(text, start)[0]
@@ -231,7 +243,10 @@ def parse_answer(text: str | None, labels) -> ParsedAnswer:
         raise AnswerError("not_text", f"the answer is not text but {type(text).__name__}")
     if text is None or not text.strip():
         raise AnswerError("empty", "the answer is empty")
-    return _first_answer(text.strip(), labels)
+    text = text.strip()
+    if len(text) > MAX_ANSWER_CHARS:
+        raise AnswerError("too_long", f"the answer has {len(text):,} characters, more than {MAX_ANSWER_CHARS:,}")
+    return _first_answer(text, labels)
 
 
 def _validate(data, labels: list[str]) -> ParsedAnswer:

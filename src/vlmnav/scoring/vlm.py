@@ -24,6 +24,7 @@ answers are reused from the cache (``vlm.cache_dir``) when present.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import hashlib
 import json
 import random
@@ -56,6 +57,10 @@ from vlmnav.settings import Settings
 
 T = TypeVar("T")
 
+#: Finish reasons of an answer the output token limit cut off (OpenAI Chat, Responses,
+#: Anthropic, Gemini): an unparsable answer with one is said to be cut, not malformed.
+_CUT_SHORT = ("length", "incomplete", "max_tokens", "MAX_TOKENS")
+
 
 @dataclass
 class _Sample:
@@ -74,6 +79,7 @@ class _Sample:
     parsed: ParsedAnswer | None = None
     failure: str | None = None
     cached: bool = False
+    in_flight: bool = False
     finished: bool = False
     elapsed_s: float | None = None
 
@@ -220,7 +226,15 @@ class VLMScorer:
                     ))
                     for r, s in zip(requests, samples, strict=True)
                 ]
-                _, pending = await asyncio.wait(tasks, timeout=max(deadline - loop.time(), 0.0))
+                try:
+                    _, pending = await asyncio.wait(tasks, timeout=max(deadline - loop.time(), 0.0))
+                except asyncio.CancelledError:
+                    # the caller gave the decision up (a newer map, its own timeout): its
+                    # samples go too, unrecorded, not on against a client about to close
+                    for task in tasks:
+                        task.cancel()
+                    await asyncio.gather(*tasks, return_exceptions=True)
+                    raise
                 for task in pending:
                     task.cancel()
                 if pending:
@@ -233,11 +247,14 @@ class VLMScorer:
                     self._record(context, requests[s.index], s, final=True)
         for s in samples:
             if not s.finished:
-                earlier = f"; attempt {s.attempts - 1}: {s.failure}" if s.failure else ""
-                s.failure = (
-                    f"deadline: no answer within {vlm.decision_deadline_s:g} s "
-                    f"(cut during attempt {s.attempts}{earlier})"
-                )
+                if s.attempts == 0:
+                    cut = f"never sent: waiting for one of vlm.max_concurrency's {vlm.max_concurrency} slots"
+                elif s.in_flight:
+                    earlier = f"; attempt {s.attempts - 1}: {s.failure}" if s.failure else ""
+                    cut = f"cut during attempt {s.attempts}{earlier}"
+                else:
+                    cut = f"cut waiting to retry; attempt {s.attempts}: {s.failure}"
+                s.failure = f"deadline: no answer within {vlm.decision_deadline_s:g} s ({cut})"
                 self._finish(s, t0)
                 self._record(context, requests[s.index], s, final=True)
         return self._result(samples, labels, time.perf_counter() - t0)
@@ -282,9 +299,10 @@ class VLMScorer:
                 self._record(context, request, sample, final=True, reply=cached)
                 return
         while True:
-            sample.attempts += 1
             response: VLMResponse | None = None
             async with limit:
+                sample.attempts += 1
+                sample.in_flight = True
                 try:
                     response = await asyncio.wait_for(
                         self.backend.complete(client, request), timeout=vlm.request_timeout_s
@@ -295,15 +313,18 @@ class VLMScorer:
                     failure = RequestFailed(f"timeout after {vlm.request_timeout_s:g} s", retryable=True)
                 except Exception as exc:  # a backend bug or an SDK surprise: count it, go on
                     failure = RequestFailed(f"{type(exc).__name__}: {exc}", retryable=False)
+                # (not in a finally: a sample cut by the deadline is cut in flight)
+                sample.in_flight = False
             if response is not None:
                 self._accept(sample, response, labels)
                 self._finish(sample, started)
-                if key is not None:
+                # only an answer that parsed: a rejected one would fail again from the cache
+                if key is not None and sample.parsed is not None:
                     try:
-                        self.cache.put(key, response)
+                        self.cache.put(key, sample.answer)
                     except OSError as exc:  # the answer stands; only the cache misses it
                         warnings.warn(f"vlm.cache_dir: answer not stored ({exc})", RuntimeWarning, stacklevel=1)
-                self._record(context, request, sample, final=True, reply=response)
+                self._record(context, request, sample, final=True, reply=sample.answer)
                 return
             if failure.response is not None:  # no answer, but billed (a refusal)
                 self._count(sample, failure.response)
@@ -335,6 +356,10 @@ class VLMScorer:
             sample.elapsed_s = reply.elapsed_s
 
     def _accept(self, sample: _Sample, response: VLMResponse, labels: list[str]) -> None:
+        # a server that echoes what it was sent puts the key in the answer itself; the
+        # text goes on to the cache, the transcript, the analysis and the justifications
+        if isinstance(response.text, str):
+            response = dataclasses.replace(response, text=redact(response.text))
         self._count(sample, response)
         sample.answer = response
         try:
@@ -342,6 +367,8 @@ class VLMScorer:
             sample.failure = None
         except AnswerError as exc:
             sample.failure = str(exc)
+            if response.finish_reason in _CUT_SHORT:
+                sample.failure = f"cut short by the output limit (finish reason {response.finish_reason!r}): {exc}"
         except Exception as exc:  # a parser bug costs this answer, named, not the sample's record
             sample.failure = f"answer not parsed ({type(exc).__name__}: {exc})"
 
@@ -381,6 +408,14 @@ class VLMScorer:
         (the answer, or a refusal), whose accounting goes along."""
         if self.transcript is None:
             return
+        try:
+            self._append(context, request, sample, final, reply)
+        except OSError as exc:  # a full disk, say: the answers stand, only the record is lost
+            warnings.warn(f"vlm.transcript: record not written ({exc})", RuntimeWarning, stacklevel=1)
+
+    def _append(
+        self, context: dict, request: VLMRequest, sample: _Sample, final: bool, reply: VLMResponse | None
+    ) -> None:
         # a final record with an answer: the text arrived (parsed, or rejected by the parser)
         answered = final and sample.answer is not None
         record = {

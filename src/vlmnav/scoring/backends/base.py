@@ -92,6 +92,12 @@ class VLMResponse:
     cached: bool = False
     elapsed_s: float | None = None
 
+    def __post_init__(self) -> None:
+        # a server's usage fields are not to be trusted: a string or a negative count
+        # would make the decision's accounting raise, or its cost negative
+        for name in ("input_tokens", "output_tokens"):
+            object.__setattr__(self, name, _token_count(getattr(self, name)))
+
     def to_dict(self) -> dict:
         return asdict(self)
 
@@ -114,6 +120,21 @@ class VLMResponse:
     @classmethod
     def from_dict(cls, d: dict) -> VLMResponse:
         return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
+
+
+def _token_count(value: Any) -> int:
+    """A token count as reported, or 0 when it is none (missing, negative, not a number).
+
+    >>> [_token_count(v) for v in (12, "34", 5.0, -3, "abc", None, True, float("nan"))]
+    [12, 34, 5, 0, 0, 0, 0, 0]
+    """
+    if isinstance(value, bool):
+        return 0
+    try:
+        count = float(value)
+    except (TypeError, ValueError):
+        return 0
+    return int(count) if math.isfinite(count) and count >= 0 else 0
 
 
 class RequestFailed(Exception):
