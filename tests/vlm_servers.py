@@ -238,6 +238,7 @@ class VLMServer:
         self.max_in_flight = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self._current = threading.local()  # the request each handler thread serves
         self._served = 0
         server = self
 
@@ -294,6 +295,7 @@ class VLMServer:
         headers = {k.lower(): v for k, v in h.headers.items() if k.lower() not in CREDENTIAL_HEADERS}
         had_credentials = any(k.lower() in CREDENTIAL_HEADERS for k in h.headers)
         rec = Recorded(h.path, headers, body, had_credentials, time.perf_counter())
+        self._current.rec = rec
         with self._lock:
             self.requests.append(rec)
             self.in_flight += 1
@@ -349,13 +351,20 @@ class VLMServer:
                         break
                 h.close_connection = True
         finally:
-            with self._lock:
+            self._leave(rec)
+
+    def _leave(self, rec: Recorded) -> None:
+        """The request ``rec`` is no longer in flight (once)."""
+        with self._lock:
+            if rec.t_done is None:
                 self.in_flight -= 1
                 rec.t_done = time.perf_counter()
 
-    @staticmethod
-    def _send(h: BaseHTTPRequestHandler, code: int, body: dict, headers: dict | None = None) -> None:
+    def _send(self, h: BaseHTTPRequestHandler, code: int, body: dict, headers: dict | None = None) -> None:
         payload = json.dumps(body).encode()
+        # out of flight before the client can read the reply and send its next request on
+        # the slot it frees, which would otherwise be counted in flight beside this one
+        self._leave(self._current.rec)
         try:
             h.send_response(code)
             h.send_header("content-type", "application/json")
