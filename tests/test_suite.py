@@ -75,6 +75,15 @@ def test_dev_maps_suite_covers_every_dev_map():
     assert suite.sample.min_detour_ratio > 1
 
 
+SAMPLED_TWO_WORLDS = """
+name: two
+worlds:
+  - {name: a, procedural: {seed: 3, width_m: 24, height_m: 16}, sample: {count: 1, seed: 0}}
+  - {name: b, procedural: {seed: 4, width_m: 24, height_m: 16}, sample: {count: 1, seed: 0}}
+planners: [dynus]
+"""
+
+
 def test_expansion_order_seeds_and_labels():
     specs = expand_suite(parse_suite(HOUSE))
     assert len(specs) == 2 * 2 * 3
@@ -89,6 +98,14 @@ def test_expansion_order_seeds_and_labels():
     assert by[(0, "dynus", 1)] == by[(0, "default", 1)]
     assert len({by[(p, "dynus", t)] for p in (0, 1) for t in range(3)}) == 6
     assert len({s.id for s in specs}) == len(specs)
+
+
+def test_expansion_reports_each_world_before_its_pairs_are_checked():
+    suite = parse_suite(SAMPLED_TWO_WORLDS)
+    seen = []
+    specs = expand_suite(suite, on_world=lambda index, world: seen.append((index, world.label)))
+    assert seen == [(0, "a"), (1, "b")]
+    assert specs == expand_suite(suite)
 
 
 def test_ids_and_seeds_are_stable_across_processes():

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, get_args
@@ -430,6 +431,7 @@ def expand_suite(
     overrides: dict[str, dict[str, Any]] | None = None,
     planners: list[str] | None = None,
     trials: int | None = None,
+    on_world: Callable[[int, WorldEntry], None] | None = None,
 ) -> list[EpisodeSpec]:
     """Every episode of a suite, in a fixed order: world, pair, planner, trial.
 
@@ -443,6 +445,9 @@ def expand_suite(
     trials : int, optional
         Replace the suite's trial count. Trial ``t`` keeps its seed and id whatever
         the count, so more trials later add episodes without redoing the first ones.
+    on_world : callable, optional
+        Called with the index and entry of each world before its pairs are checked or
+        sampled, which loads its map and searches it (seconds for a big building).
 
     Raises
     ------
@@ -455,7 +460,9 @@ def expand_suite(
     if n_trials < 1:
         raise ConfigError(f"trials must be at least 1, got {n_trials}")
     specs: list[EpisodeSpec] = []
-    for world in suite.worlds:
+    for index, world in enumerate(suite.worlds):
+        if on_world is not None:
+            on_world(index, world)
         spec_of_world = world_spec(world, suite.base_dir)
         settings_by_planner = {}
         for planner in chosen:

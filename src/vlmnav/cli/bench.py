@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from vlmnav.bench.runner import RunSummary, run_specs
-from vlmnav.bench.suite import builtin_suites, expand_suite, load_suite
+from vlmnav.bench.suite import EpisodeSpec, Suite, builtin_suites, expand_suite, load_suite
 from vlmnav.settings import load_settings
 
 
@@ -86,9 +86,29 @@ def print_run_summary(summary: RunSummary, stream=sys.stderr) -> None:
         print(f"  ... and {len(summary.error_reasons) - 10} more errors", file=stream)
 
 
+def expand_with_progress(suite: Suite, progress: bool, **kwargs) -> list[EpisodeSpec]:
+    """:func:`~vlmnav.bench.suite.expand_suite`, with a bar of the worlds whose pairs are
+    checked and sampled (seconds each for big buildings, before the first episode)."""
+    if not progress:
+        return expand_suite(suite, **kwargs)
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    columns = (TextColumn("[bold]pairs"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"))
+    with Progress(*columns, TimeElapsedColumn(), transient=True) as bar:
+        task = bar.add_task("", total=len(suite.worlds))
+
+        def on_world(index: int, world) -> None:
+            bar.update(task, completed=index, description=world.label)
+
+        return expand_suite(suite, on_world=on_world, **kwargs)
+
+
 def main(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite)
-    specs = expand_suite(suite, overrides=settings_overrides(args.config, args.model), planners=args.planners, trials=args.trials)
+    overrides = settings_overrides(args.config, args.model)
+    specs = expand_with_progress(
+        suite, not args.quiet, overrides=overrides, planners=args.planners, trials=args.trials
+    )
     check_vlm_planners(specs)
     summary = run_specs(
         specs,

@@ -18,10 +18,11 @@ from pathlib import Path
 
 from vlmnav.bench.report import paper_reference_markdown, print_summary, write_report
 from vlmnav.bench.runner import run_specs
-from vlmnav.bench.suite import expand_suite, load_suite
+from vlmnav.bench.suite import load_suite
 from vlmnav.cli.bench import (
     add_run_arguments,
     check_vlm_planners,
+    expand_with_progress,
     print_run_summary,
     settings_overrides,
 )
@@ -44,7 +45,8 @@ def register(subparsers) -> None:
 
 def main(args: argparse.Namespace) -> int:
     suite = load_suite("paper")
-    specs = expand_suite(suite, overrides=settings_overrides(args.config, args.model), trials=args.trials)
+    overrides = settings_overrides(args.config, args.model)
+    specs = expand_with_progress(suite, not args.quiet, overrides=overrides, trials=args.trials)
     high_level = next(s for s in specs if s.planner == "default")
     model = high_level.settings["vlm"]["model"] if high_level.planner_name == "vlm" else None
     if model is not None:
