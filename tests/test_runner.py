@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from vlmnav.bench.runner import RESULTS_FILE, finished_rows, pending_specs, run_specs
@@ -255,6 +256,60 @@ def test_more_trials_planners_or_a_model_for_other_planners_extend_a_folder(tiny
     original = tiny_run[0]
     mine = finished_rows(out, original)
     assert len(original) == 8 and sorted(r["id"] for r in mine) == sorted(s.id for s in original)
+
+
+def map_file_suite(folder: Path, goal=(0.0, 0.0)) -> str:
+    """A suite on a copy of a bundled house in ``folder`` (made on the first call), one
+    named pair and one by its index; the oracle, a few seconds an episode."""
+    import shutil
+
+    from vlmnav.maps.load import bundled_map_path
+
+    house = folder / "house"
+    if not house.exists():
+        shutil.copytree(bundled_map_path("aws_small_house").parent, house)
+    return f"""
+name: edits
+settings: {{planner: {{blocking: true}}}}
+worlds:
+  - map: {house / "map.yaml"}
+    pairs:
+      - {{start: [-5.0, 0.0], goal: [{goal[0]}, {goal[1]}], name: hall}}
+      - {{start: [-6.0, -3.0], goal: [6.0, -3.0]}}
+planners: [oracle]
+"""
+
+
+def test_a_folder_refuses_a_named_pair_moved_or_a_map_edited_since(tmp_path: Path):
+    from PIL import Image
+
+    out = tmp_path / "run"
+    first = expand_suite(parse_suite(map_file_suite(tmp_path)))
+    assert all(s.map_sha256 and len(s.map_sha256) == 64 for s in first)
+    assert run_specs(first, out, jobs=1, progress=False).ran == 2
+    # the named pair's goal moved: its old episode would be averaged with the new one
+    moved = expand_suite(parse_suite(map_file_suite(tmp_path, goal=(0.5, 0.0))))
+    refused = r"pair 'hall', trial 0, planner 'oracle' \(goal \[0.0, 0.0\] there, \[0.5, 0.0\] now\)"
+    with pytest.raises(ResultsError, match=refused):
+        run_specs(moved, out, jobs=1, progress=False)
+    # a pair inserted before the unnamed one moves its index, not its place: the folder grows
+    inserted = map_file_suite(tmp_path).replace(
+        "      - {start: [-6.0", "      - {start: [-6.0, -3.0], goal: [0.0, 0.0]}\n      - {start: [-6.0"
+    )
+    assert run_specs(expand_suite(parse_suite(inserted)), out, jobs=1, progress=False).ran == 1
+    before = (out / RESULTS_FILE).read_bytes()
+    # the map's image edited (a pillar): the same episodes, on another map
+    image = tmp_path / "house" / "map.png"
+    pixels = np.array(Image.open(image))
+    pixels[:3, :3] = 0
+    Image.fromarray(pixels).save(image)
+    edited = expand_suite(parse_suite(map_file_suite(tmp_path)))
+    assert [s.id for s in edited] == [s.id for s in first]
+    assert edited[0].map_sha256 != first[0].map_sha256
+    changed = r"holds 2 of this run's episodes.*the map's files changed \(sha256 [0-9a-f]{12} there"
+    with pytest.raises(ResultsError, match=changed):
+        run_specs(edited, out, jobs=1, progress=False)
+    assert (out / RESULTS_FILE).read_bytes() == before  # nothing ran, nothing written
 
 
 # ---------------------------------------------------------------- killed and resumed

@@ -196,6 +196,8 @@ planners:
         ("name: x\nworlds: [procedural-house:three]\nsample: {count: 1}\nplanners: [dynus]",
          "world 'procedural-house:three': bad procedural world 'procedural-house:three': expected"),
         ("name: x\nworlds: [willow]\nsample: {count: 1}\nplanners: [dynus, dynus]", "repeated: \\['dynus'\\]"),
+        ("name: x\nworlds: [{map: willow, pairs: [{start: [30, 10], goal: [36, 42], name: r},"
+         " {start: [30, 10], goal: [31, 42], name: r}]}]\nplanners: [dynus]", "pair names must differ, repeated: \\['r'\\]"),
         ("name: x\nworlds: [willow]\nsample: {count: 1}\nplanners: [{name: dynus, settings: {sim: {max_steps: 0}}}]",
          "settings of planner 'dynus'.*max_steps"),
         ("name: x\nworlds: [willow]\nsample: {count: 1}\nplanners: [dynus]\nsettings: {simulation: {a: 1}}",

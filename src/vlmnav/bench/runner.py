@@ -180,11 +180,12 @@ def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 def _differences(row: dict[str, Any], spec: dict[str, Any]) -> list[str]:
     """What differs between a finished row and a spec of the same place, ``"FIELD THEN there,
     NOW now"``; the VLM's settings only for the VLM planner (the others' ids leave them out)."""
-    found = [
-        f"{key} {row[key]!r} there, {spec[key]!r} now"
-        for key in ("world_spec", "planner_name", "seed")
-        if key in row and row[key] != spec[key]
-    ]
+    keys = ["world_spec", "start", "goal", "planner_name", "seed"]
+    if row.get("start") != spec["start"] or row.get("goal") != spec["goal"]:
+        keys.remove("seed")  # drawn from the pair: a moved pair has another
+    found = [f"{key} {row[key]!r} there, {spec[key]!r} now" for key in keys if key in row and row[key] != spec[key]]
+    if row.get("map_sha256") and spec.get("map_sha256") and row["map_sha256"] != spec["map_sha256"]:
+        found.append(f"the map's files changed (sha256 {row['map_sha256'][:12]} there, {spec['map_sha256'][:12]} now)")
     if "settings" in row:
         then, now = _flat(row["settings"]), _flat(spec["settings"])
         for key in sorted(then.keys() | now.keys()):
@@ -195,13 +196,25 @@ def _differences(row: dict[str, Any], spec: dict[str, Any]) -> list[str]:
     return found
 
 
+def _named_place(item: dict[str, Any]) -> tuple | None:
+    """Where a pair the suite names stands in a folder (suite, world, pair name, trial,
+    planner); ``None`` for a pair named by its index (``WORLD#N``), which moves when pairs
+    are inserted before it."""
+    if item.get("pair_name") in (None, f"{item.get('world')}#{item.get('pair')}"):
+        return None
+    world = item.get("world_id") or item.get("world")
+    return (item.get("suite"), world, item.get("pair_name"), item.get("trial"), item.get("planner"))
+
+
 def check_same_episodes(specs: list[EpisodeSpec], rows: list[dict[str, Any]], path: Path) -> None:
     """Refuse a results file that holds another episode in the place of one of ``specs``.
 
-    A place is a suite, world, start/goal pair, trial and planner label (:func:`_places`).
-    Another episode there ran with other settings, another seed or another map, and a
-    summary of the folder would average the two runs together. New places (more pairs,
-    trials or planners) are welcome: they extend the folder.
+    A place is a suite, world, start/goal pair, trial and planner label (:func:`_places`),
+    or for a pair the suite names, that name in place of the start and goal. Another
+    episode there ran with other settings, another seed, another map or the named pair
+    moved, and a summary of the folder would average the two runs together. So does the
+    same episode run on a map whose files have changed since (``map_sha256``). New places
+    (more pairs, trials or planners) are welcome: they extend the folder.
 
     Raises
     ------
@@ -209,13 +222,19 @@ def check_same_episodes(specs: list[EpisodeSpec], rows: list[dict[str, Any]], pa
         In one line: how many episodes differ, the first of them and what differs.
     """
     held: dict[tuple, dict[str, Any]] = {}
-    for row in latest_rows(rows).values():
-        for place in _places(row):
-            held[place] = row
+    latest = latest_rows(rows)
+    for row in latest.values():
+        for place in [*_places(row), _named_place(row)]:
+            if place is not None:
+                held[place] = row
     clashes = []
     for spec in specs:
         data = spec.model_dump(mode="json")
-        row = next((held[p] for p in _places(data) if p in held and held[p]["id"] != spec.id), None)
+        places = [p for p in [*_places(data), _named_place(data)] if p is not None]
+        row = next((held[p] for p in places if p in held and held[p]["id"] != spec.id), None)
+        same = latest.get(spec.id)
+        if row is None and same is not None and same.get("map_sha256") not in (None, spec.map_sha256):
+            row = same
         if row is not None:
             clashes.append((row, data))
     if not clashes:

@@ -44,6 +44,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from vlmnav.errors import ConfigError, MapError, PoseError, yaml_problem
+from vlmnav.maps.load import map_sha256
 from vlmnav.settings import Settings
 
 #: Planner names a suite may use; ``default`` is the VLM when a model is configured, else offline.
@@ -110,6 +111,16 @@ class WorldEntry(_Model):
     def _from_string(cls, data: Any) -> Any:
         # `- aws_hospital` is short for `- map: aws_hospital`
         return {"map": data} if isinstance(data, str) else data
+
+    @field_validator("pairs")
+    @classmethod
+    def _distinct_pair_names(cls, pairs: list[Pair]) -> list[Pair]:
+        # results and figures find a named pair by its name
+        names = [p.name for p in pairs if p.name is not None]
+        repeated = sorted({x for x in names if names.count(x) > 1})
+        if repeated:
+            raise ValueError(f"pair names must differ, repeated: {repeated}")
+        return pairs
 
     @model_validator(mode="after")
     def _one_source(self) -> WorldEntry:
@@ -221,7 +232,9 @@ class EpisodeSpec(_Model):
     name, an absolute map path, or ``procedural:SEED[:WxH]``; ``world`` is the world's name
     and ``world_id`` what results are matched on (:attr:`WorldEntry.identity`);
     ``planner`` is the suite's label, ``planner_name`` the simulator's planner
-    (``default`` already resolved); ``settings`` the full settings of the episode.
+    (``default`` already resolved); ``settings`` the full settings of the episode;
+    ``map_sha256`` the hash of the world's map files (:func:`~vlmnav.maps.load.map_sha256`;
+    ``None`` for a generated world), which a results folder is checked against.
     """
 
     id: str
@@ -238,6 +251,7 @@ class EpisodeSpec(_Model):
     planner_name: str
     seed: int
     settings: dict[str, Any]
+    map_sha256: str | None = None
 
     def settings_model(self) -> Settings:
         return Settings.model_validate(self.settings)
@@ -464,6 +478,10 @@ def expand_suite(
         if on_world is not None:
             on_world(index, world)
         spec_of_world = world_spec(world, suite.base_dir)
+        try:
+            map_hash = map_sha256(spec_of_world)
+        except MapError as exc:
+            raise ConfigError(f"suite {suite.name!r}: world {world.label!r}: {exc}") from None
         settings_by_planner = {}
         for planner in chosen:
             settings = _merged_settings(suite, world, planner, overrides, f"suite {suite.name!r}")
@@ -506,6 +524,7 @@ def expand_suite(
                             planner_name=name,
                             seed=seed,
                             settings=settings.model_dump(mode="json"),
+                            map_sha256=map_hash,
                         )
                     )
     return specs

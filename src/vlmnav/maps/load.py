@@ -18,6 +18,7 @@ Bundled maps (``src/vlmnav/data/maps``, listed with licenses in ``data/README.md
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import asdict, dataclass
 from functools import cache
@@ -27,7 +28,7 @@ from typing import Any
 
 from vlmnav.errors import MapError
 from vlmnav.maps.grid import Grid2D, VoxelGrid
-from vlmnav.maps.mapserver import read_map_yaml
+from vlmnav.maps.mapserver import read_map_metadata, read_map_yaml
 from vlmnav.maps.voxels import read_voxel_npz
 
 _WILLOW_DIR = "willow_garage_office3d"
@@ -68,6 +69,47 @@ def bundled_map_path(name: str) -> Path:
     """Path of a bundled map's file (the ``.npz`` or the map_server YAML)."""
     entry = _entry(name)
     return Path(str(_maps_dir().joinpath(*entry.path.split("/"))))
+
+
+def map_files(spec: str | Path) -> list[Path]:
+    """The files :func:`load_map` reads for ``spec``: a map_server YAML and its image, a
+    voxel ``.npz``, or a bundled map's; none for anything else (a generated world's spec).
+
+    Raises :class:`~vlmnav.errors.MapError` for a map_server YAML that cannot be read.
+
+    >>> [p.name for p in map_files("willow-2d")]
+    ['office_2d.yaml', 'office_2d.png']
+    >>> map_files("procedural:3")
+    []
+    """
+    text = str(spec)
+    path = Path(text)
+    if path.suffix.lower() not in (".yaml", ".yml", ".npz"):
+        if text not in _catalogue():
+            return []
+        path = bundled_map_path(text)
+    if path.suffix.lower() == ".npz":
+        return [path]
+    return [path, read_map_metadata(path).image]
+
+
+def map_sha256(spec: str | Path) -> str | None:
+    """SHA-256 of the files of a map (:func:`map_files`), ``None`` when it has none: what
+    tells a map edited since a benchmark ran from the map it ran on.
+
+    Raises :class:`~vlmnav.errors.MapError` when a file cannot be read.
+    """
+    files = map_files(spec)
+    if not files:
+        return None
+    digest = hashlib.sha256()
+    for file in files:
+        try:
+            with open(file, "rb") as f:
+                digest.update(hashlib.file_digest(f, "sha256").digest())
+        except OSError as exc:
+            raise MapError(f"cannot read map file {str(file)!r}: {exc}") from None
+    return digest.hexdigest()
 
 
 def load_map(
