@@ -313,3 +313,50 @@ def test_the_largest_settings_accepted_still_give_a_decision(section, values):
         assert d.source == "fallback" and "no room" in d.fallback_reason and d.subgoal_xy == (16.0, 5.0)
     else:
         assert d.source == "greedy" and d.label in {c.label for c in d.candidates}
+
+
+# -- a goal given inside a seen obstacle ----------------------------------------------
+
+
+def wall_room() -> Grid2D:
+    """10 x 6 m, all seen free but for a wall 0.3 m thick at x 5.0-5.3 m (cells 50-52),
+    unknown beyond x = 8 m."""
+    s = np.full((100, 60), FREE, np.uint8)
+    s[50:53, :] = OCCUPIED
+    s[80:, :] = UNKNOWN
+    return Grid2D(s, 0.1)
+
+
+def test_a_goal_inside_a_seen_wall_is_planned_for_at_the_nearest_point_the_robot_fits():
+    # goal cell (51, 30), in the wall. The robot (0.3 m) fits where no wall cell centre is
+    # within 3 cells: x cells 46 and 56, both 5 cells off; the tie goes to the lower index
+    decision = Planner().decide(wall_room(), robot_xy=(2.0, 3.0), goal_xy=(5.15, 3.05))
+    assert decision.source == "direct" and decision.label == "G"
+    assert decision.subgoal_xy == pytest.approx((4.65, 3.05))
+    assert decision.goal_note == (
+        "the goal (5.15, 3.05) lies in a seen obstacle: planning for (4.65, 3.05), the nearest point "
+        "the robot fits, 0.50 m away"
+    )
+    assert decision.to_dict()["goal_note"] == decision.goal_note
+    assert decision.to_dict()["view"]["goal"]["note"] == decision.goal_note
+
+
+def test_a_goal_deep_inside_a_seen_obstacle_is_planned_for_as_given_and_noted():
+    grid = wall_room()
+    grid.states[30:70, :] = OCCUPIED  # 4 m thick: nothing fits within 1 m of x = 5.15
+    decision = Planner().decide(grid, robot_xy=(1.0, 3.0), goal_xy=(5.15, 3.05))
+    assert decision.goal_note == (
+        "the goal (5.15, 3.05) lies in a seen obstacle, and the robot fits nowhere within 1 m of it: "
+        "planned for as given"
+    )
+    assert decision.subgoal_xy is not None  # a decision all the same
+    # with a wider snap, the nearest point the robot fits: x cell 73, 4 cells east of the
+    # block's last cell 69 (cell 26, 4 west of its first, is 25 cells from the goal's 51)
+    wide = Planner(Settings(candidates={"goal_snap_m": 3.0})).decide(grid, robot_xy=(1.0, 3.0), goal_xy=(5.15, 3.05))
+    assert wide.goal_note.endswith("planning for (7.35, 3.05), the nearest point the robot fits, 2.20 m away")
+
+
+def test_a_goal_in_free_or_unknown_space_is_taken_as_given():
+    for goal in ((3.0, 3.0), (9.0, 3.0), (40.0, 3.0)):  # seen free, unknown, off the map
+        decision = Planner().decide(wall_room(), robot_xy=(2.0, 3.0), goal_xy=goal)
+        assert decision.goal_note is None and decision.view.goal_xy == goal

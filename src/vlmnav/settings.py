@@ -110,6 +110,12 @@ class CandidateSettings(_Section):
         description="...but only if their geodesic distance is at most this times their straight-line one.",
     )
     max_candidates: int = Field(8, ge=1, le=26, description="Cap on the number of candidates.")
+    goal_snap_m: float = Field(
+        1.0,
+        ge=0,
+        description="A goal inside a seen obstacle is planned for at the nearest point the robot "
+        "fits (not within its radius of a seen obstacle) this near it; the decision notes it.",
+    )
     straight_on_cell_m: float = Field(
         0.1,
         gt=0,

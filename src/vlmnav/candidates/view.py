@@ -61,7 +61,9 @@ class PlanningView:
     ``distance_from_robot`` holds geodesic metres through known free space from the
     robot (``inf`` where unreachable or outside the searched region, which covers
     the window with a margin). ``goal_cell`` may lie outside ``map`` (a map that has
-    not grown as far as the goal yet): cells outside the map are unknown.
+    not grown as far as the goal yet): cells outside the map are unknown. A goal given
+    inside a seen obstacle is planned for at the nearest point the robot fits
+    (``candidates.goal_snap_m``): ``goal_xy`` is that point, and ``goal_note`` says so.
     """
 
     map: Grid2D
@@ -79,6 +81,7 @@ class PlanningView:
     distance_from_robot: np.ndarray
     settings: Settings
     excluded_xy: tuple[tuple[float, float], ...] = ()
+    goal_note: str | None = None
 
     def candidate(self, label: str) -> Candidate:
         for c in self.candidates:
@@ -111,6 +114,7 @@ class PlanningView:
                 "cell": list(self.goal_cell),
                 "map_rc": list(self.goal_rc) if self.goal_rc else None,
                 "reachable": self.goal_reachable,
+                "note": self.goal_note,
             },
             "target": {
                 "label": self.target.label,
@@ -187,6 +191,9 @@ def build_planning_view(
     excluded = _points(exclude_xy, "exclude_xy")
     grid = to_2d(occupancy, settings)
     goal_cell = grid.world_to_cell(goal_xy)  # may lie outside the map: unknown there
+    goal_xy, goal_cell, goal_note = _goal_the_robot_fits(
+        grid, goal_xy, goal_cell, settings.robot.radius_m, settings.candidates.goal_snap_m
+    )
     rm = reachable_map(grid, robot_xy, settings.robot.radius_m)
     observed = grid  # as sensed (rm.grid shows free only what the robot's body can cover)
     grid, passable, robot_cell = rm.grid, rm.passable, rm.robot_cell
@@ -370,7 +377,33 @@ def build_planning_view(
         distance_from_robot=distance,
         settings=settings,
         excluded_xy=excluded,
+        goal_note=goal_note,
     )
+
+
+def _goal_the_robot_fits(grid: Grid2D, goal_xy, goal_cell, radius_m: float, snap_m: float):
+    """``(goal_xy, goal_cell, None)``, or for a goal inside a seen obstacle, the nearest
+    point within ``snap_m`` that the robot fits (no seen obstacle within its radius;
+    unknown space counts as free), its cell, and a note saying so.
+
+    A goal given on a wall, or on a table a map shows as occupied, has no way to it;
+    planned for as given, it leaves the planner no straight on, only frontiers that lead
+    nowhere near it. The point may lie in unknown space (on the wall's unseen side).
+    """
+    if not grid.contains_cell(goal_cell) or grid.states[goal_cell] != OCCUPIED:
+        return goal_xy, goal_cell, None
+    r = grid.resolution
+    reach = int(math.ceil((snap_m + radius_m) / r)) + 1
+    part = (slice(goal_cell[0] - reach, goal_cell[0] + reach + 1), slice(goal_cell[1] - reach, goal_cell[1] + reach + 1))
+    fits = ~dilate_disk(crop_padded(grid.states, part, UNKNOWN) == OCCUPIED, radius_m / r)
+    near = nearest_true(fits, (reach, reach), snap_m / r)
+    where = f"the goal ({goal_xy[0]:g}, {goal_xy[1]:g}) lies in a seen obstacle"
+    if near is None:
+        return goal_xy, goal_cell, f"{where}, and the robot fits nowhere within {snap_m:g} m of it: planned for as given"
+    cell = (int(near[0] + goal_cell[0] - reach), int(near[1] + goal_cell[1] - reach))
+    xy = grid.cell_to_world(cell)
+    away = math.dist(xy, goal_xy)
+    return xy, cell, f"{where}: planning for ({xy[0]:.2f}, {xy[1]:.2f}), the nearest point the robot fits, {away:.2f} m away"
 
 
 def _points(points, what: str) -> tuple[tuple[float, float], ...]:

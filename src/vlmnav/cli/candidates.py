@@ -133,5 +133,7 @@ def print_table(view: PlanningView) -> None:
             f"{c.cluster_length_m:.1f}" if c.kind == "frontier" else "",
         )
     Console().print(table)
+    if view.goal_note:
+        print(f"note: {view.goal_note}")
     if view.goal_reachable:
         print("the goal is reachable through known free space: a planner drives straight to it")

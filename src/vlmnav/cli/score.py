@@ -118,6 +118,8 @@ def print_decision(decision: Decision) -> None:
     console.print(head, markup=False)
     if decision.fallback_reason:
         console.print(f"fallback reason: {decision.fallback_reason}", markup=False)
+    if decision.goal_note:
+        console.print(f"note: {decision.goal_note}", markup=False)
     if decision.scores:
         table = Table(title_justify="left")
         for col in ("label", "belief", "MAD", "samples", "justification (first sample)"):

@@ -55,6 +55,12 @@ class Decision:
     timings: dict[str, float] = field(default_factory=dict)
     view: PlanningView | None = field(default=None, repr=False, compare=False)
 
+    @property
+    def goal_note(self) -> str | None:
+        """What the planner made of a goal given inside a seen obstacle
+        (:attr:`~vlmnav.candidates.view.PlanningView.goal_note`), ``None`` for a goal it took as given."""
+        return self.view.goal_note if self.view is not None else None
+
     @classmethod
     def from_scores(
         cls, view: PlanningView, result: ScoreResult, source: str, reason: str | None = None
@@ -106,6 +112,7 @@ class Decision:
             "source": self.source,
             "scorer": self.scorer,
             "fallback_reason": self.fallback_reason,
+            "goal_note": self.goal_note,
             "candidates": candidates,
             "analysis": self.analysis,
             "samples": {
