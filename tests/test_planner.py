@@ -360,3 +360,15 @@ def test_a_goal_in_free_or_unknown_space_is_taken_as_given():
     for goal in ((3.0, 3.0), (9.0, 3.0), (40.0, 3.0)):  # seen free, unknown, off the map
         decision = Planner().decide(wall_room(), robot_xy=(2.0, 3.0), goal_xy=goal)
         assert decision.goal_note is None and decision.view.goal_xy == goal
+
+
+def test_a_robot_on_unknown_ground_is_named_in_the_reason():
+    grid = wall_room()
+    grid.states[14:26, 24:36] = UNKNOWN  # a 1.2 m square round the robot: a blind zone
+    decision = Planner().decide(grid, robot_xy=(2.0, 3.0), goal_xy=(4.0, 3.0))
+    assert decision.view.robot_on_unknown and decision.to_dict()["view"]["robot"]["on_unknown"]
+    assert decision.fallback_reason == (
+        "no reachable frontier (the robot's own cell is unknown in its map: a sensor's blind zone?): "
+        "heading for the goal"
+    )
+    assert not Planner().decide(wall_room(), robot_xy=(2.0, 3.0), goal_xy=(4.0, 3.0)).view.robot_on_unknown

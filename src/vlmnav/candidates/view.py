@@ -64,6 +64,8 @@ class PlanningView:
     not grown as far as the goal yet): cells outside the map are unknown. A goal given
     inside a seen obstacle is planned for at the nearest point the robot fits
     (``candidates.goal_snap_m``): ``goal_xy`` is that point, and ``goal_note`` says so.
+    ``robot_on_unknown``: the map shows the robot's own cell unknown (a sensor's blind
+    zone round it, say), and only its footprint was taken as free.
     """
 
     map: Grid2D
@@ -82,6 +84,7 @@ class PlanningView:
     settings: Settings
     excluded_xy: tuple[tuple[float, float], ...] = ()
     goal_note: str | None = None
+    robot_on_unknown: bool = False
 
     def candidate(self, label: str) -> Candidate:
         for c in self.candidates:
@@ -108,7 +111,12 @@ class PlanningView:
     def to_dict(self) -> dict:
         """JSON-ready summary (no arrays)."""
         return {
-            "robot": {"world": list(self.robot_xy), "cell": list(self.robot_cell), "map_rc": list(self.robot_rc)},
+            "robot": {
+                "world": list(self.robot_xy),
+                "cell": list(self.robot_cell),
+                "map_rc": list(self.robot_rc),
+                "on_unknown": self.robot_on_unknown,
+            },
             "goal": {
                 "world": list(self.goal_xy),
                 "cell": list(self.goal_cell),
@@ -195,6 +203,7 @@ def build_planning_view(
         grid, goal_xy, goal_cell, settings.robot.radius_m, settings.candidates.goal_snap_m
     )
     rm = reachable_map(grid, robot_xy, settings.robot.radius_m)
+    robot_on_unknown = bool(grid.states[grid.world_to_cell(robot_xy)] == UNKNOWN)  # on the map: reachable_map checked
     observed = grid  # as sensed (rm.grid shows free only what the robot's body can cover)
     grid, passable, robot_cell = rm.grid, rm.passable, rm.robot_cell
     r = grid.resolution
@@ -378,6 +387,7 @@ def build_planning_view(
         settings=settings,
         excluded_xy=excluded,
         goal_note=goal_note,
+        robot_on_unknown=robot_on_unknown,
     )
 
 

@@ -135,5 +135,7 @@ def print_table(view: PlanningView) -> None:
     Console().print(table)
     if view.goal_note:
         print(f"note: {view.goal_note}")
+    if view.robot_on_unknown:
+        print("note: the robot's own cell is unknown in the map; only its footprint is taken as free")
     if view.goal_reachable:
         print("the goal is reachable through known free space: a planner drives straight to it")

@@ -167,6 +167,8 @@ class Planner:
                 view=view,
             )
         if not view.candidates:
+            # a robot its own map shows on unknown ground sees no frontier beyond its footprint
+            blind = " (the robot's own cell is unknown in its map: a sensor's blind zone?)" if view.robot_on_unknown else ""
             beyond = frontier_beyond_view(view)
             if beyond is not None:
                 return Decision(
@@ -174,14 +176,14 @@ class Planner:
                     label="",
                     source="fallback",
                     beyond_view=True,
-                    fallback_reason="no candidate in view: the frontier beyond it nearest the goal",
+                    fallback_reason=f"no candidate in view{blind}: the frontier beyond it nearest the goal",
                     view=view,
                 )
             return Decision(
                 subgoal_xy=view.goal_xy,
                 label="",
                 source="fallback",
-                fallback_reason="no reachable frontier: heading for the goal",
+                fallback_reason=f"no reachable frontier{blind}: heading for the goal",
                 view=view,
             )
         return None
