@@ -92,3 +92,18 @@ def test_unusable_output_paths_and_config_files_are_one_line_errors(capsys, tmp_
         err = capsys.readouterr().err
         assert err.startswith("vlmnav candidates: error:") and needle in err, err
         assert "Traceback" not in err and err.count("\n") == 1
+
+
+def test_running_out_of_memory_is_one_line(capsys, monkeypatch):
+    import vlmnav.cli.candidates
+
+    def too_big(args):
+        raise MemoryError("Unable to allocate 91.4 TiB for an array with shape (3500000, 3500000) and data type bool")
+
+    monkeypatch.setattr(vlmnav.cli.candidates, "run", too_big)
+    assert main(["candidates", "willow-2d", "--robot", "30", "10", "--goal", "36", "42"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "vlmnav candidates: error: out of memory (Unable to allocate 91.4 TiB for an array with shape "
+        "(3500000, 3500000) and data type bool): the map, or the area planned on, is too large at its resolution"
+    )

@@ -240,6 +240,7 @@ BASE = "image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n"
         ("image: m.pgm\nresolution: abc\norigin: [0, 0, 0]\n", "'resolution' must be a number"),
         ("image: m.pgm\nresolution: true\norigin: [0, 0, 0]\n", "'resolution' must be a number"),
         ("image: m.pgm\nresolution: 0\norigin: [0, 0, 0]\n", "'resolution' must be a finite positive"),
+        ("image: m.pgm\nresolution: 1e-6\norigin: [0, 0, 0]\n", "'resolution' 1e-06 m is finer than 0.001 m"),
         ("image: m.pgm\nresolution: -0.1\norigin: [0, 0, 0]\n", "'resolution' must be a finite positive"),
         ("image: m.pgm\nresolution: .nan\norigin: [0, 0, 0]\n", "'resolution' must be a finite positive"),
         ("image: m.pgm\nresolution: 0.1\norigin: [0, 0]\n", r"'origin' must be a list \[x, y, yaw\]"),
@@ -268,6 +269,9 @@ def test_missing_yaml_file(tmp_path):
 def test_missing_image_file(tmp_path):
     (tmp_path / "m.yaml").write_text("image: gone.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n")
     with pytest.raises(MapError, match=r"map image .*gone\.pgm.*m\.yaml.* does not exist"):
+        read_map_yaml(tmp_path / "m.yaml")
+    (tmp_path / "m.yaml").write_text("image: .\nresolution: 0.1\norigin: [0, 0, 0]\n")
+    with pytest.raises(MapError, match=r"map image '.*' \(from .*m\.yaml'\) is a folder, not a file"):
         read_map_yaml(tmp_path / "m.yaml")
 
 

@@ -136,6 +136,8 @@ def test_bad_messages():
         from_occupancy_grid(duck(1, 1, [0], resolution=float("nan")))
     with pytest.raises(MapError, match="resolution must be a finite positive"):
         from_occupancy_grid(duck(1, 1, [0], resolution=0.0))
+    with pytest.raises(MapError, match="resolution 0.0001 m is finer than 0.001 m"):
+        from_occupancy_grid(duck(1, 1, [0], resolution=1e-4))
     with pytest.raises(MapError, match="position.x must be a number"):
         from_occupancy_grid(duck(1, 1, [0], x="left"))
     with pytest.raises(MapError, match="flat sequence of integers"):

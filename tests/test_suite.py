@@ -324,6 +324,7 @@ def test_an_explicit_pair_the_robot_cannot_stand_on_stops_the_suite_before_it_ru
         ("procedural:-1:24x16", "the seed must be >= 0"),
         ("procedural:3:2x2", "a procedural office needs at least 12 x 12 m"),
         ("procedural-house:3:6x20", "a procedural house needs at least 8 x 8 m"),
+        ("procedural:3:100000x100000", "a procedural office is at most 500 m on a side, got 100000 x 100000 m"),
     ],
 )
 def test_a_procedural_world_the_generator_refuses_is_a_suite_error(world, message):

@@ -58,12 +58,15 @@ def yaml_problem(exc: Exception) -> str:
 
 
 def require_file(path, where: str) -> None:
-    """Raise :class:`MapError` ``"{where} does not exist"`` unless ``path`` is a file (or
-    ``"{where} cannot be opened: ..."`` when the system cannot even look: a name too long).
+    """Raise :class:`MapError` ``"{where} does not exist"`` unless ``path`` is a file
+    (``"{where} is a folder, not a file"`` for a folder; ``"{where} cannot be opened: ..."``
+    when the system cannot even look: a name too long).
     """
     try:
-        found = Path(path).is_file()
+        found, folder = Path(path).is_file(), Path(path).is_dir()
     except OSError as exc:
         raise MapError(f"{where} cannot be opened: {exc.strerror or exc}") from None
+    if folder:
+        raise MapError(f"{where} is a folder, not a file")
     if not found:
         raise MapError(f"{where} does not exist")

@@ -36,6 +36,13 @@ def main(argv: list[str] | None = None) -> int:
     except VlmnavError as exc:
         print(f"vlmnav {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError as exc:  # numpy names the size it could not allocate
+        print(
+            f"vlmnav {args.command}: error: out of memory ({exc or 'MemoryError'}): the map, or the "
+            "area planned on, is too large at its resolution",
+            file=sys.stderr,
+        )
+        return 2
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:  # output piped into a pager or `head` that closed early

@@ -84,6 +84,10 @@ def _check_states(states: object, ndim: int) -> np.ndarray:
     return states if states.dtype == np.uint8 else states.astype(np.uint8)
 
 
+#: The finest resolution a grid may have, in metres (occupancy maps come at 0.01-0.2 m).
+MIN_RESOLUTION_M = 1e-3
+
+
 def _check_resolution(resolution: object) -> float:
     try:
         r = float(resolution)  # type: ignore[arg-type]
@@ -91,6 +95,11 @@ def _check_resolution(resolution: object) -> float:
         raise MapError(f"resolution must be a number, got {resolution!r}") from None
     if not math.isfinite(r) or r <= 0:
         raise MapError(f"resolution must be a finite positive number of metres, got {resolution!r}")
+    if r < MIN_RESOLUTION_M:
+        raise MapError(
+            f"resolution {r:g} m is finer than {MIN_RESOLUTION_M:g} m: the planner works on the map's own "
+            "cells, millions of them per square metre at that resolution; resample the map"
+        )
     return r
 
 

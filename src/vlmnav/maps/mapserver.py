@@ -56,7 +56,15 @@ import yaml
 from PIL import Image
 
 from vlmnav.errors import MapError, require_file, yaml_problem
-from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, from_image_order, to_image_order
+from vlmnav.maps.grid import (
+    FREE,
+    MIN_RESOLUTION_M,
+    OCCUPIED,
+    UNKNOWN,
+    Grid2D,
+    from_image_order,
+    to_image_order,
+)
 from vlmnav.maps.ros import (
     OCCUPANCY_FREE,
     OCCUPANCY_OCCUPIED,
@@ -134,6 +142,8 @@ def read_map_metadata(yaml_path: str | Path) -> MapMetadata:
     resolution = _number(doc["resolution"], "resolution", where)
     if not math.isfinite(resolution) or resolution <= 0:
         raise MapError(f"{where}: 'resolution' must be a finite positive number, got {doc['resolution']!r}")
+    if resolution < MIN_RESOLUTION_M:
+        raise MapError(f"{where}: 'resolution' {resolution:g} m is finer than {MIN_RESOLUTION_M:g} m; resample the map")
 
     origin = doc["origin"]
     if not isinstance(origin, list | tuple) or len(origin) != 3:

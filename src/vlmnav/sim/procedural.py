@@ -61,6 +61,8 @@ DOOR_WIDTH_M = (0.8, 1.0)
 WALL_M = (0.1, 0.2)
 # the smallest floors: an office needs a corridor with offices on both sides
 MIN_SIZE_M = {"office": 12.0, "house": 8.0}
+# the largest side: 500 m at 0.1 m is 5000 cells, 25 M cells a floor (a large hospital's)
+MAX_SIZE_M = 500.0
 _DOOR_MARGIN_M = 0.2  # door jamb to room corner
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
@@ -159,7 +161,7 @@ def procedural_layout(
 
 def check_floor(kind: str, seed, width_m: float, height_m: float) -> None:
     """Raise :class:`ConfigError` unless a procedural ``kind`` (``"office"``, ``"house"``) can
-    be generated with this seed and size (:data:`MIN_SIZE_M`).
+    be generated with this seed and size (:data:`MIN_SIZE_M`, :data:`MAX_SIZE_M`).
 
     >>> check_floor("house", 3, 6.0, 20.0)
     Traceback (most recent call last):
@@ -172,6 +174,10 @@ def check_floor(kind: str, seed, width_m: float, height_m: float) -> None:
     if not (math.isfinite(width_m) and math.isfinite(height_m)) or min(width_m, height_m) < least:
         raise ConfigError(
             f"a procedural {kind} needs at least {least:g} x {least:g} m, got {width_m} x {height_m} m"
+        )
+    if max(width_m, height_m) > MAX_SIZE_M:
+        raise ConfigError(
+            f"a procedural {kind} is at most {MAX_SIZE_M:g} m on a side, got {width_m:g} x {height_m:g} m"
         )
 
 
