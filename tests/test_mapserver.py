@@ -345,3 +345,16 @@ def test_a_sixteen_bit_grey_png_colour_key_is_transparent(tmp_path):
     assert Image.open(tmp_path / "g16.png").info.get("transparency") == 40000
     y = map_yaml(tmp_path / "g16.yaml", "g16.png", mode="scale")
     assert read_map_server_message(y).data.tolist() == [100, 0, -1]
+
+
+@pytest.mark.parametrize("mode", ["trinary", "scale", "raw"])
+@pytest.mark.parametrize("channels", [1, 2, 4])
+def test_a_large_image_is_converted_in_bands_of_rows_to_the_same_values(mode, channels, monkeypatch):
+    from vlmnav.maps import mapserver
+
+    pixels = np.random.default_rng(channels).integers(0, 256, (23, 7, channels))
+    whole = mapserver.pixels_to_occupancy(pixels, mode=mode, negate=channels == 2)
+    monkeypatch.setattr(mapserver, "_ROWS_AT_ONCE", 5)
+    banded = mapserver.pixels_to_occupancy(pixels, mode=mode, negate=channels == 2)
+    assert banded.dtype == whole.dtype == np.int8 and banded.shape == (23, 7)
+    assert np.array_equal(banded, whole)

@@ -189,6 +189,9 @@ def read_map_metadata(yaml_path: str | Path) -> MapMetadata:
     )
 
 
+_ROWS_AT_ONCE = 512
+
+
 def pixels_to_occupancy(
     pixels: np.ndarray,
     max_value: int = 255,
@@ -253,6 +256,12 @@ def pixels_to_occupancy(
             f"pixels must be an integer array (rows, cols[, 1..4 channels]), got "
             f"{px.dtype} array of shape {np.asarray(pixels).shape}"
         )
+    if px.shape[0] > _ROWS_AT_ONCE:
+        # a large image in bands of rows: the arithmetic below takes ~34 bytes a pixel
+        return np.concatenate([
+            pixels_to_occupancy(px[i : i + _ROWS_AT_ONCE], max_value, mode, negate, occupied_thresh, free_thresh)
+            for i in range(0, px.shape[0], _ROWS_AT_ONCE)
+        ])
     px = px.astype(np.int64)
     channels = px.shape[2]
     has_alpha = channels in (2, 4)
