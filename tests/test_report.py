@@ -110,14 +110,19 @@ def test_excess_removed_matches_rows_without_a_world_id_by_the_worlds_name():
     assert excess_removed(renamed, [{**r, "world_id": "willow@1234abcd"} for r in other]) == (None, 0)
 
 
+def _pair(planner, pair, length, trial=0, optimal=10.0):
+    """A row of pair ``pair`` (its own start and goal) of world w."""
+    return _row(planner, trial, length, optimal=optimal, world="w", pair=pair, start=[pair, 0.0], goal=[pair, 9.0])
+
+
 def test_excess_removed_interval_resamples_the_pairs():
-    # ten trials, each 12 m for the baseline against a 10 m optimum (2 m excess each); the
-    # other planner matches the baseline on nine and is optimal on trial 0, removing 2 of
-    # the 20 m: 0.1. A resample holding trial 0 k times removes k / 10, k ~ Binomial(10, 0.1):
+    # ten pairs, each 12 m for the baseline against a 10 m optimum (2 m excess each); the
+    # other planner matches the baseline on nine and is optimal on pair 0, removing 2 of
+    # the 20 m: 0.1. A resample holding pair 0 k times removes k / 10, k ~ Binomial(10, 0.1):
     # P(k = 0) = 0.35 > 2.5 %, so the low end is 0; P(k <= 2) = 0.93 < 97.5 % <= P(k <= 3)
     # = 0.987, so the high end is 0.3
-    base = [_row("dynus", t, 12.0, optimal=10.0) for t in range(10)]
-    other = [_row("p", 0, 10.0, optimal=10.0)] + [_row("p", t, 12.0, optimal=10.0) for t in range(1, 10)]
+    base = [_pair("dynus", p, 12.0) for p in range(10)]
+    other = [_pair("p", 0, 10.0)] + [_pair("p", p, 12.0) for p in range(1, 10)]
     assert excess_removed(base, other) == (pytest.approx(0.1), 10)
     low, high = excess_removed_interval(base, other)
     assert (low, high) == (pytest.approx(0.0), pytest.approx(0.3))
@@ -131,17 +136,54 @@ def test_excess_removed_interval_resamples_the_pairs():
 def test_excess_removed_interval_does_not_depend_on_the_order_of_the_rows():
     # results arrive as episodes finish: the same rows in another order, the same interval
     lengths = [14.0, 11.0, 12.5, 10.5, 13.0, 11.5, 12.0, 15.0, 10.0, 11.0, 12.0, 16.0]
-    base = [_row("dynus", t, 13.0, optimal=10.0) for t in range(12)]
-    other = [_row("p", t, length, optimal=10.0) for t, length in enumerate(lengths)]
+    base = [_pair("dynus", p, 13.0) for p in range(12)]
+    other = [_pair("p", p, length) for p, length in enumerate(lengths)]
     interval = excess_removed_interval(base, other)
     assert interval is not None and interval[0] < interval[1]
     shuffled = [other[i] for i in np.random.default_rng(1).permutation(len(other))]
     assert excess_removed_interval(base[::-1], shuffled) == interval
 
 
+def test_excess_removed_interval_resamples_a_pairs_trials_together():
+    # five trials of each of twelve pairs: the ratio and its interval are those of one
+    # episode per pair whose lengths are the sums of its five
+    rng = np.random.default_rng(3)
+    base_lengths, other_lengths = rng.uniform(11, 16, (12, 5)), rng.uniform(10, 15, (12, 5))
+    base = [_pair("dynus", p, float(base_lengths[p, t]), trial=t) for p in range(12) for t in range(5)]
+    other = [_pair("p", p, float(other_lengths[p, t]), trial=t) for p in range(12) for t in range(5)]
+    summed_base = [_pair("dynus", p, float(base_lengths[p].sum()), optimal=50.0) for p in range(12)]
+    summed_other = [_pair("p", p, float(other_lengths[p].sum()), optimal=50.0) for p in range(12)]
+    assert excess_removed(base, other)[0] == pytest.approx(excess_removed(summed_base, summed_other)[0])
+    assert excess_removed_interval(base, other) == pytest.approx(excess_removed_interval(summed_base, summed_other))
+    # fifteen trials of two pairs are two pairs: too few for an interval
+    two = [(p, t) for p in range(2) for t in range(15)]
+    assert excess_removed_interval(
+        [_pair("dynus", p, 12.0, trial=t) for p, t in two],
+        [_pair("p", p, 10.5 if p == 0 else 12.5, trial=t) for p, t in two],
+    ) is None
+
+
+def test_an_interval_leaves_out_resamples_without_a_baseline_excess():
+    # the baseline has excess on 4 of 12 pairs, the other halves it: a resample that draws
+    # none of the 4 (P = (8/12)^12 = 0.8 %) has no ratio; the rest all give 0.5
+    base = [_pair("dynus", p, 12.0 if p < 4 else 10.0) for p in range(12)]
+    other = [_pair("p", p, 11.0 if p < 4 else 10.0) for p in range(12)]
+    assert excess_removed(base, other) == (pytest.approx(0.5), 12)
+    assert excess_removed_interval(base, other) == (pytest.approx(0.5), pytest.approx(0.5))
+
+
+def test_rows_without_start_and_goal_are_matched_by_their_pair_index():
+    def rows(lengths):
+        return [{"world": "w", "pair": i, "trial": 0, "success": True, "path_length_m": length,
+                 "optimal_length_m": 10.0} for i, length in enumerate(lengths)]
+
+    # identical planners remove nothing (matched on one key, every row would meet the last)
+    assert excess_removed(rows([20.0, 12.0]), rows([20.0, 12.0])) == (pytest.approx(0.0), 2)
+
+
 def test_summary_table_shows_the_interval():
-    base = [_row("dynus", t, 12.0, optimal=10.0) for t in range(10)]
-    other = [_row("p", 0, 10.0, optimal=10.0)] + [_row("p", t, 12.0, optimal=10.0) for t in range(1, 10)]
+    base = [_pair("dynus", p, 12.0) for p in range(10)]
+    other = [_pair("p", 0, 10.0)] + [_pair("p", p, 12.0) for p in range(1, 10)]
     dyn, mine = summarize(base + other)
     assert (mine.excess_removed_low, mine.excess_removed_high) == (pytest.approx(0.0), pytest.approx(0.3))
     assert dyn.excess_removed_low is None

@@ -42,6 +42,7 @@ from vlmnav.bench.summary import (
     by_world_id,
     csv_text,
     markdown_table,
+    mean_std_text,
     pair_key,
     summarize,
     table_cells,
@@ -240,7 +241,11 @@ def draw_trials(out: Path, rows: list[dict[str, Any]], worlds: _WorldCache, file
     ok = [r for r in rows if r.get("success")]
     lengths = [float(r["path_length_m"]) for r in ok]
     errors = sum(1 for r in rows if r.get("error"))
-    spread = f"{np.mean(lengths):.1f} ± {np.std(lengths, ddof=1) if len(lengths) > 1 else 0.0:.1f} m" if lengths else "–"
+    spread = mean_std_text(
+        float(np.mean(lengths)) if lengths else None,
+        float(np.std(lengths, ddof=1)) if len(lengths) > 1 else None,
+        " m",
+    )
     title = f"{first['planner']}: {len(ok)}/{len(rows)} reached" + (f" ({errors} err)" if errors else "") + f", {spread}"
     optima = [float(r["optimal_length_m"]) for r in (ok or rows) if r.get("optimal_length_m") is not None]
     if optima:
@@ -430,7 +435,9 @@ def render_html(rows: list[dict[str, Any]], files: ReportFiles) -> str:
         "<h2>Summary</h2>",
         "<p>Path length, travel time and ratio over the successful episodes (mean ± sample std); "
         "success and SPL over all. Excess removed: (Σ L<sub>dynus</sub> − Σ L) / "
-        "(Σ L<sub>dynus</sub> − Σ L<sub>opt</sub>) over the episodes both solve (their count in brackets).</p>",
+        "(Σ L<sub>dynus</sub> − Σ L<sub>opt</sub>) over the episodes both solve, with its 95 % "
+        "bootstrap interval over their pairs in square brackets (from 10 pairs) and their count in "
+        "parentheses.</p>",
         _html_table(header, cells, "summary", 2),
     ]
     if any(r.suite == "paper" for r in files.summary):

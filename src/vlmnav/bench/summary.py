@@ -14,7 +14,7 @@ over the episodes both solve, matched by world (its ``world_id``, kept when the
 world is renamed), start, goal and trial (the same seed, so the same jittered
 start and sensor noise): 1 when ``p`` is optimal, 0 when it
 does no better than the baseline, negative when it does worse. Beside it, a 95 %
-bootstrap interval over those episodes (:func:`excess_removed_interval`).
+bootstrap interval over their pairs, each with all its trials (:func:`excess_removed_interval`).
 
 >>> rows = [
 ...     {"suite": "s", "world": "w", "pair": 0, "trial": 0, "planner": p, "planner_name": p,
@@ -99,9 +99,19 @@ def _mean(values: list[float]) -> float | None:
 
 
 def _std(values: list[float]) -> float | None:
-    if not values:
-        return None
-    return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+    """The sample standard deviation; ``None`` for fewer than two values (undefined)."""
+    return float(np.std(values, ddof=1)) if len(values) > 1 else None
+
+
+def mean_std_text(mean: float | None, std: float | None, unit: str = "") -> str:
+    """``"12.3 ± 1.2"``, ``"12.3"`` with no spread (one value), ``"–"`` with no mean.
+
+    >>> mean_std_text(12.34, 1.23, " m"), mean_std_text(12.34, None), mean_std_text(None, None)
+    ('12.3 ± 1.2 m', '12.3', '–')
+    """
+    if mean is None:
+        return "–"
+    return f"{mean:.1f}{unit}" if std is None else f"{mean:.1f} ± {std:.1f}{unit}"
 
 
 def by_world_id(rows: Iterable[dict[str, Any]]) -> bool:
@@ -115,14 +125,27 @@ def pair_key(row: dict[str, Any], by_id: bool) -> tuple:
 
     The world is its ``world_id`` (``by_id``, see :func:`by_world_id`) or its name. The pair
     is its start and goal, not its index: a run resumed after pairs were added or reordered
-    keeps the rows of the first with their old indices.
+    keeps the rows of the first with their old indices. A row with neither (made by hand,
+    say) is known by its pair index.
     """
+    world = row.get("world_id" if by_id else "world")
+    if row.get("start") is None and row.get("goal") is None:
+        return (row.get("suite"), world, "pair", row.get("pair"))
     start, goal = row.get("start") or (), row.get("goal") or ()
-    return (row.get("suite"), row.get("world_id" if by_id else "world"), tuple(start), tuple(goal))
+    return (row.get("suite"), world, tuple(start), tuple(goal))
 
 
 def _episode_key(row: dict[str, Any], by_id: bool) -> tuple:
     return (*pair_key(row, by_id), row.get("trial"))
+
+
+def _matched(baseline: list[dict[str, Any]], other: list[dict[str, Any]]) -> list[tuple[tuple, dict, dict]]:
+    """``(episode key, baseline row, other row)`` of the episodes both solve, in key order."""
+    by_id = by_world_id(baseline + other)
+    solved = {_episode_key(r, by_id): r for r in baseline if r.get("success") and r.get("optimal_length_m")}
+    both = [(k, solved[k], r) for r in other if r.get("success") and (k := _episode_key(r, by_id)) in solved]
+    both.sort(key=lambda item: tuple(str(v) for v in item[0]))
+    return both
 
 
 def solved_by_both(baseline: list[dict[str, Any]], other: list[dict[str, Any]]) -> np.ndarray:
@@ -130,13 +153,10 @@ def solved_by_both(baseline: list[dict[str, Any]], other: list[dict[str, Any]]) 
     (:func:`pair_key`): an array ``(3, n)`` of the baseline's, the other's and the optimal
     lengths (metres), in the order of the episodes' keys, whatever the order of the rows
     (results arrive as episodes finish), so that a seeded resampling of them does not depend on it."""
-    by_id = by_world_id(baseline + other)
-    solved = {_episode_key(r, by_id): r for r in baseline if r.get("success") and r.get("optimal_length_m")}
-    both = [(solved[k], r) for r in other if r.get("success") and (k := _episode_key(r, by_id)) in solved]
-    both.sort(key=lambda pair: tuple(str(v) for v in _episode_key(pair[1], by_id)))
+    both = _matched(baseline, other)
     return np.array(
-        [[b["path_length_m"] for b, _ in both], [o["path_length_m"] for _, o in both],
-         [b["optimal_length_m"] for b, _ in both]],
+        [[b["path_length_m"] for _, b, _ in both], [o["path_length_m"] for _, _, o in both],
+         [b["optimal_length_m"] for _, b, _ in both]],
         float,
     ).reshape(3, len(both))
 
@@ -170,8 +190,9 @@ def excess_removed(
     return (None if math.isnan(ratio) else ratio), n
 
 
-#: Fewest episodes solved by both for which :func:`excess_removed_interval` gives an interval.
-MIN_INTERVAL_EPISODES = 10
+#: Fewest pairs with an episode solved by both for which :func:`excess_removed_interval`
+#: gives an interval.
+MIN_INTERVAL_PAIRS = 10
 
 
 def excess_removed_interval(
@@ -181,10 +202,13 @@ def excess_removed_interval(
     resamples: int = 2000,
     seed: int = 0,
 ) -> tuple[float, float] | None:
-    """Bootstrap confidence interval of :func:`excess_removed`: the episodes both solve
-    are resampled with replacement (``scipy.stats.bootstrap``, percentile method, seeded,
-    so the same rows give the same interval, in any order). ``None`` for fewer than
-    :data:`MIN_INTERVAL_EPISODES` episodes, or when the baseline has no excess.
+    """Bootstrap confidence interval of :func:`excess_removed`: the pairs with episodes
+    both solve are resampled with replacement, each with all those episodes (its trials
+    share its start and goal, so they are not independent draws), and the percentile
+    interval of the ratio is taken, seeded, so the same rows give the same interval, in
+    any order. Resamples in which the baseline has no excess have no ratio and are left
+    out. ``None`` for fewer than :data:`MIN_INTERVAL_PAIRS` pairs, when the baseline has
+    no excess, or when most resamples have no ratio.
 
     It says how much of a difference between two planners the choice of pairs alone can
     make: on a few dozen pairs a handful of long detours dominate both sums.
@@ -199,18 +223,26 @@ def excess_removed_interval(
     >>> bool(low < 0.5 < high), bool(0.0 <= low and high <= 1.0)
     (True, True)
     """
-    from scipy.stats import bootstrap  # here: scipy.stats takes a while to import
-
-    lengths = solved_by_both(baseline, other)
-    if lengths.shape[1] < MIN_INTERVAL_EPISODES or math.isnan(float(_removal_ratio(*lengths))):
+    both = _matched(baseline, other)
+    by_id = by_world_id(baseline + other)
+    pairs: dict[tuple, np.ndarray] = {}
+    for _, b, o in both:  # per pair: the sums of its episodes' lengths
+        key = pair_key(o, by_id)
+        lengths = np.array([b["path_length_m"], o["path_length_m"], b["optimal_length_m"]], float)
+        pairs[key] = pairs.get(key, 0.0) + lengths
+    if len(pairs) < MIN_INTERVAL_PAIRS:
         return None
-    result = bootstrap(
-        tuple(lengths), _removal_ratio, paired=True, vectorized=True, n_resamples=resamples,
-        confidence_level=level, method="percentile", rng=np.random.default_rng(seed),
-    )
-    low, high = float(result.confidence_interval.low), float(result.confidence_interval.high)
-    # a resample in which the baseline has no excess has no ratio
-    return None if math.isnan(low) or math.isnan(high) else (low, high)
+    sums = np.stack(list(pairs.values()), axis=1)  # (3, pairs), in the key order of _matched
+    if math.isnan(float(_removal_ratio(*sums))):
+        return None
+    picks = np.random.default_rng(seed).integers(0, sums.shape[1], size=(resamples, sums.shape[1]))
+    ratios = _removal_ratio(*sums[:, picks], axis=-1)  # one per resample
+    ratios = ratios[np.isfinite(ratios)]
+    if len(ratios) < resamples / 2:
+        return None
+    tail = 50.0 * (1.0 - level)
+    low, high = np.percentile(ratios, [tail, 100.0 - tail])
+    return float(low), float(high)
 
 
 def mean_length_reduction(baseline: list[dict[str, Any]], other: list[dict[str, Any]]) -> float | None:
@@ -303,7 +335,7 @@ TABLE_COLUMNS = (
     ("suite", lambda r: r.suite),
     ("planner", lambda r: r.planner if r.planner == r.planner_name else f"{r.planner} ({r.planner_name})"),
     ("success", lambda r: f"{r.successes}/{r.episodes}" + (f" ({r.errors} err)" if r.errors else "")),
-    ("path length (m)", lambda r: "–" if r.path_mean_m is None else f"{r.path_mean_m:.1f} ± {r.path_std_m:.1f}"),
+    ("path length (m)", lambda r: mean_std_text(r.path_mean_m, r.path_std_m)),
     ("optimal (m)", lambda r: _fmt(r.optimal_mean_m)),
     ("ratio", lambda r: _fmt(r.ratio_mean, 3)),
     ("SPL", lambda r: _fmt(r.spl_mean, 3)),
