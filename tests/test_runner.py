@@ -409,6 +409,62 @@ def test_a_killed_worker_ends_the_bench_with_one_line_and_keeps_the_rows(tmp_pat
     assert len(pending) == 12 - len(rows)  # what a rerun does
 
 
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _bench_with_workers(tmp_path: Path, trials: int):
+    suite_file = tmp_path / "resume.yaml"
+    suite_file.write_text(RESUME.replace("trials: 6", f"trials: {trials}"))
+    out = tmp_path / "out"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "vlmnav", "bench", str(suite_file), "--out", str(out), "--jobs", "2", "--quiet"],
+        start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (len(read_rows(out / RESULTS_FILE)) < 1 or len(_pool_workers(process.pid)) < 2):
+        assert process.poll() is None, process.stderr.read().decode()
+        time.sleep(0.05)
+    return process, out
+
+
+def test_the_workers_of_a_driver_killed_with_sigkill_end_too(tmp_path: Path):
+    process, _ = _bench_with_workers(tmp_path, trials=12)
+    workers = _pool_workers(process.pid)
+    try:
+        assert len(workers) == 2
+        process.kill()  # the driver alone: SIGKILL, which it cannot pass on
+        process.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert not [w for w in workers if _alive(w)]
+    finally:
+        if process.poll() is None:
+            process.kill()
+        for w in workers:  # orphans now, no longer the driver's children
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
+
+
+def test_an_interrupted_bench_says_how_to_resume(tmp_path: Path):
+    process, out = _bench_with_workers(tmp_path, trials=12)
+    try:
+        os.killpg(process.pid, signal.SIGINT)  # Ctrl-C reaches the whole group
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=10)
+    lines = err.decode().strip().splitlines()
+    assert process.returncode == 130 and len(lines) == 1, lines
+    assert lines[0].startswith("vlmnav bench: interrupted after ") and lines[0].endswith("run the same command again to resume")
+    assert str(out / RESULTS_FILE) in lines[0]
+
+
 @pytest.mark.parametrize("command", [["demo", "--trials", "1"], ["bench", "paper", "--trials", "1"]])
 def test_a_vlm_without_its_key_stops_the_run_before_any_episode(command, tmp_path: Path, capsys, monkeypatch):
     from vlmnav.cli.main import main

@@ -21,6 +21,7 @@ import concurrent.futures as cf
 import json
 import multiprocessing
 import os
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator
@@ -318,6 +319,11 @@ def run_specs(
                         if on_row is not None:
                             on_row(row)
                         advance(row)
+            except KeyboardInterrupt:
+                raise KeyboardInterrupt(
+                    f"interrupted after {summary.ran} of {len(todo)} episodes; the finished ones are "
+                    f"kept in {writer.path}: run the same command again to resume"
+                ) from None
             except cf.BrokenExecutor:
                 # a worker killed from outside (the out-of-memory killer, say) breaks the whole
                 # pool; the rows on disk are whole, so a rerun picks up where this one stopped
@@ -333,9 +339,24 @@ def run_specs(
 Outcome = tuple[dict[str, Any], dict[str, Any] | None]
 
 
+def _exit_with(parent_pid: int, period_s: float = 1.0) -> None:
+    """Pool worker initializer: end this worker once ``parent_pid`` is gone (a driver killed
+    with SIGKILL cannot stop its workers, which would otherwise finish their episode, or
+    wait, for nothing)."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(period_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="vlmnav-parent-watch", daemon=True).start()
+
+
 def _pool_outcomes(todo: list[EpisodeSpec], jobs: int) -> Iterator[Outcome]:
     context = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+    with cf.ProcessPoolExecutor(
+        max_workers=jobs, mp_context=context, initializer=_exit_with, initargs=(os.getpid(),)
+    ) as pool:
         futures = [pool.submit(run_episode_spec, spec.model_dump(mode="json")) for spec in todo]
         try:
             for future in cf.as_completed(futures):
