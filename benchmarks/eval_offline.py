@@ -43,6 +43,7 @@ from vlmnav.bench.summary import (
     excess_removed,
     excess_removed_interval,
     mean_length_reduction,
+    mean_std_text,
 )
 from vlmnav.errors import ConfigError
 
@@ -154,7 +155,8 @@ def table(rows: list[dict[str, Any]], title: str) -> str:
         lengths = [r["path_length_m"] for r in ok]
         ratios = [r["path_length_m"] / r["optimal_length_m"] for r in ok if r.get("optimal_length_m")]
         spl = np.mean([r.get("spl") or 0.0 for r in mine])
-        path = f"{np.mean(lengths):.1f} +- {np.std(lengths, ddof=1) if len(lengths) > 1 else 0.0:.1f}" if ok else "-"
+        std = float(np.std(lengths, ddof=1)) if len(lengths) > 1 else None
+        path = mean_std_text(float(np.mean(lengths)) if ok else None, std).replace("±", "+-").replace("–", "-")
         ratio = f"{np.mean(ratios):.3f}" if ratios else "-"
         removed, both = (None, 0) if planner == "dynus" else excess_removed(base, mine)
         interval = None if planner == "dynus" else excess_removed_interval(base, mine)
