@@ -561,3 +561,19 @@ def test_path_caption_states_the_summary_over_every_trial_of_jittered_starts(tmp
     # the summary's row says the same
     cells = dict(zip(*(lambda h, c: (h, c[0]))(*table_cells(files.summary)), strict=True))
     assert cells["success"] == "3/4 (1 err)" and caption.endswith(f"(shortest {cells['optimal (m)']} m)")
+
+
+def test_a_path_figure_keeps_the_optimum_in_view():
+    from vlmnav.maps.grid import FREE, Grid2D
+    from vlmnav.sim.figures import path_figure
+    from vlmnav.sim.results import EpisodeResult
+
+    grid = Grid2D(np.full((400, 400), FREE, np.uint8), 0.1)  # 40 x 40 m
+    # a robot that stopped after 4 m of a way whose optimum swings out to x = 30
+    episode = EpisodeResult(
+        planner="dynus", world="w", start=(5.0, 5.0), goal=(10.0, 5.0), seed=0, success=False, reason="stuck",
+        trajectory={"t": [0.0, 4.0], "xy": [[5.0, 5.0], [9.0, 5.0]], "speed": [0.0, 1.0]},
+    )
+    figure = path_figure(grid, [episode], optimal_xy=[[5.0, 5.0], [30.0, 20.0], [10.0, 5.0]], crop_margin_m=2.0)
+    ax = figure.axes[0]
+    assert ax.get_xlim() == pytest.approx((3.0, 32.0)) and ax.get_ylim() == pytest.approx((3.0, 22.0))

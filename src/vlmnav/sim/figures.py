@@ -110,7 +110,10 @@ def path_figure(
         mappable = ScalarMappable(norm=norm, cmap=SPEED_CMAP)
     fig.colorbar(mappable, ax=ax, label="speed (m/s)", shrink=0.85)
     if crop_margin_m is not None:
-        pts = np.vstack([starts, goals] + [xy for xy, _ in tracks if len(xy)])
+        drawn = [xy for xy, _ in tracks if len(xy)]
+        if optimal_xy is not None and len(optimal_xy):
+            drawn.append(np.asarray(optimal_xy, float).reshape(-1, 2))  # the dashed way in view too
+        pts = np.vstack([starts, goals, *drawn])
         lo, hi = pts.min(axis=0) - crop_margin_m, pts.max(axis=0) + crop_margin_m
         ax.set_xlim(max(lo[0], x0), min(hi[0], x1))
         ax.set_ylim(max(lo[1], y0), min(hi[1], y1))
