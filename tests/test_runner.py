@@ -381,31 +381,14 @@ def _pool_workers(pid: int) -> list[int]:
 
 
 def test_a_killed_worker_ends_the_bench_with_one_line_and_keeps_the_rows(tmp_path: Path):
-    suite_file = tmp_path / "resume.yaml"
-    suite_file.write_text(RESUME.replace("trials: 6", "trials: 12"))
-    out = tmp_path / "out"
-    results = out / RESULTS_FILE
-    process = subprocess.Popen(
-        [sys.executable, "-m", "vlmnav", "bench", str(suite_file), "--out", str(out), "--jobs", "2", "--quiet"],
-        start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (len(read_rows(results)) < 1 or not _pool_workers(process.pid)):
-            assert process.poll() is None, process.stderr.read().decode()
-            time.sleep(0.05)
-        os.kill(_pool_workers(process.pid)[0], signal.SIGKILL)  # as the kernel's out-of-memory killer would
-        _, err = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait(timeout=10)
-    lines = err.decode().strip().splitlines()
-    assert process.returncode == 2 and len(lines) == 1, lines
+    process, out = _bench_with_workers(tmp_path, trials=12)
+    # as the kernel's out-of-memory killer would
+    code, lines = _stopped(process, lambda p: os.kill(_pool_workers(p.pid)[0], signal.SIGKILL))
+    assert code == 2 and len(lines) == 1, lines
     assert lines[0].startswith("vlmnav bench: error: a worker process died") and "run the same command again" in lines[0]
-    rows = read_rows(results)
+    rows = read_rows(out / RESULTS_FILE)
     assert 1 <= len(rows) < 12 and all((out / r["log"]).is_file() for r in rows)
-    pending = pending_specs(expand_suite(parse_suite(suite_file.read_text())), rows)
+    pending = pending_specs(expand_suite(parse_suite((tmp_path / "resume.yaml").read_text())), rows)
     assert len(pending) == 12 - len(rows)  # what a rerun does
 
 
@@ -431,6 +414,19 @@ def _bench_with_workers(tmp_path: Path, trials: int):
     return process, out
 
 
+def _stopped(process: subprocess.Popen, stop) -> tuple[int, list[str]]:
+    """``stop(process)``, then its return code and the lines it wrote to stderr (its process
+    group killed if it does not end)."""
+    try:
+        stop(process)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=10)
+    return process.returncode, err.decode().strip().splitlines()
+
+
 def test_the_workers_of_a_driver_killed_with_sigkill_end_too(tmp_path: Path):
     process, _ = _bench_with_workers(tmp_path, trials=12)
     workers = _pool_workers(process.pid)
@@ -452,15 +448,8 @@ def test_the_workers_of_a_driver_killed_with_sigkill_end_too(tmp_path: Path):
 
 def test_an_interrupted_bench_says_how_to_resume(tmp_path: Path):
     process, out = _bench_with_workers(tmp_path, trials=12)
-    try:
-        os.killpg(process.pid, signal.SIGINT)  # Ctrl-C reaches the whole group
-        _, err = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait(timeout=10)
-    lines = err.decode().strip().splitlines()
-    assert process.returncode == 130 and len(lines) == 1, lines
+    code, lines = _stopped(process, lambda p: os.killpg(p.pid, signal.SIGINT))  # Ctrl-C reaches the whole group
+    assert code == 130 and len(lines) == 1, lines
     assert lines[0].startswith("vlmnav bench: interrupted after ") and lines[0].endswith("run the same command again to resume")
     assert str(out / RESULTS_FILE) in lines[0]
 
