@@ -406,6 +406,8 @@ def _bench_with_workers(tmp_path: Path, trials: int):
     process = subprocess.Popen(
         [sys.executable, "-m", "vlmnav", "bench", str(suite_file), "--out", str(out), "--jobs", "2", "--quiet"],
         start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        # a shell's background job (a CI runner's, say) ignores SIGINT, and so would the bench
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and (len(read_rows(out / RESULTS_FILE)) < 1 or len(_pool_workers(process.pid)) < 2):
