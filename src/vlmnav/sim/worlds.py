@@ -260,6 +260,11 @@ def validate_pose(world: World, xy: Sequence[float], what: str = "position") -> 
     return cell
 
 
+def _end_cells(world: World, start, goal) -> tuple[tuple[int, int], tuple[int, int]]:
+    """The cells of ``start`` and ``goal`` (:func:`validate_pose` of each)."""
+    return validate_pose(world, start, "start"), validate_pose(world, goal, "goal")
+
+
 def optimal_path(
     world: World,
     start: Sequence[float],
@@ -291,8 +296,7 @@ def optimal_path(
     """
     if radius_m is not None and not math.isclose(radius_m, world.radius_m):
         world = World(world.name, world.truth, world.truth_2d, float(radius_m), world.source, world.license)
-    s = validate_pose(world, start, "start")
-    g = validate_pose(world, goal, "goal")
+    s, g = _end_cells(world, start, goal)
     key = (float(start[0]), float(start[1]), float(goal[0]), float(goal[1]))
     if key not in world._optima:
         world._optima[key] = _optimal_path(world, s, g, start, goal)
@@ -325,8 +329,7 @@ def taut_path(world: World, start: Sequence[float], goal: Sequence[float]) -> tu
     PoseError
         As :func:`validate_pose`.
     """
-    s = validate_pose(world, start, "start")
-    g = validate_pose(world, goal, "goal")
+    s, g = _end_cells(world, start, goal)
     return _taut_path(world, s, g, start, goal)
 
 
@@ -348,7 +351,6 @@ def reachable(world: World, start: Sequence[float], goal: Sequence[float]) -> bo
     PoseError
         As :func:`validate_pose`.
     """
-    s = validate_pose(world, start, "start")
-    g = validate_pose(world, goal, "goal")
+    s, g = _end_cells(world, start, goal)
     return bool(np.isfinite(world.graph.distances([s])[g]))
 
