@@ -107,10 +107,11 @@ def segments_in_free_closure(
     return out
 
 
-def _cells_ok(passable: np.ndarray, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
-    nx, ny = passable.shape
+def _cells_ok(mask: np.ndarray, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
+    """``mask`` at cells ``(cx, cy)``, ``False`` off the array."""
+    nx, ny = mask.shape
     inside = (cx >= 0) & (cx < nx) & (cy >= 0) & (cy < ny)
-    return inside & passable[np.clip(cx, 0, nx - 1), np.clip(cy, 0, ny - 1)]
+    return inside & mask[np.clip(cx, 0, nx - 1), np.clip(cy, 0, ny - 1)]
 
 
 def _crossings(o: float, d: np.ndarray) -> np.ndarray:
@@ -167,10 +168,7 @@ def _clear(passable: np.ndarray, pinch: np.ndarray, o: np.ndarray, targets: np.n
     at_vertex = inner & (np.abs(vx - np.rint(vx)) < 1e-9) & (np.abs(vy - np.rint(vy)) < 1e-9)
     if at_vertex.any():
         r, c = np.nonzero(at_vertex)
-        ix, iy = np.rint(vx[r, c]).astype(int), np.rint(vy[r, c]).astype(int)
-        nx, ny = pinch.shape
-        inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
-        pinched = inside & pinch[np.clip(ix, 0, nx - 1), np.clip(iy, 0, ny - 1)]
+        pinched = _cells_ok(pinch, np.rint(vx[r, c]).astype(int), np.rint(vy[r, c]).astype(int))
         ok[r[pinched]] = False
     out[rest] = ok
     return out
