@@ -223,13 +223,10 @@ def excess_removed_interval(
     >>> bool(low < 0.5 < high), bool(0.0 <= low and high <= 1.0)
     (True, True)
     """
-    both = _matched(baseline, other)
-    by_id = by_world_id(baseline + other)
     pairs: dict[tuple, np.ndarray] = {}
-    for _, b, o in both:  # per pair: the sums of its episodes' lengths
-        key = pair_key(o, by_id)
+    for key, b, o in _matched(baseline, other):  # per pair: the sums of its episodes' lengths
         lengths = np.array([b["path_length_m"], o["path_length_m"], b["optimal_length_m"]], float)
-        pairs[key] = pairs.get(key, 0.0) + lengths
+        pairs[key[:-1]] = pairs.get(key[:-1], 0.0) + lengths  # the episode's key less its trial
     if len(pairs) < MIN_INTERVAL_PAIRS:
         return None
     sums = np.stack(list(pairs.values()), axis=1)  # (3, pairs), in the key order of _matched
