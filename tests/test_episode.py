@@ -210,7 +210,46 @@ def test_blocking_waits_for_every_decision_non_blocking_drives_on(office):
         if d["applied_at_s"] is not None:
             assert d["applied_at_s"] >= d["asked_at_s"] + d["latency_s"] - 1e-9
     assert free.wait_time_s < sum(d["latency_s"] for d in asked)
-    assert free.sim_time_s == pytest.approx(free.wait_time_s + free.path_length_m / S.motion.max_velocity, abs=1.0)
+    # the simulated time is the timed path's and the waiting (and any cycle that stood still)
+    for r in (blocked, free):
+        assert r.wait_time_s + r.travel_time_s <= r.sim_time_s <= r.wait_time_s + r.travel_time_s + 1.0
+
+
+def test_the_robot_stops_where_it_waits_and_the_budget_counts_the_timed_path():
+    # a straight 10 m run along a 6 m wide box: 11 s under the limits (1 s to reach
+    # 1 m/s over 0.5 m, 9 s at it, 1 s to stop)
+    s = np.full((200, 60), FREE, np.uint8)
+    s[[0, -1], :] = s[:, [0, -1]] = OCCUPIED
+    box = world_from_map("box", Grid2D(s, 0.1))
+    r = run_episode(box, (2.0, 3.0), (12.0, 3.0), "dynus", S, seed=0)
+    assert r.success and r.path_length_m == pytest.approx(10.0, abs=0.01)
+    assert r.travel_time_s == pytest.approx(11.0, abs=0.01) and r.sim_time_s == pytest.approx(r.travel_time_s)
+    # ... so a 10.5 s budget is not enough, though 10.5 s at full speed would be; nor is
+    # a 5 s budget, which ends the run before 5 m
+    late = run_episode(box, (2.0, 3.0), (12.0, 3.0), "dynus", S.updated(sim={"max_sim_time_s": 10.5}), seed=0)
+    assert not late.success and late.reason.startswith("time budget: 10.5 s")
+    short = run_episode(box, (2.0, 3.0), (12.0, 3.0), "dynus", S.updated(sim={"max_sim_time_s": 5.0}), seed=0)
+    assert short.reason.startswith("time budget") and short.path_length_m < 5.0 - 0.3
+    # waiting 5 s for each decision, the robot stands still: its trajectory comes to rest
+    # where it waited, and each stop costs time (about 1 s to stop and start again)
+    waits = S.updated(planner={"blocking": True}, sim={"decision_latency_s": 5.0})
+    house = load_world("procedural:3:24x16", waits)
+    greedy = SubgoalPlanner("greedy", Planner(waits, scorer=GreedyFrontierScorer()))
+    r = run_episode(house, (0.55, 4.45), (19.95, 9.95), greedy, waits, seed=7)
+    asked = [d for d in r.decision_log if d["latency_s"] > 0]
+    assert r.success and asked and r.wait_time_s == pytest.approx(5.0 * len(asked))
+    t, xy, speed = (np.asarray(r.trajectory[k]) for k in ("t", "xy", "speed"))
+    for d in asked:
+        at = np.flatnonzero(np.hypot(*(xy - d["robot_xy"]).T) < 1e-6)
+        assert at.size and speed[at].min() == 0.0
+    assert r.sim_time_s == pytest.approx(r.travel_time_s + r.wait_time_s, abs=1e-6)
+    # by hand: under these limits a run from rest to rest takes 1 s more than its length
+    # at 1 m/s (when it is over 1 m long), so each stop on the way costs 1 s, less where
+    # the robot slowed for a corner anyway; the corners cost a little more
+    stops_on_the_way = len({tuple(d["robot_xy"]) for d in asked} - {(0.55, 4.45)})
+    assert stops_on_the_way >= 5
+    extra = r.travel_time_s - r.path_length_m - 1.0
+    assert 0.8 * stops_on_the_way <= extra <= 1.0 * stops_on_the_way + 2.0
 
 
 # -- budgets and bad input --------------------------------------------------------

@@ -115,6 +115,40 @@ def test_bad_start_is_a_pose_error():
         env.reset(seed=0, options={"start": (-5.0, -5.0), "goal": (2.0, 2.0)})
 
 
+@pytest.mark.parametrize("start", ["26", b"12", "ab", {"x": 1, "y": 2}, (1.0,), (1.0, float("nan"))])
+def test_a_start_that_is_not_two_numbers_is_a_pose_error_naming_it(start):
+    env = gym_env.SubgoalNavEnv(world=WORLD)
+    with pytest.raises(PoseError, match="start must be"):
+        env.reset(seed=0, options={"start": start, "goal": (2.0, 2.0)})
+
+
+def test_render_before_reset_names_render():
+    env = gym_env.SubgoalNavEnv(world=WORLD, render_mode="rgb_array")
+    with pytest.raises(gym.error.ResetNeeded, match=r"before render\(\)"):
+        env.render()
+
+
+def test_the_start_is_jittered_from_the_seed_as_in_run_episode():
+    from vlmnav.settings import Settings
+    from vlmnav.sim.episode import run_episode
+
+    settings = Settings(sim={"start_jitter_m": 1.0})
+    env = gym_env.SubgoalNavEnv(world=WORLD, settings=settings)
+    _, info = env.reset(seed=0)
+    start, goal = env.episode.start, env.episode.goal
+    starts = []
+    for seed in range(3):
+        _, info = env.reset(seed=seed, options={"start": start, "goal": goal})
+        actual = env.episode.start_actual
+        assert tuple(info["robot_xy"]) == actual and 0 < np.hypot(*np.subtract(actual, start)) <= 1.0
+        starts.append(actual)
+    assert len(set(starts)) == 3
+    # the same seed, the same start
+    env.reset(seed=1, options={"start": start, "goal": goal})
+    assert env.episode.start_actual == starts[1]
+    assert run_episode(env.world, start, goal, "dynus", settings, seed=1).start_actual != start
+
+
 def test_missing_gymnasium_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "gymnasium", None)  # as if it were not installed
     monkeypatch.delitem(sys.modules, "vlmnav.sim.gym_env")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from vlmnav.errors import MapError, PoseError
+from vlmnav.errors import ConfigError, MapError, PoseError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid
 from vlmnav.perception.projection import flatten_band, passable_cells, reachable_map
 from vlmnav.perception.window import downsample, downsample_factor, fit_window, robot_window
@@ -77,8 +77,18 @@ def test_band_layers_beyond_the_voxel_array_count_as_unobserved():
 
 
 def test_band_outside_grid_is_an_error():
-    with pytest.raises(MapError, match="height band"):
+    with pytest.raises(MapError, match=r"height band .* spans z in"):
         flatten_band(room_with_table(), 5.0, 6.0)
+    # inside the grid but between two layers' centres (1.55 m and 1.65 m at 0.1 m)
+    with pytest.raises(MapError, match="between two layers' centres, 0.1 m apart: widen it"):
+        flatten_band(room_with_table(), 1.51, 1.54)
+
+
+@pytest.mark.parametrize("fraction", [-1.0, 0.0, 1.5, float("nan")])
+def test_a_free_fraction_outside_0_1_is_refused(fraction):
+    # at 0 or below a column no ray has seen would read free
+    with pytest.raises(ConfigError, match="min_free_fraction"):
+        flatten_band(room_with_table(), 0.0, 0.4, min_free_fraction=fraction)
 
 
 def test_unreachable_free_pocket_is_shown_unknown():

@@ -60,10 +60,18 @@ def test_thresholds_inclusive_and_configurable():
     assert g.states.ravel().tolist() == [U, F, X, X]
 
 
-@pytest.mark.parametrize("occ, free", [(25, 25), (30, 40), (101, 10), (65, -1), ("a", 3)])
+@pytest.mark.parametrize(
+    "occ, free", [(25, 25), (30, 40), (101, 10), (65, -1), ("a", 3), (65.9, 25), (0.65, 0.25), (True, 0)]
+)
 def test_bad_thresholds(occ, free):
+    # a fraction is refused, not truncated: int(65.9) would count 65 as occupied
     with pytest.raises(MapError, match="thresholds"):
         from_occupancy_grid(duck(1, 1, [0]), occupied_threshold=occ, free_threshold=free)
+
+
+def test_whole_thresholds_given_as_floats_are_taken():
+    g = from_occupancy_grid(duck(3, 1, [25, 26, 65]), occupied_threshold=65.0, free_threshold=25.0)
+    assert g.states.ravel().tolist() == [F, U, X]
 
 
 @pytest.mark.parametrize(

@@ -104,6 +104,22 @@ def test_degenerate_and_bad_input():
     with pytest.raises(ConfigError, match="max_jerk"):
         time_parameterize([(0.0, 0.0), (1.0, 0.0)], V, A, 0.0)
     assert time_parameterize([(0.0, 0.0), (1.0, 0.0)], V, A, J).to_dict()["length_m"] == 1.0
+    for bad in (3, -1, 1.0, True):
+        with pytest.raises(PoseError, match="stop must be the index"):
+            time_parameterize([(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)], V, A, J, stops=[bad])
+
+
+def test_stops_are_rests_between_pieces_timed_on_their_own():
+    # 4 m, a stop, 6 m (the stop given twice, on a repeated vertex; the ends count anyway):
+    # two runs from rest to rest, 5 s and 7 s, one after the other
+    path = [(0.0, 0.0), (4.0, 0.0), (4.0, 0.0), (10.0, 0.0)]
+    timed = time_parameterize(path, V, A, J, stops=[0, 1, 2, 3])
+    assert timed.duration_s == pytest.approx(12.0)
+    assert timed.length_m == pytest.approx(10.0) and timed.s[-1] == pytest.approx(10.0)
+    assert np.all(np.diff(timed.t) > 0) and np.all(np.diff(timed.s) >= 0)
+    at_stop = np.flatnonzero(np.isclose(timed.t, 5.0))
+    assert at_stop.size == 1 and timed.speed[at_stop[0]] == 0.0 and timed.xy[at_stop[0]] == pytest.approx((4.0, 0.0))
+    assert time_parameterize(path, V, A, J).duration_s == pytest.approx(11.0)
 
 
 @pytest.mark.parametrize(

@@ -220,10 +220,13 @@ class VoxelGrid:
         lo, hi = self.band_layers(z_min, z_max)
         lo, hi = max(lo, 0), min(hi, nz) - 1
         if hi < lo:
-            raise MapError(
-                f"height band [{z_min:g}, {z_max:g}] m holds no voxel layer of this grid "
-                f"(z in [{self.origin[2]:g}, {self.origin[2] + nz * self.resolution:g}] m)"
+            top = self.origin[2] + nz * self.resolution
+            inside = z_min < top and z_max > self.origin[2]
+            why = (
+                f"it lies between two layers' centres, {self.resolution:g} m apart: widen it"
+                if inside else f"the grid spans z in [{self.origin[2]:g}, {top:g}] m"
             )
+            raise MapError(f"height band [{z_min:g}, {z_max:g}] m holds no voxel layer of this grid ({why})")
         return slice(lo, hi + 1)
 
 

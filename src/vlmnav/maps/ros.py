@@ -376,13 +376,24 @@ def _rosbags_typestore() -> Any:
 
 
 def _check_thresholds(occupied_threshold: object, free_threshold: object) -> tuple[int, int]:
-    try:
-        occ, free = int(occupied_threshold), int(free_threshold)  # type: ignore[call-overload]
-    except (TypeError, ValueError):
+    """The thresholds as whole percentages; a fraction (0.65, as map_server's YAML writes it)
+    or any other non-integer is refused rather than truncated."""
+
+    def whole(value: object) -> int | None:
+        if isinstance(value, bool):
+            return None
+        try:
+            number = float(value)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            return None
+        return int(number) if number.is_integer() else None
+
+    occ, free = whole(occupied_threshold), whole(free_threshold)
+    if occ is None or free is None:
         raise MapError(
-            f"occupancy thresholds must be integers, got occupied {occupied_threshold!r}, "
-            f"free {free_threshold!r}"
-        ) from None
+            f"occupancy thresholds are whole percentages 0..100 (OccupancyGrid values), got "
+            f"occupied {occupied_threshold!r}, free {free_threshold!r}"
+        )
     if not 0 <= free < occ <= OCCUPANCY_OCCUPIED:
         raise MapError(
             f"occupancy thresholds must satisfy 0 <= free < occupied <= 100, got free {free}, "

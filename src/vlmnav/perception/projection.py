@@ -21,7 +21,7 @@ from functools import lru_cache
 import numpy as np
 from scipy import ndimage
 
-from vlmnav.errors import PoseError
+from vlmnav.errors import ConfigError, PoseError
 from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D, VoxelGrid, stacked_states
 from vlmnav.maps.visibility import segments_clear
 
@@ -60,6 +60,9 @@ def flatten_band(
     >>> [int(flatten_band(v, 0.0, z).states[0, 0]) == FREE for z in (2.0, 3.0)]
     [True, False]
     """
+    if not 0 < min_free_fraction <= 1:
+        # 0 or less would show never-seen columns as free
+        raise ConfigError(f"min_free_fraction must be in (0, 1], got {min_free_fraction!r}")
     # z first and contiguous: numpy reduces over a leading axis many times faster. Two
     # copies (the band's bytes of each column, then their transpose) beat one strided one.
     nx, ny = voxels.shape[:2]

@@ -25,10 +25,14 @@ one's recorded time, zero for local scorers unless ``sim.decision_latency_s`` se
 one for all); until then the robot keeps driving to
 its current subgoal, and only waits when it has none (at the start, or when the
 subgoal was reached or became unreachable). In blocking mode the robot waits for
-every decision. The clock advances by driving time at ``motion.max_velocity`` and
-by waiting; the episode's travel time and speeds come from timing the whole
-executed path under the velocity, acceleration and jerk limits
-(:func:`~vlmnav.sim.timing.time_parameterize`).
+every decision. The loop's clock advances by driving at ``motion.max_velocity``,
+by standing still (a cycle that cannot move) and by waiting: a lower bound of the
+time that has passed. The time itself comes from timing the whole executed path
+under the velocity, acceleration and jerk limits, from rest to rest between the
+places where the robot stood still
+(:func:`~vlmnav.sim.timing.time_parameterize`): the episode's travel time and
+speeds, and, with the standing and the waiting, its simulated time, which the
+time budget checks.
 
 A 3D world's episode begins with a take-off: the LiDAR scans while the robot
 climbs from the bottom of its height band to the LiDAR's height, as a drone does
@@ -52,7 +56,7 @@ import numpy as np
 
 from vlmnav.candidates.frontier import frontier_mask
 from vlmnav.errors import PoseError, VlmnavError
-from vlmnav.maps.grid import FREE, Grid2D, VoxelGrid
+from vlmnav.maps.grid import FREE, Grid2D, VoxelGrid, finite_xy
 from vlmnav.perception.geodesic import polyline_length
 from vlmnav.perception.projection import flatten_band, nearest_true, reachable_map
 from vlmnav.planner.decision import Decision
@@ -67,7 +71,7 @@ from vlmnav.sim.dynus import (
 from vlmnav.sim.planners import DynusPlanner, SubgoalPlanner, make_sim_planner
 from vlmnav.sim.results import EpisodeResult
 from vlmnav.sim.sensor import BeliefMap, RangeSensor
-from vlmnav.sim.timing import time_parameterize
+from vlmnav.sim.timing import TimedPath, time_parameterize
 from vlmnav.sim.worlds import World, optimal_path, validate_pose
 
 #: Attempts at drawing a jittered start where the robot fits before keeping the given one.
@@ -117,12 +121,12 @@ def run_episode(
     if isinstance(planner, str):
         planner = make_sim_planner(planner, settings, world=world)
     wall0 = time.perf_counter()
-    start = _xy(start, "start")
-    goal = _xy(goal, "goal")
+    start = finite_xy(start, "start")
+    goal = finite_xy(goal, "goal")
     validate_pose(world, start, "start")
     validate_pose(world, goal, "goal")
     rng = np.random.default_rng(seed)
-    start_actual = _jittered_start(world, start, settings.sim.start_jitter_m, rng)
+    start_actual = jittered_start(world, start, settings.sim.start_jitter_m, rng)
     sensor = RangeSensor(settings.sensor, seed=int(rng.integers(2**63)))
     result = EpisodeResult(
         planner=planner.name, world=world.name, start=start, goal=goal, seed=seed,
@@ -153,17 +157,7 @@ def run_episode(
     return result
 
 
-def _xy(value: Sequence[float], what: str) -> tuple[float, float]:
-    try:
-        x, y = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise PoseError(f"{what} must be two numbers (x, y), got {value!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise PoseError(f"{what} must be finite, got {value!r}")
-    return (x, y)
-
-
-def _jittered_start(world: World, start, jitter_m: float, rng: np.random.Generator):
+def jittered_start(world: World, start, jitter_m: float, rng: np.random.Generator):
     """A start drawn uniformly within ``jitter_m`` of ``start`` where the robot fits."""
     if jitter_m <= 0:
         return start
@@ -210,11 +204,14 @@ class EpisodeRun:
         self.belief = BeliefMap(world.truth)
         self._map_2d = belief_2d(self.belief.grid, settings)
         self.pos = start
-        self.clock = 0.0
-        self.wait = 0.0
+        self.clock = 0.0  # the lower bound of the time passed (see the module docstring)
+        self.wait = 0.0  # waiting for decisions
+        self.standing = 0.0  # standing still in cycles that could not move
+        self.at_most_s = 0.0  # an upper bound of the time passed (over_time_budget)
         self.speed = 0.0
         self.steps = 0
         self.driven = [start]
+        self.stops: list[int] = []  # indices into driven where the robot stood still
         self.last_path: np.ndarray | None = None
         self.recent: list[tuple[float, float]] = [start]  # where each cycle ended, after the start
         # high-level state
@@ -290,19 +287,40 @@ class EpisodeRun:
             _, cut = known_free_prefix(grid, np.asarray([self.pos, self.goal]))
             if not cut and self.pos != self.goal:
                 self.clock += math.dist(self.pos, self.goal) / self.settings.motion.max_velocity
+                self._could_take(math.dist(self.pos, self.goal))
                 self.pos = self.goal
                 self.driven.append(self.goal)
+            if self.over_time_budget():
+                return self._time_budget()
             return "goal reached"
         if steps >= s.max_steps:
             return f"step budget: {s.max_steps} cycles without reaching the goal"
-        if self.clock >= s.max_sim_time_s:
-            return f"time budget: {s.max_sim_time_s:g} s of simulated time without reaching the goal"
+        if self.over_time_budget():
+            return self._time_budget()
         if self.stayed(s.stuck_steps):
             return (
                 f"stuck: the robot stayed within {s.stuck_radius_m:g} m of "
                 f"({self.pos[0]:.2f}, {self.pos[1]:.2f}) for {s.stuck_steps} cycles"
             )
         return None
+
+    def over_time_budget(self) -> bool:
+        """Has the simulated time (:meth:`elapsed_s`) passed ``sim.max_sim_time_s``?
+
+        Timing the whole path takes milliseconds, so it is done only when the bounds
+        kept each cycle cannot tell: the loop's clock from below, and from above the
+        last timing plus, for every stretch driven since, the time to drive it from rest
+        to rest (at most ``d / v + v / a + a / j``), and the standing and waiting."""
+        budget = self.settings.sim.max_sim_time_s
+        if self.clock >= budget:
+            return True
+        if self.at_most_s <= budget:
+            return False
+        self.at_most_s = self.elapsed_s()
+        return self.at_most_s > budget
+
+    def _time_budget(self) -> str:
+        return f"time budget: {self.settings.sim.max_sim_time_s:g} s of simulated time without reaching the goal"
 
     # -- sensing and driving ---------------------------------------------------
 
@@ -350,16 +368,56 @@ class EpisodeRun:
             travelled += seg
         self.pos = self.driven[-1]
         self.last_path = plan.path_xy
+        if travelled == 0:
+            self._idle()
+            return
         v_max = self.settings.motion.max_velocity
-        self.speed = v_max if travelled > 0 else 0.0
+        self.speed = v_max
         self.recent.append(self.pos)
-        # a cycle that cannot move still takes one replanning period of simulated time
-        self.clock += max(travelled, self.settings.sim.step_m if travelled == 0 else 0.0) / v_max
+        self.clock += travelled / v_max
+        self._could_take(travelled)
 
     def _idle(self) -> None:
+        """A cycle that cannot move: the robot stands for one replanning period."""
         self.speed = 0.0
         self.recent.append(self.pos)
-        self.clock += self.settings.sim.step_m / self.settings.motion.max_velocity
+        self._stand()
+        period = self.settings.sim.step_m / self.settings.motion.max_velocity
+        self.clock += period
+        self.standing += period
+        self.at_most_s += period
+
+    def _stand(self) -> None:
+        """The robot stands still where it is: its motion stops here."""
+        if not self.stops or self.stops[-1] != len(self.driven) - 1:
+            self.stops.append(len(self.driven) - 1)
+
+    def _wait(self, seconds: float) -> None:
+        """Stand ``seconds`` waiting for a decision."""
+        if seconds > 0:
+            self._stand()
+            self.wait += seconds
+            self.clock += seconds
+            self.at_most_s += seconds
+
+    def _could_take(self, distance_m: float) -> None:
+        """Raise the upper bound of the time passed by driving ``distance_m`` from rest to rest."""
+        m = self.settings.motion
+        v, a, j = m.max_velocity, m.max_acceleration, m.max_jerk
+        self.at_most_s += distance_m / v + v / a + a / j
+
+    def timed_path(self) -> TimedPath:
+        """The path driven so far, timed under the motion limits, stopping where it stood."""
+        m = self.settings.motion
+        return time_parameterize(
+            np.asarray(self.driven, float), m.max_velocity, m.max_acceleration, m.max_jerk,
+            corner_deviation_m=m.corner_deviation_m, stops=self.stops,
+        )
+
+    def elapsed_s(self, timed: TimedPath | None = None) -> float:
+        """The simulated time passed: the timed path, the standing and the waiting."""
+        timed = self.timed_path() if timed is None else timed
+        return timed.duration_s + self.standing + self.wait
 
     # -- decisions -------------------------------------------------------------
 
@@ -374,8 +432,7 @@ class EpisodeRun:
             self._ask(trigger)
         if (self.subgoal is None or self.subgoal_done) and self.pending is not None:
             # nothing to drive to: wait for the decision
-            self.wait += self.pending.arrives_s - self.clock
-            self.clock = self.pending.arrives_s
+            self._wait(self.pending.arrives_s - self.clock)
             self.apply(self.pending)
         return self.local_target()
 
@@ -442,8 +499,7 @@ class EpisodeRun:
         latency = simulated_latency(decision, self.settings)
         pending = self.submit(decision, trigger, latency)
         if self.settings.planner.blocking:
-            self.wait += latency
-            self.clock += latency
+            self._wait(latency)
             self.apply(pending)
         elif pending.arrives_s <= self.clock:
             self.apply(pending)  # no latency: nothing to drive on the old subgoal meanwhile
@@ -548,7 +604,6 @@ class EpisodeRun:
         """Fill in the result's metrics and log."""
         r = self.result
         steps = self.steps
-        m = self.settings.motion
         r.success = reason == "goal reached"
         r.reason = reason
         r.steps = steps
@@ -556,12 +611,10 @@ class EpisodeRun:
         driven = np.asarray(self.driven, float)
         r.path_length_m = polyline_length(driven)
         r.path_xy = driven.tolist()
-        timed = time_parameterize(
-            driven, m.max_velocity, m.max_acceleration, m.max_jerk, corner_deviation_m=m.corner_deviation_m
-        )
+        timed = self.timed_path()
         r.travel_time_s = timed.duration_s
         r.trajectory = {"t": timed.t.tolist(), "xy": timed.xy.tolist(), "speed": timed.speed.tolist()}
-        r.sim_time_s = self.clock
+        r.sim_time_s = self.elapsed_s(timed)
         r.wait_time_s = self.wait
         if self.latencies:
             r.decision_latency_mean_s = float(np.mean(self.latencies))

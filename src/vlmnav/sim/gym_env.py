@@ -53,11 +53,13 @@ from vlmnav.errors import ConfigError, PoseError
 from vlmnav.perception.geodesic import polyline_length
 from vlmnav.planner.decision import Decision
 from vlmnav.settings import Settings
-from vlmnav.sim.episode import EpisodeRun
+from vlmnav.maps.grid import finite_xy
+from vlmnav.sim.dynus import local_planner_reaches
+from vlmnav.sim.episode import EpisodeRun, jittered_start
 from vlmnav.sim.procedural import sample_start_goal
 from vlmnav.sim.results import EpisodeResult
 from vlmnav.sim.sensor import RangeSensor
-from vlmnav.sim.worlds import World, load_world, optimal_path
+from vlmnav.sim.worlds import World, load_world, optimal_path, validate_pose
 
 ENV_ID = "vlmnav/SubgoalNav-v0"
 
@@ -147,14 +149,26 @@ class SubgoalNavEnv(gymnasium.Env):
             sampled = sample_start_goal(self.world, self.np_random, settings=self.settings)
             start = sampled[0] if start is None else start
             goal = sampled[1] if goal is None else goal
-        start = tuple(float(v) for v in start)
-        goal = tuple(float(v) for v in goal)
-        best = optimal_path(self.world, start, goal)  # checks both poses too
+        start, goal = finite_xy(start, "start"), finite_xy(goal, "goal")
+        validate_pose(self.world, start, "start")
+        validate_pose(self.world, goal, "goal")
+        # as run_episode does: the start jittered, then the sensor's noise, from the seed
+        actual = jittered_start(self.world, start, self.settings.sim.start_jitter_m, self.np_random)
+        best = optimal_path(self.world, actual, goal)
         if best is None:
-            raise PoseError(f"goal {goal} is unreachable from start {start} in world {self.world.name!r}")
+            raise PoseError(f"goal {goal} is unreachable from start {actual} in world {self.world.name!r}")
+        if not local_planner_reaches(self.world.truth_2d, actual, goal, self.settings):
+            raise PoseError(
+                f"goal {goal} is unreachable from start {actual} for the local planner in world "
+                f"{self.world.name!r}: every way passes a gap its map closes"
+            )
         sensor = RangeSensor(self.settings.sensor, seed=int(self.np_random.integers(2**63)))
-        result = EpisodeResult("agent", self.world.name, start, goal, seed, False, "", optimal_length_m=best[1])
-        self._run = EpisodeRun(self.world, goal, _Agent(), self.settings, sensor, start, result)
+        result = EpisodeResult(
+            "agent", self.world.name, start, goal, seed, False, "", optimal_length_m=best[1],
+            start_actual=actual,
+        )
+        result.optimal_xy = best[0].tolist()
+        self._run = EpisodeRun(self.world, goal, _Agent(), self.settings, sensor, actual, result)
         self._run.takeoff()
         self._ended = False
         self._trigger = "start"
@@ -212,14 +226,15 @@ class SubgoalNavEnv(gymnasium.Env):
             return None
         from vlmnav.render.image import render_window
 
+        self._require_run("render()")
         view = self._view if self._view is not None else self._planning_view()
         return np.asarray(render_window(view).convert("RGB"))
 
     # -- internals ---------------------------------------------------------------
 
-    def _require_run(self) -> EpisodeRun:
+    def _require_run(self, call: str = "step()") -> EpisodeRun:
         if self._run is None:
-            raise ResetNeededError("call reset() before step()")
+            raise ResetNeededError(f"call reset() before {call}")
         return self._run
 
     def _drive_until_trigger(self) -> str | None:
@@ -278,7 +293,7 @@ class SubgoalNavEnv(gymnasium.Env):
             "robot_xy": list(run.pos),
             "goal_xy": list(run.goal),
             "path_length_m": polyline_length(np.asarray(run.driven)),
-            "sim_time_s": run.clock,
+            "sim_time_s": run.elapsed_s(),
             "distance_to_goal_m": math.dist(run.pos, run.goal),
             "reason": reason,
         }

@@ -72,6 +72,7 @@ def time_parameterize(
     *,
     corner_deviation_m: float = 0.1,
     dt: float = 0.05,
+    stops=(),
 ) -> TimedPath:
     """Time a polyline from rest to rest under the limits (see the module docstring).
 
@@ -85,6 +86,9 @@ def time_parameterize(
         How far the robot may cut a corner; sets corner speeds.
     dt : float
         Sampling period of the result, seconds; the end of every piece is a sample too.
+    stops : sequence of int
+        Indices of vertices of ``path_xy`` where the robot comes to rest (where it stood
+        waiting, say), besides the two ends: the path is timed from rest to rest between them.
 
     Returns
     -------
@@ -98,7 +102,24 @@ def time_parameterize(
     >>> timed = time_parameterize([(0, 0), (5, 0), (0, 0)], 1.0, 3.0, 4.0)
     >>> round(timed.duration_s, 6), round(float(timed.speed.min()), 6)
     (12.0, 0.0)
+
+    A stop on a straight line costs as much: 10 m in one go take 11 s, with a stop
+    half way 12 s.
+
+    >>> line = [(0, 0), (5, 0), (10, 0)]
+    >>> [round(time_parameterize(line, 1.0, 3.0, 4.0, stops=s).duration_s, 6) for s in ((), (1,))]
+    [11.0, 12.0]
     """
+    cuts = _stop_indices(stops, _clean_path(path_xy, drop_repeats=False)) if len(stops) else []
+    if cuts:
+        path = np.asarray(path_xy, float)
+        bounds = [0, *cuts, len(path) - 1]
+        pieces = [
+            time_parameterize(path[a : b + 1], max_velocity, max_acceleration, max_jerk,
+                              corner_deviation_m=corner_deviation_m, dt=dt)
+            for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+        ]
+        return _joined(pieces)
     v_max, a_max, j_max = (_limit(v, n) for v, n in ((max_velocity, "max_velocity"),
                            (max_acceleration, "max_acceleration"), (max_jerk, "max_jerk")))
     corner_deviation_m = _limit(corner_deviation_m, "corner_deviation_m")
@@ -134,6 +155,32 @@ def time_parameterize(
     return TimedPath(t, positions, np.maximum(np.concatenate(speeds), 0.0), s, float(t0), length)
 
 
+def _stop_indices(stops, path_xy) -> list[int]:
+    """The interior vertices of ``stops``, sorted and checked (the ends are stops anyway)."""
+    n = len(path_xy)
+    out = set()
+    for i in stops:
+        if isinstance(i, bool) or not isinstance(i, int | np.integer) or not 0 <= i < n:
+            raise PoseError(f"a stop must be the index of one of the path's {n} vertices, got {i!r}")
+        if 0 < i < n - 1:
+            out.add(int(i))
+    return sorted(out)
+
+
+def _joined(pieces: list[TimedPath]) -> TimedPath:
+    """Timed pieces, each from rest to rest, one after the other."""
+    t, xy, speed, s = [pieces[0].t], [pieces[0].xy], [pieces[0].speed], [pieces[0].s]
+    t0, s0 = pieces[0].duration_s, pieces[0].length_m
+    for p in pieces[1:]:
+        # a piece's first sample is the last one's end
+        t.append(t0 + p.t[1:])
+        xy.append(p.xy[1:])
+        speed.append(p.speed[1:])
+        s.append(s0 + p.s[1:])
+        t0, s0 = t0 + p.duration_s, s0 + p.length_m
+    return TimedPath(np.concatenate(t), np.concatenate(xy), np.concatenate(speed), np.concatenate(s), t0, s0)
+
+
 def _limit(value, name: str) -> float:
     try:
         v = float(value)
@@ -144,7 +191,7 @@ def _limit(value, name: str) -> float:
     return v
 
 
-def _clean_path(path_xy) -> np.ndarray:
+def _clean_path(path_xy, drop_repeats: bool = True) -> np.ndarray:
     try:
         xy = np.asarray(path_xy, float)
     except (TypeError, ValueError):
@@ -153,6 +200,8 @@ def _clean_path(path_xy) -> np.ndarray:
         raise PoseError(f"a path must be an (N, 2) array with N >= 1, got shape {xy.shape}")
     if not np.isfinite(xy).all():
         raise PoseError("a path must hold finite coordinates")
+    if not drop_repeats:
+        return xy
     keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 1e-9])
     return xy[keep]
 
