@@ -49,12 +49,16 @@ class EpisodeResult:
     executed path, ``optimal_length_m`` the shortest path on the ground truth with
     the same inflation and geometry (``None`` when the goal is unreachable).
     ``travel_time_s`` is the duration of the executed path time-parameterized
-    under the motion limits; ``sim_time_s`` the simulated clock at the end (driving
-    plus ``wait_time_s``, the time the robot stood waiting for a decision).
+    under the motion limits, from rest to rest between the places where the robot
+    stood still; ``sim_time_s`` the simulated time at the end: the travel time, the
+    cycles in which the robot could not move, and ``wait_time_s``, the time it stood
+    waiting for a decision.
     ``decisions`` counts every subgoal decision, ``vlm_calls`` those that asked the
     VLM. ``path_xy`` is the executed path, every vertex the robot drove through;
     ``trajectory`` holds its timed samples ``t``, ``xy``, ``speed``;
-    ``poses`` the robot's ``[t, x, y]`` at every step; ``optimal_xy`` the vertices of the
+    ``poses`` the robot's ``[t, x, y]`` at every step, and the decision log's times, on
+    the loop's clock (driving at full speed, standing and waiting: a lower bound of
+    the simulated time); ``optimal_xy`` the vertices of the
     shortest path from ``start_actual`` (empty when unreachable); ``decision_log`` one dict per
     decision (:meth:`vlmnav.planner.decision.Decision.to_dict` without the view,
     plus when it was asked, when it arrived, why, and where the robot was).
