@@ -67,7 +67,7 @@ def test_a_goal_beyond_the_map_is_planned_for(capsys):
     # willow spans x -0.6 .. 60.1 m: a goal at x = 500 m lies beyond it, in unknown space
     assert main(["candidates", "willow", "--robot", "30", "10", "--goal", "500", "42"]) == 0
     out = capsys.readouterr().out
-    assert "candidates; window 60 x 60 cells" in out
+    assert "1 candidate; window 60 x 60 cells" in out
 
 
 def test_console_script_runs():

@@ -466,3 +466,20 @@ def test_a_vlm_without_its_key_stops_the_run_before_any_episode(command, tmp_pat
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith(f"vlmnav {command[0]}: error: OPENAI_API_KEY is not set")
     assert not (out / RESULTS_FILE).exists()
+
+
+def test_finished_rows_do_not_depend_on_which_worker_finished_first(tmp_path: Path):
+    # rows as two workers may append them: tables and figures must come out the same
+    rows = [
+        {"id": f"{w}{p}{pl}", "suite": "s", "world": w, "pair": p, "trial": 0, "planner": pl}
+        for w in ("a", "b") for p in (1, 0) for pl in ("offline", "dynus")
+    ]
+    orders = []
+    for seed in range(3):
+        folder = tmp_path / str(seed)
+        folder.mkdir()
+        shuffled = [rows[i] for i in np.random.default_rng(seed).permutation(len(rows))]
+        (folder / RESULTS_FILE).write_text("".join(json.dumps(r) + "\n" for r in shuffled))
+        orders.append([r["id"] for r in finished_rows(folder)])
+    assert orders[0] == orders[1] == orders[2]
+    assert orders[0][:4] == ["a0dynus", "a0offline", "a1dynus", "a1offline"]

@@ -211,6 +211,8 @@ def test_responses_api_faults_fall_back(responses_server, fake_keys):
     assert time.perf_counter() - t0 < DEADLINE_S + SLACK_S
     assert decision.source == "fallback" and decision.samples_failed == 3
     assert all("connection error" in f and "(after 2 attempts)" in f for f in decision.failures)
+    # the failure names the server it tried
+    assert all("connection error to http://127.0.0.1:" in f for f in decision.failures)
     assert len(responses_server.requests) == 6
 
 

@@ -112,6 +112,11 @@ def test_not_an_npz(tmp_path):
     (tmp_path / "x.npz").write_bytes(b"PK\x03\x04 definitely not a zip")
     with pytest.raises(MapError, match=r"x\.npz.* is not a readable \.npz archive"):
         read_voxel_npz(tmp_path / "x.npz")
+    # text: numpy's own error would call it pickled data and suggest loading it unsafely
+    (tmp_path / "junk.npz").write_text("junk\n")
+    with pytest.raises(MapError, match="neither a zip archive of arrays nor a .npy array") as info:
+        read_voxel_npz(tmp_path / "junk.npz")
+    assert "pickle" not in str(info.value)
     with pytest.raises(MapError, match="does not exist"):
         read_voxel_npz(tmp_path / "missing.npz")
     with pytest.raises(MapError, match="cannot be opened"):

@@ -403,6 +403,7 @@ class _ProgressBar:
     def __enter__(self) -> Callable[[dict[str, Any]], None]:
         if not self.enabled:
             return lambda row: None
+        from rich.console import Console
         from rich.progress import (
             BarColumn,
             MofNCompleteColumn,
@@ -420,6 +421,7 @@ class _ProgressBar:
             TimeElapsedColumn(),
             TextColumn("ETA"),
             TimeRemainingColumn(),
+            console=Console(stderr=True),  # stdout keeps only the results
         )
         self._progress.__enter__()
         self._task = self._progress.add_task("episodes", total=self.total, counts=self._counts())
@@ -444,12 +446,24 @@ class _ProgressBar:
 
 
 def finished_rows(out_dir: str | Path, specs: Iterable[EpisodeSpec] | None = None) -> list[dict[str, Any]]:
-    """The latest row of every episode in a benchmark folder, in file order; with
-    ``specs``, of those episodes only (a folder extended by an earlier, larger run holds
-    others, which a table of this run must not pool in)."""
+    """The latest row of every episode in a benchmark folder, by suite, world, pair,
+    trial and planner; with ``specs``, of those episodes only (a folder extended by an
+    earlier, larger run holds others, which a table of this run must not pool in), in
+    their order. Never in file order: that is the order in which parallel workers
+    finished, and tables and figures would change from run to run."""
     rows = list(latest_rows(read_rows(Path(out_dir) / RESULTS_FILE)).values())
     if specs is None:
-        return rows
-    ids = {s.id for s in specs}
-    return [r for r in rows if r.get("id") in ids]
+        return sorted(rows, key=_episode_order)
+    order = {s.id: i for i, s in enumerate(specs)}
+    return sorted((r for r in rows if r.get("id") in order), key=lambda r: order[r["id"]])
+
+
+def _episode_order(row: dict[str, Any]) -> tuple:
+    def number(value: Any) -> float:
+        return value if isinstance(value, int | float) and not isinstance(value, bool) else -1
+
+    return (
+        str(row.get("suite", "")), str(row.get("world", "")), number(row.get("pair")),
+        number(row.get("trial")), str(row.get("planner", "")), str(row.get("id", "")),
+    )
 

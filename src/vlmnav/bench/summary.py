@@ -315,16 +315,25 @@ def _fmt(value: float | None, digits: int = 1) -> str:
     return "–" if value is None else f"{value:.{digits}f}"
 
 
+def _percent(fraction: float) -> str:
+    """A fraction as whole per cent, with no "-0" for a small negative one.
+
+    >>> _percent(-0.001), _percent(0.126)
+    ('0', '13')
+    """
+    return f"{round(100 * fraction) + 0:d}"
+
+
 def _fmt_excess(r: SummaryRow) -> str:
     """``"-7 % [-30, 12] (39)"``: the ratio, its 95 % interval when there is one, the episodes."""
     if r.excess_removed is None:
         return "–"
     interval = (
-        f" [{100 * r.excess_removed_low:.0f}, {100 * r.excess_removed_high:.0f}]"
+        f" [{_percent(r.excess_removed_low)}, {_percent(r.excess_removed_high)}]"
         if r.excess_removed_low is not None and r.excess_removed_high is not None
         else ""
     )
-    return f"{100 * r.excess_removed:.0f} %{interval} ({r.excess_pairs})"
+    return f"{_percent(r.excess_removed)} %{interval} ({r.excess_pairs})"
 
 
 #: Columns of the printed tables: header and how to format a SummaryRow.

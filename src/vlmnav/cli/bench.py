@@ -13,6 +13,7 @@ from pathlib import Path
 
 from vlmnav.bench.runner import RunSummary, run_specs
 from vlmnav.bench.suite import EpisodeSpec, Suite, builtin_suites, expand_suite, load_suite
+from vlmnav.cli import plain_help
 from vlmnav.settings import load_settings
 
 
@@ -20,7 +21,7 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "bench",
         help="run a benchmark suite (resumable) into a results folder",
-        description=__doc__,
+        description=plain_help(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("suite", metavar="SUITE", help=f"suite file or built-in suite: {', '.join(builtin_suites())}")
@@ -91,10 +92,12 @@ def expand_with_progress(suite: Suite, progress: bool, **kwargs) -> list[Episode
     checked and sampled (seconds each for big buildings, before the first episode)."""
     if not progress:
         return expand_suite(suite, **kwargs)
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     columns = (TextColumn("[bold]pairs"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"))
-    with Progress(*columns, TimeElapsedColumn(), transient=True) as bar:
+    # on stderr, as the episodes' bar: stdout keeps only the results
+    with Progress(*columns, TimeElapsedColumn(), transient=True, console=Console(stderr=True)) as bar:
         task = bar.add_task("", total=len(suite.worlds))
 
         def on_world(index: int, world) -> None:

@@ -115,7 +115,7 @@ def print_table(view: PlanningView) -> None:
 
     w = view.window
     table = Table(
-        title=f"{len(view.candidates)} candidates; window {w.size_cells} x {w.size_cells} cells of "
+        title=f"{len(view.candidates)} candidate{'' if len(view.candidates) == 1 else 's'}; window {w.size_cells} x {w.size_cells} cells of "
         f"{w.grid.resolution:g} m (k = {w.k}); robot at (row, col) {view.robot_rc}; "
         f"target {view.target.label} at {view.target.map_rc}",
         title_justify="left",

@@ -19,6 +19,7 @@ from pathlib import Path
 from vlmnav.bench.report import paper_reference_markdown, print_summary, write_report
 from vlmnav.bench.runner import run_specs
 from vlmnav.bench.suite import load_suite
+from vlmnav.cli import plain_help
 from vlmnav.cli.bench import (
     add_run_arguments,
     check_vlm_planners,
@@ -32,7 +33,7 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "demo",
         help="run the paper's experiment (DYNUS vs DYNUS + high-level planner) and report it",
-        description=__doc__,
+        description=plain_help(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--out", type=Path, default=None, metavar="DIR",

@@ -11,13 +11,14 @@ import sys
 from pathlib import Path
 
 from vlmnav.bench.report import print_summary, write_report
+from vlmnav.cli import plain_help
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "report",
         help="summary tables, path figures and an HTML report of a benchmark folder",
-        description=__doc__,
+        description=plain_help(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("dir", metavar="DIR", type=Path, help="folder written by `vlmnav bench`")

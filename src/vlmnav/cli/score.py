@@ -84,7 +84,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         print_decision(decision)
         if args.out is not None:
-            print(f"written: {args.out}/map.png, decision.png, decision.json")
+            written = f"{args.out}/map.png, decision.png, decision.json"
+            transcript = Path(settings.vlm.transcript) if settings.vlm.transcript else None
+            if transcript is not None and transcript.exists():
+                written += f"; transcript {transcript}"
+            print(f"written: {written}")
     return 0
 
 

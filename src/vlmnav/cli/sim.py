@@ -32,8 +32,8 @@ def register(subparsers) -> None:
         "--world",
         required=True,
         metavar="WORLD",
-        help="bundled map name ('willow': the Willow Garage 3D office), map file (.yaml/.npz) "
-        "or procedural:SEED[:WxH]",
+        help="bundled map name ('willow': the Willow Garage 3D office), map file (.yaml/.npz), "
+        "procedural:SEED[:WxH] (an office) or procedural-house:SEED[:WxH]",
     )
     p.add_argument("--start", nargs=2, type=float, metavar=("X", "Y"), required=True)
     p.add_argument("--goal", nargs=2, type=float, metavar=("X", "Y"), required=True)

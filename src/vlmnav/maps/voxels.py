@@ -60,6 +60,11 @@ def read_voxel_npz(path: str | Path, add_floor: bool = False) -> VoxelGrid:
     where = f"voxel file {str(p)!r}"
     require_file(p, where)
     try:
+        with p.open("rb") as f:
+            magic = f.read(6)
+        if not magic.startswith((b"PK", b"\x93NUMPY")):
+            # np.load would take it for a pickle and suggest loading it unsafely
+            raise ValueError("it is neither a zip archive of arrays nor a .npy array")
         loaded = np.load(p, allow_pickle=False)
         if not isinstance(loaded, np.lib.npyio.NpzFile):  # a plain .npy under an .npz name
             raise ValueError("it holds a single array, not named arrays")

@@ -50,10 +50,10 @@ except ImportError:  # pragma: no cover - exercised only without the extra
 
 from vlmnav.candidates.view import PlanningView, build_planning_view
 from vlmnav.errors import ConfigError, PoseError
+from vlmnav.maps.grid import finite_xy
 from vlmnav.perception.geodesic import polyline_length
 from vlmnav.planner.decision import Decision
 from vlmnav.settings import Settings
-from vlmnav.maps.grid import finite_xy
 from vlmnav.sim.dynus import local_planner_reaches
 from vlmnav.sim.episode import EpisodeRun, jittered_start
 from vlmnav.sim.procedural import sample_start_goal
@@ -86,7 +86,7 @@ class SubgoalNavEnv(gymnasium.Env):
     ----------
     world
         A :class:`~vlmnav.sim.worlds.World` or a spec for :func:`~vlmnav.sim.worlds.load_world`
-        (a bundled map name, a map file, ``procedural:SEED[:WxH]``).
+        (a bundled map name, a map file, ``procedural:SEED[:WxH]`` or ``procedural-house:SEED[:WxH]``).
     start, goal
         Fixed start and goal; when ``None`` (default) each reset samples a pair from the
         reset's seed (:func:`~vlmnav.sim.procedural.sample_start_goal`). ``reset``'s

@@ -10,7 +10,12 @@ from typing import Any
 from urllib.parse import urlparse
 
 from vlmnav.errors import BackendError
-from vlmnav.scoring.backends.base import RequestFailed, server_message, status_failure
+from vlmnav.scoring.backends.base import (
+    RequestFailed,
+    connection_failure,
+    server_message,
+    status_failure,
+)
 
 # o1, o3, o4-mini, gpt-5, gpt-5-mini, ... : models that reason before answering.
 _REASONING = re.compile(r"^(o\d+|gpt-5)([-.].*)?$")
@@ -88,9 +93,7 @@ def failure_from_openai(exc: Exception, timeout_s: float) -> RequestFailed:
     if isinstance(exc, openai.APITimeoutError):
         return RequestFailed(f"timeout after {timeout_s:g} s", retryable=True)
     if isinstance(exc, openai.APIConnectionError):
-        cause = exc.__cause__ or exc.__context__
-        detail = f"{type(cause).__name__}: {cause}" if cause else str(exc)
-        return RequestFailed(f"connection error ({detail})", retryable=True)
+        return connection_failure(exc)
     if isinstance(exc, openai.APIStatusError):
         return status_failure(exc.status_code, error_message(exc.body, exc), exc.response.headers)
     return RequestFailed(f"{type(exc).__name__}: {exc}", retryable=False)

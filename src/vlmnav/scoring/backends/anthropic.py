@@ -21,6 +21,7 @@ from vlmnav.scoring.backends.base import (
     RequestFailed,
     VLMRequest,
     VLMResponse,
+    connection_failure,
     public_url,
     status_failure,
 )
@@ -95,9 +96,7 @@ class AnthropicBackend:
         except sdk.APITimeoutError as exc:
             raise RequestFailed(f"timeout after {request.timeout_s:g} s", retryable=True) from exc
         except sdk.APIConnectionError as exc:
-            cause = exc.__cause__ or exc.__context__
-            detail = f"{type(cause).__name__}: {cause}" if cause else str(exc)
-            raise RequestFailed(f"connection error ({detail})", retryable=True) from exc
+            raise connection_failure(exc) from exc
         except sdk.APIStatusError as exc:
             raise status_failure(
                 exc.status_code, error_message(exc.body, exc), exc.response.headers

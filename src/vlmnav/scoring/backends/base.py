@@ -216,6 +216,17 @@ def public_url(url: str | None) -> str | None:
     return urlunsplit((parts.scheme, host, parts.path, "", ""))
 
 
+def connection_failure(exc: Exception) -> RequestFailed:
+    """A connection error of an SDK (``openai``, ``anthropic``: the request it failed on is
+    ``exc.request``), naming the server it tried (without credentials) and the cause."""
+    cause = exc.__cause__ or exc.__context__
+    detail = f"{type(cause).__name__}: {cause}" if cause else str(exc)
+    request = getattr(exc, "request", None)
+    url = public_url(str(request.url)) if getattr(request, "url", None) is not None else None
+    where = f" to {url}" if url else ""
+    return RequestFailed(f"connection error{where} ({server_message(detail)})", retryable=True)
+
+
 def retry_after_seconds(headers: Any) -> float | None:
     """The wait a response's headers ask for, in seconds, or ``None``.
 
