@@ -218,7 +218,8 @@ def probe_episode(job: tuple[dict, str, Callable[[Any, Settings], Any]]) -> dict
     planner = SubgoalPlanner("offline", Planner(settings, scorer=make_scorer(world, settings)))
     result = run_episode(world, tuple(spec["start"]), tuple(spec["goal"]), planner, settings, seed=spec["seed"])
     return {
-        **{k: spec[k] for k in ("world", "world_spec", "pair", "trial")},
+        # the pair's suite, start and goal too: rows are matched with the baseline's by them
+        **{k: spec[k] for k in ("suite", "world", "world_spec", "pair", "start", "goal", "trial")},
         "planner": label,
         "success": result.success,
         "path_length_m": result.path_length_m,
