@@ -472,7 +472,7 @@ def test_finished_rows_do_not_depend_on_which_worker_finished_first(tmp_path: Pa
     # rows as two workers may append them: tables and figures must come out the same
     rows = [
         {"id": f"{w}{p}{pl}", "suite": "s", "world": w, "pair": p, "trial": 0, "planner": pl}
-        for w in ("a", "b") for p in (1, 0) for pl in ("offline", "dynus")
+        for w in ("a", "b") for p in (1, 0) for pl in ("default", "dynus")
     ]
     orders = []
     for seed in range(3):
@@ -482,4 +482,5 @@ def test_finished_rows_do_not_depend_on_which_worker_finished_first(tmp_path: Pa
         (folder / RESULTS_FILE).write_text("".join(json.dumps(r) + "\n" for r in shuffled))
         orders.append([r["id"] for r in finished_rows(folder)])
     assert orders[0] == orders[1] == orders[2]
-    assert orders[0][:4] == ["a0dynus", "a0offline", "a1dynus", "a1offline"]
+    # the baseline first, as the tables have it
+    assert orders[0][:4] == ["a0dynus", "a0default", "a1dynus", "a1default"]

@@ -32,7 +32,7 @@ from typing import Any, Literal
 
 from vlmnav.bench.store import ResultsError, ResultsWriter, latest_rows, read_rows
 from vlmnav.bench.suite import EpisodeSpec
-from vlmnav.bench.summary import pair_key
+from vlmnav.bench.summary import BASELINE, pair_key
 from vlmnav.errors import ConfigError, VlmnavError, missing_extra
 
 RESULTS_FILE = "results.jsonl"
@@ -462,8 +462,10 @@ def _episode_order(row: dict[str, Any]) -> tuple:
     def number(value: Any) -> float:
         return value if isinstance(value, int | float) and not isinstance(value, bool) else -1
 
+    # the baseline first, as the tables have it; the other planners by label
+    planner = (row.get("planner") != BASELINE and row.get("planner_name") != BASELINE, str(row.get("planner", "")))
     return (
         str(row.get("suite", "")), str(row.get("world", "")), number(row.get("pair")),
-        number(row.get("trial")), str(row.get("planner", "")), str(row.get("id", "")),
+        number(row.get("trial")), planner, str(row.get("id", "")),
     )
 
