@@ -548,3 +548,31 @@ def test_a_goal_walled_off_by_a_noisy_scan_is_scanned_again_before_the_robot_giv
     assert "walled off" in gave_up.reason and gave_up.reason.endswith("(1 scan)")
     result = run_episode(world, spec.start, spec.goal, make_sim_planner("offline", settings), settings, spec.seed)
     assert result.success and result.path_length_m >= result.optimal_length_m
+
+
+def test_the_budget_bounds_hold_every_cycle(monkeypatch):
+    # the clock from below and at_most_s from above bound the timed time at every check,
+    # with a stop before nearly every short cycle (1 s decisions, blocking) and without
+    checked = []
+    ended = EpisodeRun.ended
+
+    def checking(run, grid):
+        elapsed = run.elapsed_s()
+        checked.append((run.clock - 1e-9 <= elapsed, elapsed <= run.at_most_s + 1e-9))
+        return ended(run, grid)
+
+    monkeypatch.setattr(EpisodeRun, "ended", checking)
+    house = load_world("procedural:3:24x16", S)
+    for settings in (S, S.updated(planner={"blocking": True}, sim={"decision_latency_s": 1.0})):
+        greedy = SubgoalPlanner("greedy", Planner(settings, scorer=GreedyFrontierScorer()))
+        r = run_episode(house, (0.55, 4.45), (19.95, 9.95), greedy, settings, seed=7)
+        assert r.success
+    assert len(checked) > 50 and all(low and high for low, high in checked)
+    # and a budget just under the timed time ends the run it would have passed
+    blocking = S.updated(planner={"blocking": True}, sim={"decision_latency_s": 1.0})
+    greedy = SubgoalPlanner("greedy", Planner(blocking, scorer=GreedyFrontierScorer()))
+    full = run_episode(house, (0.55, 4.45), (19.95, 9.95), greedy, blocking, seed=7)
+    short = blocking.updated(sim={"max_sim_time_s": full.sim_time_s - 0.01})
+    cut = run_episode(house, (0.55, 4.45), (19.95, 9.95), greedy, short, seed=7)
+    assert not cut.success and cut.reason.startswith("time budget")
+    assert cut.sim_time_s >= short.sim.max_sim_time_s

@@ -146,7 +146,8 @@ def test_the_start_is_jittered_from_the_seed_as_in_run_episode():
     # the same seed, the same start
     env.reset(seed=1, options={"start": start, "goal": goal})
     assert env.episode.start_actual == starts[1]
-    assert run_episode(env.world, start, goal, "dynus", settings, seed=1).start_actual != start
+    # ... the start run_episode draws from that seed
+    assert run_episode(env.world, start, goal, "dynus", settings, seed=1).start_actual == starts[1]
 
 
 def test_missing_gymnasium_is_a_clear_error(monkeypatch):

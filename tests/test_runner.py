@@ -471,8 +471,9 @@ def test_a_vlm_without_its_key_stops_the_run_before_any_episode(command, tmp_pat
 def test_finished_rows_do_not_depend_on_which_worker_finished_first(tmp_path: Path):
     # rows as two workers may append them: tables and figures must come out the same
     rows = [
-        {"id": f"{w}{p}{pl}", "suite": "s", "world": w, "pair": p, "trial": 0, "planner": pl}
-        for w in ("a", "b") for p in (1, 0) for pl in ("default", "dynus")
+        {"id": f"{w}{p}{pl}", "suite": "s", "world": w, "world_index": wi, "pair": p, "trial": 0,
+         "planner": pl, "planner_index": pi}
+        for wi, w in enumerate(("b", "a")) for p in (1, 0) for pi, pl in enumerate(("dynus", "vlm", "oracle"))
     ]
     orders = []
     for seed in range(3):
@@ -482,5 +483,16 @@ def test_finished_rows_do_not_depend_on_which_worker_finished_first(tmp_path: Pa
         (folder / RESULTS_FILE).write_text("".join(json.dumps(r) + "\n" for r in shuffled))
         orders.append([r["id"] for r in finished_rows(folder)])
     assert orders[0] == orders[1] == orders[2]
-    # the baseline first, as the tables have it
-    assert orders[0][:4] == ["a0dynus", "a0default", "a1dynus", "a1default"]
+    # worlds and planners in the suite's order, not by name
+    assert orders[0][:6] == ["b0dynus", "b0vlm", "b0oracle", "b1dynus", "b1vlm", "b1oracle"]
+    # rows of an older folder, without those places: by name
+    old = [{k: v for k, v in r.items() if not k.endswith("_index")} for r in rows]
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / RESULTS_FILE).write_text("".join(json.dumps(r) + "\n" for r in old))
+    assert [r["id"] for r in finished_rows(tmp_path / "old")][:3] == ["a0dynus", "a0oracle", "a0vlm"]
+    # with the specs: in their order
+    specs = expand_suite(parse_suite(TINY))
+    run_rows = [{"id": s.id, "suite": s.suite} for s in specs]
+    (tmp_path / "specs").mkdir()
+    (tmp_path / "specs" / RESULTS_FILE).write_text("".join(json.dumps(r) + "\n" for r in reversed(run_rows)))
+    assert [r["id"] for r in finished_rows(tmp_path / "specs", specs)] == [s.id for s in specs]

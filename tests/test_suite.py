@@ -159,6 +159,10 @@ def test_trial_override_keeps_the_first_trials():
 def test_planner_filter():
     suite = parse_suite(HOUSE)
     assert {s.planner for s in expand_suite(suite, planners=["dynus"])} == {"dynus"}
+    # each spec keeps its planner's place in the suite, chosen alone or not (for the tables' order)
+    assert {(s.planner, s.planner_index) for s in expand_suite(suite)} == {("dynus", 0), ("default", 1)}
+    assert {s.planner_index for s in expand_suite(suite, planners=["default"])} == {1}
+    assert {s.world_index for s in expand_suite(suite)} == {0}
     with pytest.raises(ConfigError, match="no planner 'oracle'.*dynus, default"):
         expand_suite(suite, planners=["oracle"])
 

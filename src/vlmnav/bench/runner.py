@@ -32,7 +32,7 @@ from typing import Any, Literal
 
 from vlmnav.bench.store import ResultsError, ResultsWriter, latest_rows, read_rows
 from vlmnav.bench.suite import EpisodeSpec
-from vlmnav.bench.summary import BASELINE, pair_key
+from vlmnav.bench.summary import pair_key
 from vlmnav.errors import ConfigError, VlmnavError, missing_extra
 
 RESULTS_FILE = "results.jsonl"
@@ -447,7 +447,7 @@ class _ProgressBar:
 
 def finished_rows(out_dir: str | Path, specs: Iterable[EpisodeSpec] | None = None) -> list[dict[str, Any]]:
     """The latest row of every episode in a benchmark folder, by suite, world, pair,
-    trial and planner; with ``specs``, of those episodes only (a folder extended by an
+    trial and planner (worlds and planners in their suite's order); with ``specs``, of those episodes only (a folder extended by an
     earlier, larger run holds others, which a table of this run must not pool in), in
     their order. Never in file order: that is the order in which parallel workers
     finished, and tables and figures would change from run to run."""
@@ -462,10 +462,10 @@ def _episode_order(row: dict[str, Any]) -> tuple:
     def number(value: Any) -> float:
         return value if isinstance(value, int | float) and not isinstance(value, bool) else -1
 
-    # the baseline first, as the tables have it; the other planners by label
-    planner = (row.get("planner") != BASELINE and row.get("planner_name") != BASELINE, str(row.get("planner", "")))
+    # worlds and planners in the suite's order (rows written before it was kept: by name)
     return (
-        str(row.get("suite", "")), str(row.get("world", "")), number(row.get("pair")),
-        number(row.get("trial")), planner, str(row.get("id", "")),
+        str(row.get("suite", "")), number(row.get("world_index")), str(row.get("world", "")),
+        number(row.get("pair")), number(row.get("trial")), number(row.get("planner_index")),
+        str(row.get("planner", "")), str(row.get("id", "")),
     )
 

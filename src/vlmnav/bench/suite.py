@@ -234,7 +234,9 @@ class EpisodeSpec(_Model):
     ``planner`` is the suite's label, ``planner_name`` the simulator's planner
     (``default`` already resolved); ``settings`` the full settings of the episode;
     ``map_sha256`` the hash of the world's map files (:func:`~vlmnav.maps.load.map_sha256`;
-    ``None`` for a generated world), which a results folder is checked against.
+    ``None`` for a generated world), which a results folder is checked against;
+    ``world_index`` and ``planner_index`` the places of the world and the planner in the
+    suite, by which tables and figures are ordered (not part of the ``id``).
     """
 
     id: str
@@ -252,6 +254,8 @@ class EpisodeSpec(_Model):
     seed: int
     settings: dict[str, Any]
     map_sha256: str | None = None
+    world_index: int = 0
+    planner_index: int = 0
 
     def settings_model(self) -> Settings:
         return Settings.model_validate(self.settings)
@@ -470,6 +474,7 @@ def expand_suite(
     """
     overrides = overrides or {}
     chosen = _chosen_planners(suite, planners)
+    place = {id(p): i for i, p in enumerate(suite.planners)}  # in the suite, chosen or not
     n_trials = suite.trials if trials is None else trials
     if n_trials < 1:
         raise ConfigError(f"trials must be at least 1, got {n_trials}")
@@ -491,10 +496,10 @@ def expand_suite(
                     f"planner {planner.label or planner.name!r} is the VLM and needs a model: "
                     "pass --model PROVIDER:NAME or set vlm.model in the suite's settings"
                 )
-            settings_by_planner[planner.label or planner.name] = (name, settings)
+            settings_by_planner[planner.label or planner.name] = (name, settings, place[id(planner)])
         for p, pair in enumerate(world_pairs(suite, world, overrides)):
             pair_name = pair.name or f"{world.label}#{p}"
-            for label, (name, settings) in settings_by_planner.items():
+            for label, (name, settings, planner_index) in settings_by_planner.items():
                 for trial in range(n_trials):
                     seed = stable_int(suite.seed, world.key, list(pair.start), list(pair.goal), trial)
                     identity = {
@@ -525,6 +530,8 @@ def expand_suite(
                             seed=seed,
                             settings=settings.model_dump(mode="json"),
                             map_sha256=map_hash,
+                            world_index=index,
+                            planner_index=planner_index,
                         )
                     )
     return specs

@@ -287,7 +287,7 @@ class EpisodeRun:
             _, cut = known_free_prefix(grid, np.asarray([self.pos, self.goal]))
             if not cut and self.pos != self.goal:
                 self.clock += math.dist(self.pos, self.goal) / self.settings.motion.max_velocity
-                self._could_take(math.dist(self.pos, self.goal))
+                self._could_take([self.pos, self.goal])
                 self.pos = self.goal
                 self.driven.append(self.goal)
             if self.over_time_budget():
@@ -307,17 +307,17 @@ class EpisodeRun:
     def over_time_budget(self) -> bool:
         """Has the simulated time (:meth:`elapsed_s`) passed ``sim.max_sim_time_s``?
 
-        Timing the whole path takes milliseconds, so it is done only when the bounds
-        kept each cycle cannot tell: the loop's clock from below, and from above the
-        last timing plus, for every stretch driven since, the time to drive it from rest
-        to rest (at most ``d / v + v / a + a / j``), and the standing and waiting."""
+        Timing the whole path takes up to a fraction of a second on long episodes, so it
+        is done only when the bounds kept each cycle cannot tell: the loop's clock from
+        below, and from above the last timing plus, for every stretch driven since, the
+        time to drive that stretch alone from rest to rest, and the standing and waiting."""
         budget = self.settings.sim.max_sim_time_s
         if self.clock >= budget:
             return True
-        if self.at_most_s <= budget:
+        if self.at_most_s < budget:
             return False
         self.at_most_s = self.elapsed_s()
-        return self.at_most_s > budget
+        return self.at_most_s >= budget
 
     def _time_budget(self) -> str:
         return f"time budget: {self.settings.sim.max_sim_time_s:g} s of simulated time without reaching the goal"
@@ -354,6 +354,7 @@ class EpisodeRun:
 
     def _drive(self, plan: LocalPlan, distance: float) -> None:
         """Advance ``distance`` along the executed part of ``plan``."""
+        first = len(self.driven)  # the first vertex this cycle adds
         xy = plan.executed_xy
         travelled = 0.0
         for p0, p1 in zip(xy[:-1], xy[1:], strict=True):
@@ -375,7 +376,7 @@ class EpisodeRun:
         self.speed = v_max
         self.recent.append(self.pos)
         self.clock += travelled / v_max
-        self._could_take(travelled)
+        self._could_take(self.driven[first - 1 :])
 
     def _idle(self) -> None:
         """A cycle that cannot move: the robot stands for one replanning period."""
@@ -400,11 +401,14 @@ class EpisodeRun:
             self.clock += seconds
             self.at_most_s += seconds
 
-    def _could_take(self, distance_m: float) -> None:
-        """Raise the upper bound of the time passed by driving ``distance_m`` from rest to rest."""
+    def _could_take(self, stretch_xy) -> None:
+        """Raise the upper bound of the time passed by the time to drive ``stretch_xy`` (just
+        driven) from rest to rest: the timed path is no slower than one that stops where
+        the stretch begins (and it ended at rest when it was last timed)."""
         m = self.settings.motion
-        v, a, j = m.max_velocity, m.max_acceleration, m.max_jerk
-        self.at_most_s += distance_m / v + v / a + a / j
+        self.at_most_s += time_parameterize(
+            stretch_xy, m.max_velocity, m.max_acceleration, m.max_jerk, corner_deviation_m=m.corner_deviation_m
+        ).duration_s
 
     def timed_path(self) -> TimedPath:
         """The path driven so far, timed under the motion limits, stopping where it stood."""

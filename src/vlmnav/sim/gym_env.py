@@ -153,15 +153,15 @@ class SubgoalNavEnv(gymnasium.Env):
         validate_pose(self.world, start, "start")
         validate_pose(self.world, goal, "goal")
         # as run_episode does: the start jittered, then the sensor's noise, from the seed
-        actual = jittered_start(self.world, start, self.settings.sim.start_jitter_m, self.np_random)
-        best = optimal_path(self.world, actual, goal)
-        if best is None:
-            raise PoseError(f"goal {goal} is unreachable from start {actual} in world {self.world.name!r}")
-        if not local_planner_reaches(self.world.truth_2d, actual, goal, self.settings):
-            raise PoseError(
-                f"goal {goal} is unreachable from start {actual} for the local planner in world "
-                f"{self.world.name!r}: every way passes a gap its map closes"
-            )
+        jittered = jittered_start(self.world, start, self.settings.sim.start_jitter_m, self.np_random)
+        # a jitter into a pocket the goal cannot be reached from falls back to the start asked for
+        for actual in dict.fromkeys([jittered, start]):
+            best = optimal_path(self.world, actual, goal)
+            if best is not None and local_planner_reaches(self.world.truth_2d, actual, goal, self.settings):
+                break
+        else:
+            why = "" if best is None else " for the local planner: every way passes a gap its map closes"
+            raise PoseError(f"goal {goal} is unreachable from start {start} in world {self.world.name!r}{why}")
         sensor = RangeSensor(self.settings.sensor, seed=int(self.np_random.integers(2**63)))
         result = EpisodeResult(
             "agent", self.world.name, start, goal, seed, False, "", optimal_length_m=best[1],

@@ -110,7 +110,8 @@ def time_parameterize(
     >>> [round(time_parameterize(line, 1.0, 3.0, 4.0, stops=s).duration_s, 6) for s in ((), (1,))]
     [11.0, 12.0]
     """
-    cuts = _stop_indices(stops, _clean_path(path_xy, drop_repeats=False)) if len(stops) else []
+    stops = [] if stops is None else list(stops)
+    cuts = _stop_indices(stops, _clean_path(path_xy, drop_repeats=False)) if stops else []
     if cuts:
         path = np.asarray(path_xy, float)
         bounds = [0, *cuts, len(path) - 1]
