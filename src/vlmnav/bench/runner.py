@@ -447,10 +447,11 @@ class _ProgressBar:
 
 def finished_rows(out_dir: str | Path, specs: Iterable[EpisodeSpec] | None = None) -> list[dict[str, Any]]:
     """The latest row of every episode in a benchmark folder, by suite, world, pair,
-    trial and planner (worlds and planners in their suite's order); with ``specs``, of those episodes only (a folder extended by an
-    earlier, larger run holds others, which a table of this run must not pool in), in
-    their order. Never in file order: that is the order in which parallel workers
-    finished, and tables and figures would change from run to run."""
+    trial and planner (worlds and planners in their suite's order); with ``specs``, of
+    those episodes only (a folder extended by an earlier, larger run holds others, which
+    a table of this run must not pool in), in their order. Never in file order: that is
+    the order in which parallel workers finished, and tables and figures would change
+    from run to run."""
     rows = list(latest_rows(read_rows(Path(out_dir) / RESULTS_FILE)).values())
     if specs is None:
         return sorted(rows, key=_episode_order)
