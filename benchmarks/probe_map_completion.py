@@ -205,21 +205,26 @@ def train(snapshots: Path, model_path: Path) -> None:
         total = 0.0
         for i in range(0, len(xt), 32):
             j = order[i : i + 32]
-            xb, yb, mb = xt[j], yt[j], mt[j]
-            for dims, flip in (((-1,), True), ((-2,), True), (None, False)):
-                if torch.rand(1) < 0.5:
-                    if flip:
-                        xb, yb, mb = xb.flip(dims), yb.flip(dims), mb.flip(dims)
-                    else:
-                        xb, yb, mb = (t.transpose(-1, -2) for t in (xb, yb, mb))
-            loss = torch.nn.functional.binary_cross_entropy_with_logits(net(xb), yb, reduction="none")
-            loss = (loss * mb).sum() / mb.sum().clamp(min=1)
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            total += loss.item()
+            total += train_step(torch, net, optimiser, xt[j], yt[j], mt[j])
         print(f"  epoch {epoch}: loss {total:.2f} ({time.perf_counter() - t0:.0f} s)", flush=True)
     torch.save(net.state_dict(), model_path)
+
+
+def train_step(torch, net, optimiser, xb, yb, mb) -> float:
+    """One step on a batch (planes, walls, mask), randomly flipped and transposed: the
+    masked cross-entropy, which it returns."""
+    for dims, flip in (((-1,), True), ((-2,), True), (None, False)):
+        if torch.rand(1) < 0.5:
+            if flip:
+                xb, yb, mb = xb.flip(dims), yb.flip(dims), mb.flip(dims)
+            else:
+                xb, yb, mb = (t.transpose(-1, -2) for t in (xb, yb, mb))
+    loss = torch.nn.functional.binary_cross_entropy_with_logits(net(xb), yb, reduction="none")
+    loss = (loss * mb).sum() / mb.sum().clamp(min=1)
+    optimiser.zero_grad()
+    loss.backward()
+    optimiser.step()
+    return loss.item()
 
 
 def held_out_quality(snapshots: Path, model_path: Path) -> None:

@@ -45,6 +45,7 @@ from probe_map_completion import (
     planes,
     snapshot_episode,
     torch_or_exit,
+    train_step,
     wall_quality,
 )
 from probe_offline_features import print_removal, probe_episodes
@@ -124,19 +125,7 @@ def train_on(observed: list[np.ndarray], truth: list[np.ndarray], model_path: Pa
         for b in rng.permutation(len(batches)):
             shape, j = batches[b]
             xt, yt, mt = tensors[shape]
-            xb, yb, mb = xt[j], yt[j], mt[j]
-            for dims, flip in (((-1,), True), ((-2,), True), (None, False)):
-                if torch.rand(1) < 0.5:
-                    if flip:
-                        xb, yb, mb = xb.flip(dims), yb.flip(dims), mb.flip(dims)
-                    else:
-                        xb, yb, mb = (t.transpose(-1, -2) for t in (xb, yb, mb))
-            loss = torch.nn.functional.binary_cross_entropy_with_logits(net(xb), yb, reduction="none")
-            loss = (loss * mb).sum() / mb.sum().clamp(min=1)
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            total += loss.item()
+            total += train_step(torch, net, optimiser, xt[j], yt[j], mt[j])
         print(f"  epoch {epoch}: loss {total:.2f} ({time.perf_counter() - t0:.0f} s)", flush=True)
     torch.save(net.state_dict(), model_path)
 
