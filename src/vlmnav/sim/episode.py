@@ -132,29 +132,40 @@ def run_episode(
         planner=planner.name, world=world.name, start=start, goal=goal, seed=seed,
         success=False, reason="", start_actual=start_actual,
     )
-    best = optimal_path(world, start_actual, goal)
-    if best is None:
-        result.reason = (
-            f"goal unreachable: no path from ({start_actual[0]:g}, {start_actual[1]:g}) to "
-            f"({goal[0]:g}, {goal[1]:g}) in the ground truth for a robot of radius {world.radius_m:g} m"
-        )
-        result.wall_time_s = time.perf_counter() - wall0
-        return result
-    result.optimal_xy, result.optimal_length_m = best[0].tolist(), best[1]
-    if not local_planner_reaches(world.truth_2d, start_actual, goal, settings):
-        m = settings.motion
-        result.reason = (
-            f"goal unreachable for the local planner: every way from ({start_actual[0]:g}, "
-            f"{start_actual[1]:g}) to ({goal[0]:g}, {goal[1]:g}) passes a gap in which its "
-            f"{m.local_resolution_m or world.truth_2d.resolution:g} m map has no cell wholly "
-            f"{clearance_needed_m(settings):g} m from the walls, "
-            f"though the optimum ({best[1]:.1f} m) fits a robot of radius {world.radius_m:g} m"
-        )
+    best, unreachable = why_unreachable(world, start_actual, goal, settings)
+    if best is not None:
+        result.optimal_xy, result.optimal_length_m = best[0].tolist(), best[1]
+    if unreachable is not None:
+        result.reason = unreachable
         result.wall_time_s = time.perf_counter() - wall0
         return result
     EpisodeRun(world, goal, planner, settings, sensor, start_actual, result).run()
     result.wall_time_s = time.perf_counter() - wall0
     return result
+
+
+def why_unreachable(
+    world: World, start: tuple[float, float], goal: tuple[float, float], settings: Settings
+) -> tuple[tuple[np.ndarray, float] | None, str | None]:
+    """The optimum from ``start`` to ``goal`` (:func:`~vlmnav.sim.worlds.optimal_path`) and
+    why no episode can measure anything there: no path on the ground truth, or none the
+    local planner's map leaves open (``None`` when an episode can run)."""
+    best = optimal_path(world, start, goal)
+    if best is None:
+        return None, (
+            f"goal unreachable: no path from ({start[0]:g}, {start[1]:g}) to "
+            f"({goal[0]:g}, {goal[1]:g}) in the ground truth for a robot of radius {world.radius_m:g} m"
+        )
+    if not local_planner_reaches(world.truth_2d, start, goal, settings):
+        m = settings.motion
+        return best, (
+            f"goal unreachable for the local planner: every way from ({start[0]:g}, "
+            f"{start[1]:g}) to ({goal[0]:g}, {goal[1]:g}) passes a gap in which its "
+            f"{m.local_resolution_m or world.truth_2d.resolution:g} m map has no cell wholly "
+            f"{clearance_needed_m(settings):g} m from the walls, "
+            f"though the optimum ({best[1]:.1f} m) fits a robot of radius {world.radius_m:g} m"
+        )
+    return best, None
 
 
 def jittered_start(world: World, start, jitter_m: float, rng: np.random.Generator):

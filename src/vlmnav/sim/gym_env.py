@@ -54,12 +54,11 @@ from vlmnav.maps.grid import finite_xy
 from vlmnav.perception.geodesic import polyline_length
 from vlmnav.planner.decision import Decision
 from vlmnav.settings import Settings
-from vlmnav.sim.dynus import local_planner_reaches
-from vlmnav.sim.episode import EpisodeRun, jittered_start
+from vlmnav.sim.episode import EpisodeRun, jittered_start, why_unreachable
 from vlmnav.sim.procedural import sample_start_goal
 from vlmnav.sim.results import EpisodeResult
 from vlmnav.sim.sensor import RangeSensor
-from vlmnav.sim.worlds import World, load_world, optimal_path, validate_pose
+from vlmnav.sim.worlds import World, load_world, validate_pose
 
 ENV_ID = "vlmnav/SubgoalNav-v0"
 
@@ -156,12 +155,11 @@ class SubgoalNavEnv(gymnasium.Env):
         jittered = jittered_start(self.world, start, self.settings.sim.start_jitter_m, self.np_random)
         # a jitter into a pocket the goal cannot be reached from falls back to the start asked for
         for actual in dict.fromkeys([jittered, start]):
-            best = optimal_path(self.world, actual, goal)
-            if best is not None and local_planner_reaches(self.world.truth_2d, actual, goal, self.settings):
+            best, unreachable = why_unreachable(self.world, actual, goal, self.settings)
+            if unreachable is None:
                 break
         else:
-            why = "" if best is None else " for the local planner: every way passes a gap its map closes"
-            raise PoseError(f"goal {goal} is unreachable from start {start} in world {self.world.name!r}{why}")
+            raise PoseError(f"world {self.world.name!r}: {unreachable}")
         sensor = RangeSensor(self.settings.sensor, seed=int(self.np_random.integers(2**63)))
         result = EpisodeResult(
             "agent", self.world.name, start, goal, seed, False, "", optimal_length_m=best[1],

@@ -111,9 +111,9 @@ def time_parameterize(
     [11.0, 12.0]
     """
     stops = [] if stops is None else list(stops)
-    cuts = _stop_indices(stops, _clean_path(path_xy, drop_repeats=False)) if stops else []
+    path = _clean_path(path_xy, drop_repeats=False) if stops else None
+    cuts = _stop_indices(stops, path) if stops else []
     if cuts:
-        path = np.asarray(path_xy, float)
         bounds = [0, *cuts, len(path) - 1]
         pieces = [
             time_parameterize(path[a : b + 1], max_velocity, max_acceleration, max_jerk,
