@@ -209,8 +209,10 @@ class VLMSettings(_Section):
 class PlannerSettings(_Section):
     """When the high-level planner decides again (DESIGN.md, 'When to decide again')."""
 
-    scorer: Literal["auto", "vlm", "offline", "greedy", "oracle"] = Field(
-        "auto", description="'auto': the VLM when a model is configured, else the offline scorer."
+    scorer: Literal["auto", "vlm", "offline", "learned", "structural", "greedy", "oracle"] = Field(
+        "auto",
+        description="'auto': the VLM when a model is configured, else the offline scorer; 'offline': "
+        "the one offline.method names; 'learned', 'structural': that one.",
     )
     subgoal_reached_m: float = Field(0.5, gt=0, description="A subgoal this close is reached.")
     redecide_period_s: float | None = Field(
@@ -388,12 +390,31 @@ class OfflineScorerSettings(_Section):
         description="A fitted detour model (JSON, benchmarks/fit_offline.py) to use instead of the "
         "bundled one.",
     )
+    method: Literal["learned", "structural"] = Field(
+        "structural",
+        description="The offline scorer: the learned subgoal model (section 'learned') or the "
+        "structural scorer of this section.",
+    )
 
     @model_validator(mode="after")
     def _rays_by_side(self) -> OfflineScorerSettings:
         if self.enclosure_rays % 4:
             raise ValueError(f"enclosure_rays ({self.enclosure_rays}) must be a multiple of 4")
         return self
+
+
+class LearnedScorerSettings(_Section):
+    """The learned subgoal scorer (``vlmnav.scoring.learned``): Learning over Subgoals
+    Planning with a network trained on floor plans (``vlmnav train``)."""
+
+    model: str | None = Field(
+        None, description="A trained subgoal model (.npz, vlmnav train) to use instead of the bundled one."
+    )
+    straight_on_margin_m: float = Field(
+        0.0,
+        description="Metres taken off straight on's expected cost (P/K, the way the baseline heads): "
+        "a frontier must promise that much more to be chosen over it.",
+    )
 
 
 class Settings(_Section):
@@ -409,6 +430,7 @@ class Settings(_Section):
     sensor: SensorSettings = SensorSettings()
     sim: SimSettings = SimSettings()
     offline: OfflineScorerSettings = OfflineScorerSettings()
+    learned: LearnedScorerSettings = LearnedScorerSettings()
 
     def updated(self, **sections: dict) -> Settings:
         """Return a copy with some fields of some sections replaced.

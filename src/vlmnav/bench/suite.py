@@ -48,7 +48,7 @@ from vlmnav.maps.load import map_sha256
 from vlmnav.settings import Settings
 
 #: Planner names a suite may use; ``default`` is the VLM when a model is configured, else offline.
-PlannerName = Literal["dynus", "greedy-frontier", "offline", "vlm", "oracle", "default"]
+PlannerName = Literal["dynus", "greedy-frontier", "offline", "learned", "structural", "vlm", "oracle", "default"]
 PLANNERS: tuple[str, ...] = get_args(PlannerName)
 
 #: Map file suffixes; any other world ``map`` string is the name of a bundled map.
@@ -316,7 +316,7 @@ def parse_suite(text: str, base_dir: Path | None = None, source: str = "suite") 
     >>> parse_suite("name: x\\nworlds: [willow]\\nplanners: [dijkstra]")
     Traceback (most recent call last):
     ...
-    vlmnav.errors.ConfigError: invalid suite: planners.0.name: Input should be 'dynus', 'greedy-frontier', 'offline', 'vlm', 'oracle' or 'default'
+    vlmnav.errors.ConfigError: invalid suite: planners.0.name: Input should be 'dynus', 'greedy-frontier', 'offline', 'learned', 'structural', 'vlm', 'oracle' or 'default'
     """
     try:
         data = yaml.safe_load(text)

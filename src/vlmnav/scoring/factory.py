@@ -11,7 +11,7 @@ from vlmnav.settings import Settings
 if TYPE_CHECKING:
     from vlmnav.maps.grid import Grid2D
 
-SCORERS = ("vlm", "offline", "greedy", "oracle")
+SCORERS = ("vlm", "offline", "learned", "structural", "greedy", "oracle")
 
 
 def resolve_scorer_name(settings: Settings) -> str:
@@ -23,8 +23,9 @@ def resolve_scorer_name(settings: Settings) -> str:
 
 
 def make_scorer(name: str, settings: Settings, truth: Grid2D | None = None) -> Scorer:
-    """A scorer by name: ``vlm``, ``offline``, ``greedy`` or ``oracle`` (``oracle`` needs ``truth``,
-    the ground-truth 2D map, and is for evaluation only)."""
+    """A scorer by name: ``vlm``, ``offline`` (the one ``settings.offline.method`` names),
+    ``learned``, ``structural``, ``greedy`` or ``oracle`` (``oracle`` needs ``truth``, the
+    ground-truth 2D map, and is for evaluation only)."""
     if name == "auto":
         name = resolve_scorer_name(settings)
     if name == "greedy":
@@ -32,9 +33,15 @@ def make_scorer(name: str, settings: Settings, truth: Grid2D | None = None) -> S
 
         return GreedyFrontierScorer()
     if name == "offline":
+        name = settings.offline.method
+    if name == "structural":
         from vlmnav.scoring.offline import OfflineScorer
 
         return OfflineScorer(settings)
+    if name == "learned":
+        from vlmnav.scoring.learned.scorer import LearnedScorer
+
+        return LearnedScorer(settings)
     if name == "vlm":
         if not settings.vlm.model:
             raise ConfigError("the vlm scorer needs a model: set vlm.model or pass --model SPEC")

@@ -430,19 +430,11 @@ def candidate_evidence(
     makes routes through a block that many times dearer (a :class:`GridGraph` costmap);
     by default every block costs its length.
     """
-    region = route_region(view, p.region_m)
+    region, blocked, blocks, remaining = _routes(view, p, route_costs)
     states = region.grid.states
     block_m = region.grid.resolution
-    blocked = route_walls(region, p)
     traversable = ~blocked
     unknown = (states == UNKNOWN) & traversable
-
-    blocks = [candidate_block(region, traversable, c.cell) for c in view.candidates]
-    placed = [i for i, b in enumerate(blocks) if b is not None]
-    remaining = np.full(len(blocks), np.inf)
-    remaining[placed] = remaining_routes(
-        GridGraph(traversable, route_costs), region, view.goal_xy, [blocks[i] for i in placed]
-    )
     openings, gaps = _passages(view, p)
 
     reach = p.enclosure_reach_m / block_m
@@ -470,6 +462,40 @@ def candidate_evidence(
             )
         )
     return out
+
+
+def estimated_routes(view: PlanningView, p: OfflineScorerSettings | None = None) -> np.ndarray:
+    """Per candidate, the estimated route on to the goal (metres): the shortest way on
+    :func:`route_region`'s coarse map through space not seen occupied, walls completed
+    behind shadows (:func:`route_walls`), then on as :func:`remaining_routes` says; ``inf``
+    where seen walls block every way. The ``remaining_m`` of :func:`candidate_evidence`.
+
+    >>> from vlmnav.maps.grid import Grid2D
+    >>> from vlmnav.candidates.view import build_planning_view
+    >>> s = np.full((200, 40), UNKNOWN, np.uint8); s[:100, 5:35] = FREE
+    >>> view = build_planning_view(Grid2D(s, 0.1), (2.0, 2.0), (12.0, 2.0))
+    >>> routes = estimated_routes(view)        # C1, C2 on the long sides, P at the east end
+    >>> straight = [math.dist(c.world, view.goal_xy) for c in view.candidates]
+    >>> # through unknown space, no wall in the way: the straight line on 0.4 m blocks
+    >>> all(s <= r <= 1.09 * s + 0.4 for s, r in zip(straight, routes, strict=True))
+    True
+    """
+    return _routes(view, p or OfflineScorerSettings())[3]
+
+
+def _routes(view: PlanningView, p: OfflineScorerSettings, route_costs: np.ndarray | None = None):
+    """``(region, blocked, blocks, remaining)``: :func:`route_region`, its
+    :func:`route_walls`, each candidate's block on it (``None``: none) and its route on."""
+    region = route_region(view, p.region_m)
+    blocked = route_walls(region, p)
+    traversable = ~blocked
+    blocks = [candidate_block(region, traversable, c.cell) for c in view.candidates]
+    placed = [i for i, b in enumerate(blocks) if b is not None]
+    remaining = np.full(len(blocks), np.inf)
+    remaining[placed] = remaining_routes(
+        GridGraph(traversable, route_costs), region, view.goal_xy, [blocks[i] for i in placed]
+    )
+    return region, blocked, blocks, remaining
 
 
 def route_walls(region: MapWindow, p: OfflineScorerSettings) -> np.ndarray:

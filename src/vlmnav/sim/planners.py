@@ -7,8 +7,9 @@ for evaluation (DESIGN.md section 2).
 
 * ``dynus`` -- the baseline: no high-level decision, the DYNUS-like local planner
   always heads for the terminal goal (:class:`DynusPlanner`).
-* ``greedy-frontier``, ``offline``, ``vlm``, ``oracle`` -- :class:`vlmnav.planner.Planner`
-  with that scorer chooses subgoals; the same local planner drives to them
+* ``greedy-frontier``, ``offline``, ``learned``, ``structural``, ``vlm``, ``oracle`` --
+  :class:`vlmnav.planner.Planner` with that scorer chooses subgoals (``offline``: the
+  one ``offline.method`` names); the same local planner drives to them
   (:class:`SubgoalPlanner`).
 
 >>> from vlmnav.settings import Settings
@@ -38,6 +39,8 @@ PLANNERS: dict[str, str | None] = {
     "dynus": None,
     "greedy-frontier": "greedy",
     "offline": "offline",
+    "learned": "learned",
+    "structural": "structural",
     "vlm": "vlm",
     "oracle": "oracle",
 }

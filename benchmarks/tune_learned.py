@@ -1,0 +1,135 @@
+"""Whole episodes of the learned scorer's variants on validation worlds, against DYNUS alone.
+
+The validation worlds are those ``vlmnav train`` never trains on: HouseExpo plans of
+the ``validation`` split (written out as map_server maps under ``OUT/maps``) and
+procedural offices with seeds from 2000 on. Never the evaluation's worlds: the 17
+development buildings, the Willow Garage office and the procedural seeds 1 to 10 are
+measured, never tuned on. One sampled pair per world (detour ratio at least 1.3, 10 m
+apart in houses, 15 m in offices), every planner on the same pairs and seeds.
+
+    python benchmarks/tune_learned.py --out runs/tune-learned --houses 60 --offices 20 \\
+        --variant margin3 learned.straight_on_margin_m=3 --variant mine learned.model=runs/train/subgoal_model.npz
+
+Prints per group success, excess removed against ``dynus`` (with its 95 % bootstrap
+interval) and the mean ratio to the optimum. Results are kept in ``OUT/<group>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vlmnav.bench.runner import finished_rows, run_specs
+from vlmnav.bench.suite import Suite, expand_suite
+from vlmnav.bench.summary import excess_removed, excess_removed_interval
+from vlmnav.maps.mapserver import write_map_yaml
+from vlmnav.training.floorplans import choose_plans, load_plan, read_index
+from vlmnav.training.pipeline import FIRST_VALIDATION_SEED, OFFICE_SIZES
+
+
+def parse_variant(items: list[str]) -> tuple[str, dict[str, Any]]:
+    """``["label", "section.key=value", ...]`` -> ``("label", {"section": {"key": value}})``."""
+    label, *assignments = items
+    values: dict[str, Any] = {}
+    for a in assignments:
+        key, _, text = a.partition("=")
+        section, _, name = key.rpartition(".")
+        value: Any = text
+        for cast in (int, float):
+            try:
+                value = cast(text)
+                break
+            except ValueError:
+                continue
+        values.setdefault(section or "learned", {})[name] = value
+    return label, values
+
+
+def export_plans(floorplans: str, out: Path, count: int, seed: int) -> list[str]:
+    """Write ``count`` validation plans as map_server maps; their YAML paths."""
+    plans = choose_plans(read_index(floorplans), "validation", count, 50.0, seed)
+    paths = []
+    for plan in plans:
+        path = out / plan.id / "map.yaml"
+        if not path.exists():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_map_yaml(load_plan(floorplans, plan), path, "png")
+        paths.append(str(path.resolve()))
+    return paths
+
+
+def suites(maps: list[str], offices: int, planners: list[dict[str, Any]]) -> dict[str, Suite]:
+    def suite(name, worlds, min_geodesic_m):
+        return Suite.model_validate({
+            "name": name,
+            "budgets": {"max_sim_time_s": 900},
+            "sample": {"count": 1, "seed": 0, "min_geodesic_m": min_geodesic_m, "min_detour_ratio": 1.3},
+            "worlds": worlds,
+            "planners": planners,
+        })
+
+    out = {}
+    if maps:
+        out["val-houseexpo"] = suite("val-houseexpo", [{"map": m} for m in maps], 10.0)
+    if offices:
+        worlds = []
+        for i in range(offices):
+            w, h = OFFICE_SIZES[i % len(OFFICE_SIZES)]
+            worlds.append({"map": f"procedural:{FIRST_VALIDATION_SEED + i}:{w}x{h}"})
+        out["val-offices"] = suite("val-offices", worlds, 15.0)
+    return out
+
+
+def line(label: str, rows: list[dict[str, Any]]) -> str:
+    mine = [r for r in rows if r["planner"] == label]
+    ok = [r for r in mine if r.get("success")]
+    base = [r for r in rows if r["planner"] == "dynus"]
+    if label == "dynus":
+        removed, interval = "-", ""
+    else:
+        value = excess_removed(base, mine)[0]
+        ci = excess_removed_interval(base, mine)
+        removed = "-" if value is None else f"{value:+.3f}"
+        interval = "" if ci is None else f"[{ci[0]:+.2f}, {ci[1]:+.2f}]"
+    ratio = np.mean([r["path_length_m"] / r["optimal_length_m"] for r in ok]) if ok else float("nan")
+    return f"{len(ok):>3}/{len(mine):<3} {removed:>7} {interval:<16} {ratio:6.3f}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("runs/tune-learned"))
+    parser.add_argument("--floorplans", default="../shared/floorplans/houseexpo")
+    parser.add_argument("--houses", type=int, default=60, help="HouseExpo validation plans")
+    parser.add_argument("--offices", type=int, default=20, help="procedural offices, seeds 2000..")
+    parser.add_argument("--seed", type=int, default=0, help="which validation plans")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--variant", nargs="+", action="append", default=[], metavar=("LABEL", "KEY=VALUE"),
+                        help="a learned variant: label, then settings (section.key=value; section defaults to learned)")
+    parser.add_argument("--structural", action="store_true", help="also run the structural offline scorer")
+    args = parser.parse_args()
+    variants = dict(parse_variant(v) for v in args.variant) or {"learned": {}}
+    planners = [{"name": "dynus"}, {"name": "oracle"}]
+    if args.structural:
+        planners.append({"name": "structural"})
+    planners += [{"name": "learned", "label": label, "settings": s} for label, s in variants.items()]
+    maps = export_plans(args.floorplans, args.out / "maps", args.houses, args.seed) if args.houses else []
+    rows = {}
+    for group, suite in suites(maps, args.offices, planners).items():
+        specs = expand_suite(suite)
+        run_specs(specs, args.out / group, jobs=args.jobs, progress=False)
+        rows[group] = finished_rows(args.out / group, specs)
+    both = [dict(r, world=f"{g}/{r['world']}") for g, rs in rows.items() for r in rs]
+    print("per group: success, excess removed vs dynus [95 % interval], mean ratio to optimal")
+    labels = [p.get("label", p["name"]) for p in planners]
+    groups = [*rows, "all"]
+    print(f"{'planner':<20}" + "".join(f"{g:>42}" for g in groups))
+    for label in labels:
+        cells = [line(label, rows[g]) for g in rows] + [line(label, both)]
+        print(f"{label:<20}" + "".join(f"{c:>42}" for c in cells))
+
+
+if __name__ == "__main__":
+    main()
