@@ -1,11 +1,15 @@
-"""Evaluate the offline structural scorer against DYNUS alone, greedy frontier and the oracle.
+"""Evaluate the offline scorers against DYNUS alone, greedy frontier and the oracle.
 
-Three groups of episodes, each planner on the same pairs with the same seeds:
+The planners: ``dynus`` (the baseline), ``greedy-frontier``, ``structural`` (the
+structural offline scorer), ``learned`` (the learned subgoal model, trained by
+``vlmnav train`` on HouseExpo plans and procedural buildings of other seeds) and
+``oracle`` (knows the true map). Three groups of episodes, each planner on the same
+pairs with the same seeds:
 
 * ``paper`` -- the paper's route in the Willow Garage office (3D world), (30, 10) -> (36, 42);
 * ``dev`` -- the 17 real buildings of data/maps/dev, ``--pairs`` start/goal pairs each;
-* ``procedural`` -- procedural offices with seeds 1..``--offices`` (never used for tuning:
-  ``benchmarks/tune_offline.py`` tunes on seeds from 1000 on), one pair each;
+* ``procedural`` -- procedural offices with seeds 1..``--offices`` (never used for fitting,
+  training or tuning, which use seeds from 1000 on), one pair each;
 * ``house`` -- procedural houses (20 x 15 m) with seeds 1..``--houses``, one pair each
   (10 m apart), reported on their own table, outside the issue's suite.
 
@@ -47,7 +51,7 @@ from vlmnav.bench.summary import (
 )
 from vlmnav.errors import ConfigError
 
-PLANNERS = ["dynus", "greedy-frontier", "offline", "oracle"]
+PLANNERS = ["dynus", "greedy-frontier", "structural", "learned", "oracle"]
 DEV_MAPS = [
     "kth_50010535_PLAN1", "kth_50052748", "kth_50052751", "willow_garage", "aws_hospital",
     "aws_small_house", "braincorp_vw_ground_truth", "rmf_clinic_L1", "rmf_hotel_L1",
@@ -112,12 +116,12 @@ def sampled_groups(pairs: int = 2, offices: int = 10, houses: int = 10) -> dict[
 
 
 def eval_rows(out: Path, jobs: int) -> tuple[dict[str, list[dict]], dict[str, list[dict]]]:
-    """``dynus`` and shipped ``offline`` rows on this script's sampled pairs (its defaults:
+    """``dynus`` and ``structural`` (the structural offline scorer) rows on this script's sampled pairs (its defaults:
     2 pairs per dev map, 10 offices, 10 houses; run and kept in ``out`` as :func:`main`
     does), by group, and the pairs' specs: what a probe compares a scorer variant with."""
     rows, pairs = {}, {}
     for group, expanded in sampled_groups().items():
-        mine = [s for s in expanded if s.planner in ("dynus", "offline")]
+        mine = [s for s in expanded if s.planner in ("dynus", "structural")]
         run_specs(mine, out / group, jobs=jobs, progress=False)
         rows[group] = finished_rows(out / group, mine)
         pairs[group] = [s.model_dump() for s in mine if s.planner == "dynus"]

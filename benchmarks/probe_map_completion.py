@@ -323,7 +323,7 @@ def main() -> None:
     real_wall_quality(args.out / "real_snapshots.npz", eval_pairs["dev"], model_path, args.jobs)
     work = [(s, label, scorer) for ss in eval_pairs.values() for s in ss]
     done = probe_episodes(args.out / "eval_episodes.jsonl", work, args.jobs)
-    print_eval_removal(by_group, eval_pairs, done, ["offline", label])
+    print_eval_removal(by_group, eval_pairs, done, ["structural", label])
 
 
 if __name__ == "__main__":

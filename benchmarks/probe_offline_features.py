@@ -308,7 +308,7 @@ def episode_bounds(out: Path, reveal_m: list[float], first_seed: int, jobs: int,
         (s, label, f) for label, f in zip(labels, scorers, strict=True) for ss in eval_pairs.values() for s in ss
     ]
     done = probe_episodes(out / "eval_revealed_episodes.jsonl", episodes, jobs)
-    print_eval_removal(by_group, eval_pairs, done, ["offline", *labels])
+    print_eval_removal(by_group, eval_pairs, done, ["structural", *labels])
 
 
 def recorded_columns(view: PlanningView, settings: Settings, truth: Grid2D) -> np.ndarray:

@@ -174,7 +174,7 @@ def main() -> None:
     held = {s["world"] for s, _, _ in work}
     print(f"dev maps ({len(held)} of the 17 real buildings, folds 0..{run_folds - 1}), each with the net "
           "that never saw it: success, excess removed vs dynus [95 %]")
-    print_removal([r for r in by_group["dev"] + done if r["world"] in held], ["offline", label])
+    print_removal([r for r in by_group["dev"] + done if r["world"] in held], ["structural", label])
 
 
 if __name__ == "__main__":

@@ -90,7 +90,7 @@ def tuning_suites(
     variants: dict[str, dict[str, Any]], offices: int, houses: int, first_seed: int = FIRST_TUNING_SEED
 ) -> dict[str, Suite]:
     planners = [{"name": "dynus"}, {"name": "oracle"}] + [
-        {"name": "offline", "label": label, "settings": _nested(values)}
+        {"name": "structural", "label": label, "settings": _nested(values)}
         for label, values in variants.items()
     ]
     worlds = procedural_worlds(offices, houses, first_seed)
