@@ -5,7 +5,7 @@ Three groups of episodes, each planner on the same pairs with the same seeds:
 * ``paper`` -- the paper's route in the Willow Garage office (3D world), (30, 10) -> (36, 42);
 * ``dev`` -- the 17 real buildings of data/maps/dev, ``--pairs`` start/goal pairs each;
 * ``procedural`` -- procedural offices with seeds 1..``--offices`` (never used for tuning:
-  ``benchmarks/tune_offline.py`` tunes on seeds from 1000 on), one pair each;
+  ``research/tune_offline.py`` tunes on seeds from 1000 on), one pair each;
 * ``house`` -- procedural houses (20 x 15 m) with seeds 1..``--houses``, one pair each
   (10 m apart), reported on their own table, outside the issue's suite.
 

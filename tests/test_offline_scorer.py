@@ -282,7 +282,7 @@ def test_belief_temperature_recovers_the_one_that_drew_the_outcomes():
 
 
 def test_the_bundled_beliefs_are_calibrated_not_one_hot():
-    # the shipped temperature comes from calibrate_temperature (benchmarks/fit_offline.py):
+    # the shipped temperature comes from calibrate_temperature (research/fit_offline.py):
     # on held-out decisions, top beliefs of 0.4-0.6 were right about half the time
     model = load_offline_model()
     assert model.temperature_m > 0.5  # the regret fit alone ran it to its 0.05 m floor

@@ -344,7 +344,7 @@ class OfflineScorerSettings(_Section):
 
     These parameters say how the evidence is measured; how it is weighed is the
     fitted detour model (``model``; the bundled one was fitted by
-    benchmarks/fit_offline.py on procedurally generated offices and houses with
+    research/fit_offline.py on procedurally generated offices and houses with
     seeds from 1000 on, never on the maps or seeds it is evaluated on).
     """
 
@@ -385,7 +385,7 @@ class OfflineScorerSettings(_Section):
     )
     model: str | None = Field(
         None,
-        description="A fitted detour model (JSON, benchmarks/fit_offline.py) to use instead of the "
+        description="A fitted detour model (JSON, research/fit_offline.py) to use instead of the "
         "bundled one.",
     )
 

@@ -23,7 +23,7 @@ The estimated cost of a candidate is its geodesic plus its estimated route on,
 plus an expected detour: a weighted sum of its :func:`candidate_features`
 (rooms, doors and pockets, fading as the candidate comes near the goal, where
 the goal may lie in that very room). The weights are not set by hand: they were
-fitted (``benchmarks/fit_offline.py``) on procedurally generated offices and
+fitted (``research/fit_offline.py``) on procedurally generated offices and
 houses to minimise the expected extra metres of the choice against the true
 routes there, and ship as :data:`BUNDLED_MODEL`. Beliefs are a softmax over the
 costs, with a temperature fitted apart so that they are calibrated: a belief is the
@@ -727,7 +727,7 @@ class OfflineModel(BaseModel):
         if self.features != FEATURE_NAMES:
             raise ValueError(
                 f"the model's features {list(self.features)} are not this version's "
-                f"{list(FEATURE_NAMES)}: fit it again (benchmarks/fit_offline.py)"
+                f"{list(FEATURE_NAMES)}: fit it again (research/fit_offline.py)"
             )
         if len(self.weights) != len(self.features):
             raise ValueError(f"{len(self.weights)} weights for {len(self.features)} features")
@@ -768,7 +768,7 @@ class OfflineScorer:
     The cost of a candidate is ``geodesic + estimated remaining route + expected
     detour`` (metres), the detour a weighted sum of its :func:`candidate_features`
     (:class:`OfflineModel`, fitted on procedural buildings by
-    ``benchmarks/fit_offline.py``); beliefs are a softmax over the costs, its
+    ``research/fit_offline.py``); beliefs are a softmax over the costs, its
     temperature calibrated so that a belief is the chance that the candidate is the
     fastest way on. It reads nothing but the planning view.
 

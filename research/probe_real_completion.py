@@ -1,6 +1,6 @@
 """Would a map completion learned on *real* buildings make the offline scorer better on real ones?
 
-``benchmarks/probe_map_completion.py`` found that a U-Net learned on procedural buildings
+``research/probe_map_completion.py`` found that a U-Net learned on procedural buildings
 tells walls in unseen space apart in procedural buildings but not in the 17 real ones,
 and so did not help there. This probe asks whether the missing piece is data of the
 right kind: the same net, trained on real buildings only, each evaluated building held
@@ -22,7 +22,7 @@ out (``--folds`` groups of buildings, leave one group out), in three stages kept
 
 Nothing here is built into vlmnav: it needs PyTorch (``pip install torch``).
 
-    python benchmarks/probe_real_completion.py --out runs/probe-real-completion \\
+    python research/probe_real_completion.py --out runs/probe-real-completion \\
         [--eval-out runs/eval-offline] [--pairs 8] [--folds 4] [--run-folds K] [--jobs 2]
 """
 
@@ -34,6 +34,7 @@ import multiprocessing
 import time
 from pathlib import Path
 
+import _benchmarks_path  # noqa: F401  (benchmarks/ on sys.path, for eval_offline)
 import numpy as np
 from eval_offline import BUDGETS, DEV_MAPS, MIN_GEODESIC_M, eval_rows
 from probe_map_completion import (

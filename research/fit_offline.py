@@ -28,9 +28,9 @@ weights and the softmax temperature of the beliefs:
    DYNUS the goal itself) is worth more than one decision shows. ``--projection-weight``
    replaces the fitted weight of the ``projection`` feature in the model that drives
    the collection rounds and in the written model; its value is chosen on whole
-   episodes with ``benchmarks/tune_offline.py`` on other seeds (2000..).
+   episodes with ``research/tune_offline.py`` on other seeds (2000..).
 
-    python benchmarks/fit_offline.py --offices 60 --houses 60 --rounds 2 --jobs 2 \\
+    python research/fit_offline.py --offices 60 --houses 60 --rounds 2 --jobs 2 \\
         --projection-weight -5 --out runs/fit-offline --write src/vlmnav/data/offline_model.json
 
 Prints the mean regret per decision (metres) of the hand-set prior, of the
@@ -77,7 +77,7 @@ class RecordingScorer:
     """Scores with ``behaviour`` and records every view's features and true routes, and
     with ``context`` (a function of the view, the settings and the true map, one row per
     candidate) more columns under ``"context"``: evidence a scorer could use, or bounds
-    that only the truth gives (``benchmarks/probe_offline_features.py``)."""
+    that only the truth gives (``research/probe_offline_features.py``)."""
 
     name = "recording"
 
@@ -355,9 +355,9 @@ def main() -> None:
         data_all = decisions(episodes, args.unreachable_m)
         final, _ = fit(data_all, model, args.l2)
         fitted = {
-            "how": "benchmarks/fit_offline.py: expected regret of the softmax choice against the true "
+            "how": "research/fit_offline.py: expected regret of the softmax choice against the true "
             "routes, L-BFGS",
-            "command": f"python benchmarks/fit_offline.py --offices {args.offices} --houses {args.houses} "
+            "command": f"python research/fit_offline.py --offices {args.offices} --houses {args.houses} "
             f"--rounds {args.rounds} --l2 {args.l2} --unreachable-m {args.unreachable_m}",
             "worlds": f"procedural offices and houses, seeds {FIRST_TUNING_SEED}..{FIRST_TUNING_SEED + max(args.offices, args.houses) - 1}",
             "decisions": len(data_all),

@@ -1,13 +1,13 @@
 """Does a map completion learned on procedural buildings make the offline scorer better on real ones?
 
-``benchmarks/probe_offline_features.py`` found that, on the procedural validation pairs,
+``research/probe_offline_features.py`` found that, on the procedural validation pairs,
 the scorer would meet its target if it knew the walls 2-4 m beyond what the robot has
 seen. This probe tries the obvious way to guess them, before anything is built into
 vlmnav, in three stages, each kept in
 ``OUT`` (a second run goes on from what is there):
 
 1. ``snapshots.npz``: at every fourth decision of the fitting episodes (procedural
-   offices and houses, seeds from 1000 on, as ``benchmarks/fit_offline.py``; every
+   offices and houses, seeds from 1000 on, as ``research/fit_offline.py``; every
    third driven by the oracle, the others by the bundled model), the route region
    (:func:`~vlmnav.scoring.offline.route_region`, 0.4 m blocks) of the robot's map and
    of the truth.
@@ -19,14 +19,14 @@ vlmnav, in three stages, each kept in
    charges a block of unknown space ``1 + LAMBDA p`` times its length (``p`` the
    U-Net's wall probability; :class:`CompletionScorer`, through the ``route_costs`` of
    :func:`~vlmnav.scoring.offline.candidate_evidence`), on
-   ``benchmarks/tune_offline.py``'s validation pairs (procedural, seeds 2000 on) and on
+   ``research/tune_offline.py``'s validation pairs (procedural, seeds 2000 on) and on
    ``benchmarks/eval_offline.py``'s pairs (17 real buildings, procedural offices and
    houses), beside ``dynus`` and the shipped ``offline``; their rows are read from (or
    run into) ``--validation-out`` and ``--eval-out``, so that the runs of those scripts
    are reused. Beside them, the U-Net's precision and recall on snapshots of the real
    buildings (the shipped scorer's episodes on the eval's dev-map pairs, a measurement).
 
-    python benchmarks/probe_map_completion.py --out runs/probe-completion [--jobs 2] \\
+    python research/probe_map_completion.py --out runs/probe-completion [--jobs 2] \\
         [--validation-out runs/probe-offline] [--eval-out runs/eval-offline]
 """
 
@@ -39,6 +39,7 @@ import sys
 import time
 from pathlib import Path
 
+import _benchmarks_path  # noqa: F401  (benchmarks/ on sys.path, for eval_offline)
 import numpy as np
 from eval_offline import eval_rows
 from fit_offline import specs

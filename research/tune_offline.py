@@ -7,12 +7,12 @@ procedural offices (``procedural:SEED``, 40 x 30 m, pairs at least 15 m apart) a
 procedural houses (``procedural-house:SEED:WxH``, 20 x 15, 16 x 12 or 24 x 16 m, pairs
 at least 10 m apart), seeds from ``--first-seed`` on (at least 1000: evaluation uses
 office and house seeds 1..10 and the real maps, which tuning never sees;
-``benchmarks/fit_offline.py`` fits on seeds 1000.., so validate on others, e.g.
+``research/fit_offline.py`` fits on seeds 1000.., so validate on others, e.g.
 2000..). ``--paper`` adds the Willow Garage paper route, the paper's own example, as
 a check of a variant only: it is also the evaluation's route, so no choice may be made
 on it.
 
-    python benchmarks/tune_offline.py --out runs/tune-offline --first-seed 2000 \
+    python research/tune_offline.py --out runs/tune-offline --first-seed 2000 \
         [--offices 30] [--houses 30] [--jobs 2] --variant mine model=runs/fit/model.json
 
 Prints per variant and group (offices, houses, both) the success rate, the excess

@@ -14,7 +14,7 @@ held-out regret per decision (metres: true route of the lowest-cost candidate mi
 the best one's) of
 
 * the route estimate alone (``geodesic + remaining``);
-* the linear detour model of ``benchmarks/fit_offline.py`` (same loss) on the scorer's
+* the linear detour model of ``research/fit_offline.py`` (same loss) on the scorer's
   features, and on those plus the context;
 * with scikit-learn installed (``pip install scikit-learn``; nothing in vlmnav needs
   it), gradient-boosted trees on both: a regression of each candidate's true route
@@ -25,18 +25,18 @@ the best one's) of
 With ``--episodes``, the same bound on whole episodes: the offline scorer, unchanged,
 given the map revealed ``--episode-reveal-m`` further (:class:`RevealedScorer`; and the
 same with its detour model's weights 0, the route estimate alone), on
-``benchmarks/tune_offline.py``'s validation pairs (``--first-seed``, 30 offices and 30
+``research/tune_offline.py``'s validation pairs (``--first-seed``, 30 offices and 30
 houses), beside ``dynus``, the shipped ``offline`` and the ``oracle``: success and the
 excess removed against ``dynus`` with its 95 % interval; with ``--eval-out`` (the
 results folder of ``benchmarks/eval_offline.py``) also on the evaluation's pairs, by
 its groups: a measurement after the fact, which chooses nothing.
 
-    python benchmarks/probe_offline_features.py --out runs/probe-offline [--offices 60] \\
+    python research/probe_offline_features.py --out runs/probe-offline [--offices 60] \\
         [--houses 60] [--jobs 2] [--episodes [--episode-reveal-m 2 4 8] [--eval-out runs/eval-offline]]
 
 The decisions are kept in ``OUT/decisions.jsonl`` (one episode a line; a second run
 only evaluates). A feature set that does not lower the held-out regret here is not
-worth a validation run on whole episodes (``benchmarks/tune_offline.py``); one that
+worth a validation run on whole episodes (``research/tune_offline.py``); one that
 does must still win there, since one decision's regret misses what a change of
 direction costs later.
 """
@@ -54,6 +54,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import _benchmarks_path  # noqa: F401  (benchmarks/ on sys.path, for eval_offline)
 import numpy as np
 from eval_offline import REPORTED_GROUPS, eval_rows
 from fit_offline import collect, decisions, fit_weights, pick_regret, specs
@@ -244,7 +245,7 @@ def probe_episodes(cache: Path, jobs: list[tuple[dict, str, Any]], workers: int)
 
 def validation_rows(out: Path, first_seed: int, jobs: int) -> tuple[list[dict], list[dict]]:
     """``dynus``, shipped ``offline`` and ``oracle`` rows on the validation pairs of
-    ``benchmarks/tune_offline.py`` (30 offices, 30 houses from ``first_seed``; cached in
+    ``research/tune_offline.py`` (30 offices, 30 houses from ``first_seed``; cached in
     ``out``), and the pairs' specs."""
     rows, pair_specs = [], []
     for group, suite in tuning_suites({"offline": {}}, 30, 30, first_seed).items():
