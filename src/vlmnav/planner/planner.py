@@ -31,6 +31,15 @@ from vlmnav.settings import Settings
 class Planner:
     """Chooses a subgoal from an occupancy map, the robot's position and the goal.
 
+    ``decide`` never raises for what a map, a model or a network does: every problem
+    ends in a :class:`Decision` whose ``source`` and ``fallback_reason`` say what
+    happened. With no planning view (the robot off the map or in a wall, a bad
+    position) the subgoal is the goal, or, when the goal is not a finite point, the
+    robot's own position (hold still). The one exception: when neither ``robot_xy``
+    nor ``goal_xy`` is a finite point there is no subgoal to give, and ``decide``
+    raises :class:`~vlmnav.errors.PoseError`. Every decision's ``timings`` hold
+    ``perception_s``, ``scoring_s`` and ``total_s``.
+
     Parameters
     ----------
     settings
@@ -41,15 +50,6 @@ class Planner:
     fallback
         Who decides when ``scorer`` returns nothing usable or raises. Default: the
         offline scorer behind a VLM, the greedy frontier choice behind anything else.
-
-    ``decide`` never raises for what a map, a model or a network does: every problem
-    ends in a :class:`Decision` whose ``source`` and ``fallback_reason`` say what
-    happened. With no planning view (the robot off the map or in a wall, a bad
-    position) the subgoal is the goal, or, when the goal is not a finite point, the
-    robot's own position (hold still). The one exception: when neither ``robot_xy``
-    nor ``goal_xy`` is a finite point there is no subgoal to give, and ``decide``
-    raises :class:`~vlmnav.errors.PoseError`. Every decision's ``timings`` hold
-    ``perception_s``, ``scoring_s`` and ``total_s``.
     """
 
     def __init__(

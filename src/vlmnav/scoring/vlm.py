@@ -127,6 +127,10 @@ def backoff_s(attempt: int, initial_s: float, max_s: float, rng: random.Random) 
 class VLMScorer:
     """Scores candidates by sampling a vision-language model (the paper's method).
 
+    Raises :class:`~vlmnav.errors.BackendError` at construction when the model spec is
+    invalid, an optional SDK is missing or no credentials are set: those are the
+    user's to fix. After that, ``score`` never raises for what a server does.
+
     Parameters
     ----------
     settings
@@ -134,10 +138,6 @@ class VLMScorer:
         ``settings.render`` the map format and image size.
     backend
         The provider; default: from the model spec ``settings.vlm.model``.
-
-    Raises :class:`~vlmnav.errors.BackendError` at construction when the model spec is
-    invalid, an optional SDK is missing or no credentials are set: those are the
-    user's to fix. After that, ``score`` never raises for what a server does.
 
     Examples
     --------

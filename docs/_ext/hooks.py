@@ -1,0 +1,65 @@
+"""MkDocs hooks: the pages that list settings and command-line options read them from
+the installed package, so that they cannot drift from the code.
+
+``<!-- settings-reference -->`` in a page becomes one table per settings section (key,
+default, meaning), from :class:`vlmnav.settings.Settings`; ``<!-- cli-help COMMAND -->``
+becomes the ``--help`` text of ``vlmnav COMMAND``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import re
+
+CLI_HELP = re.compile(r"<!-- cli-help (\w+) -->")
+
+
+def settings_reference() -> str:
+    from vlmnav.settings import Settings
+
+    out: list[str] = []
+    for name, field in Settings.model_fields.items():
+        section = field.annotation
+        doc = " ".join((section.__doc__ or "").split("\n\n")[0].split())
+        out += [f"### `{name}`", "", doc, "", "| key | default | meaning |", "|---|---|---|"]
+        for key, sub in section.model_fields.items():
+            default = sub.get_default(call_default_factory=True)
+            text = " ".join((sub.description or "–").split()).replace("|", "\\|")
+            out.append(f"| `{name}.{key}` | `{_yaml_value(default)}` | {text} |")
+        out.append("")
+    return "\n".join(out)
+
+
+def _yaml_value(value) -> str:
+    import yaml
+
+    text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+    text = text.removesuffix("...").strip()
+    return text.replace("|", "\\|")
+
+
+def cli_help(command: str) -> str:
+    from vlmnav.cli.main import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command").choices[command]
+    old = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "100"
+    try:
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            sub.print_help()
+    finally:
+        if old is None:
+            os.environ.pop("COLUMNS", None)
+        else:
+            os.environ["COLUMNS"] = old
+    return "```text\n" + buf.getvalue().rstrip() + "\n```"
+
+
+def on_page_markdown(markdown: str, **kwargs) -> str:
+    if "<!-- settings-reference -->" in markdown:
+        markdown = markdown.replace("<!-- settings-reference -->", settings_reference())
+    return CLI_HELP.sub(lambda m: cli_help(m.group(1)), markdown)
