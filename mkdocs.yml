@@ -1,3 +1,6 @@
+# The documentation site. Build it from a checkout with
+#   pip install ".[docs]" && mkdocs build --strict
+# (warnings are errors, broken links and anchors included); `mkdocs serve` serves it live.
 site_name: vlmnav
 site_description: A vision-language model as the high-level planner of a robot in an unknown building
 docs_dir: docs
@@ -12,26 +15,15 @@ validation:
   absolute_links: warn
   unrecognized_links: warn
   anchors: warn
-  nav:
-    omitted_files: info
-    not_found: warn
-    absolute_links: warn
-  links:
-    not_found: warn
-    anchors: warn
-    absolute_links: warn
-    unrecognized_links: warn
 
 theme:
   name: material
+  font: false  # no web fonts: the site reads offline
   features:
     - navigation.sections
     - navigation.top
     - content.code.copy
     - search.highlight
-  palette:
-    scheme: default
-  font: false  # no web fonts: the site reads offline
 
 markdown_extensions:
   - admonition
@@ -69,8 +61,24 @@ plugins:
             show_signature_annotations: true
             signature_crossrefs: true
 
+hooks:
+  - docs/_ext/hooks.py
+
 nav:
   - Home: index.md
+  - Getting started: getting-started.md
+  - How it works: how-it-works.md
+  - Use it from a robot: robot.md
+  - Maps and inputs:
+      - maps.md
+      - Bundled maps: bundled-maps.md
+  - VLM backends: vlm.md
+  - Configuration: configuration.md
+  - Simulator: simulator.md
+  - Benchmarks: benchmarks.md
+  - Offline scorer: offline-scorer.md
+  - Results: results.md
+  - Command line: cli.md
   - API reference:
       - reference/index.md
       - Planner and Decision: reference/planner.md
@@ -81,6 +89,5 @@ nav:
       - Rendering: reference/render.md
       - Simulator: reference/sim.md
       - Benchmarks: reference/bench.md
-
-hooks:
-  - docs/_ext/hooks.py
+  - Research scripts: research.md
+  - Changelog: changelog.md

@@ -3,7 +3,9 @@ the installed package, so that they cannot drift from the code.
 
 ``<!-- settings-reference -->`` in a page becomes one table per settings section (key,
 default, meaning), from :class:`vlmnav.settings.Settings`; ``<!-- cli-help COMMAND -->``
-becomes the ``--help`` text of ``vlmnav COMMAND``.
+becomes the ``--help`` text of ``vlmnav COMMAND``; ``<!-- developer-prompt -->`` the
+developer prompt sent with the image format, and ``<!-- user-message-example -->`` the
+user message of the decision the front page shows.
 """
 
 from __future__ import annotations
@@ -59,7 +61,32 @@ def cli_help(command: str) -> str:
     return "```text\n" + buf.getvalue().rstrip() + "\n```"
 
 
+def developer_prompt() -> str:
+    from vlmnav.scoring.prompt import developer_prompt as prompt
+
+    return "```markdown\n" + prompt("image").rstrip() + "\n```"
+
+
+def user_message_example() -> str:
+    from vlmnav.maps import load_map
+    from vlmnav.maps.visibility import observe_2d
+    from vlmnav.planner import Planner
+    from vlmnav.scoring.prompt import build_prompt
+
+    seen = observe_2d(load_map("willow-2d"), (30.0, 10.0), range_m=10)
+    view = Planner().view(seen, (30.0, 10.0), (36.0, 42.0))
+    return "```markdown\n" + build_prompt(view, "image").user_text.rstrip() + "\n```"
+
+
+BLOCKS = {
+    "<!-- settings-reference -->": settings_reference,
+    "<!-- developer-prompt -->": developer_prompt,
+    "<!-- user-message-example -->": user_message_example,
+}
+
+
 def on_page_markdown(markdown: str, **kwargs) -> str:
-    if "<!-- settings-reference -->" in markdown:
-        markdown = markdown.replace("<!-- settings-reference -->", settings_reference())
+    for marker, make in BLOCKS.items():
+        if marker in markdown:
+            markdown = markdown.replace(marker, make())
     return CLI_HELP.sub(lambda m: cli_help(m.group(1)), markdown)
