@@ -5,7 +5,8 @@ the ``validation`` split (written out as map_server maps under ``OUT/maps``) and
 procedural offices with seeds from 2000 on. Never the evaluation's worlds: the 17
 development buildings, the Willow Garage office and the procedural seeds 1 to 10 are
 measured, never tuned on. One sampled pair per world (detour ratio at least 1.3, 10 m
-apart in houses, 15 m in offices), every planner on the same pairs and seeds.
+apart in houses, 6 m in those too small; 15 m in offices, or 10 m), every planner on
+the same pairs and seeds.
 
     python benchmarks/tune_learned.py --out runs/tune-learned --houses 60 --offices 20 \\
         --variant margin3 learned.straight_on_margin_m=3 --variant mine learned.model=runs/train/subgoal_model.npz
@@ -25,6 +26,7 @@ import numpy as np
 from vlmnav.bench.runner import finished_rows, run_specs
 from vlmnav.bench.suite import Suite, expand_suite
 from vlmnav.bench.summary import excess_removed, excess_removed_interval
+from vlmnav.errors import ConfigError
 from vlmnav.maps.mapserver import write_map_yaml
 from vlmnav.training.floorplans import choose_plans, load_plan, read_index
 from vlmnav.training.pipeline import FIRST_VALIDATION_SEED, OFFICE_SIZES
@@ -61,25 +63,37 @@ def export_plans(floorplans: str, out: Path, count: int, seed: int) -> list[str]
     return paths
 
 
-def suites(maps: list[str], offices: int, planners: list[dict[str, Any]]) -> dict[str, Suite]:
-    def suite(name, worlds, min_geodesic_m):
-        return Suite.model_validate({
-            "name": name,
-            "budgets": {"max_sim_time_s": 900},
-            "sample": {"count": 1, "seed": 0, "min_geodesic_m": min_geodesic_m, "min_detour_ratio": 1.3},
-            "worlds": worlds,
-            "planners": planners,
-        })
+def group_specs(name: str, worlds: list[str], distances_m: tuple[float, ...], planners) -> list:
+    """Every planner's episode on one sampled pair per world, at least the first of
+    ``distances_m`` apart that the world has (detour ratio at least 1.3)."""
+    specs = []
+    for world in worlds:
+        for d in distances_m:
+            suite = Suite.model_validate({
+                "name": name,
+                "budgets": {"max_sim_time_s": 900},
+                "sample": {"count": 1, "seed": 0, "min_geodesic_m": d, "min_detour_ratio": 1.3},
+                "worlds": [{"map": world}],
+                "planners": planners,
+            })
+            try:
+                specs += expand_suite(suite)
+                break
+            except ConfigError:
+                continue
+    return specs
 
+
+def groups(maps: list[str], offices: int, planners: list[dict[str, Any]]) -> dict[str, list]:
     out = {}
     if maps:
-        out["val-houseexpo"] = suite("val-houseexpo", [{"map": m} for m in maps], 10.0)
+        out["val-houseexpo"] = group_specs("val-houseexpo", maps, (10.0, 6.0), planners)
     if offices:
         worlds = []
         for i in range(offices):
             w, h = OFFICE_SIZES[i % len(OFFICE_SIZES)]
-            worlds.append({"map": f"procedural:{FIRST_VALIDATION_SEED + i}:{w}x{h}"})
-        out["val-offices"] = suite("val-offices", worlds, 15.0)
+            worlds.append(f"procedural:{FIRST_VALIDATION_SEED + i}:{w}x{h}")
+        out["val-offices"] = group_specs("val-offices", worlds, (15.0, 10.0), planners)
     return out
 
 
@@ -117,15 +131,13 @@ def main() -> None:
     planners += [{"name": "learned", "label": label, "settings": s} for label, s in variants.items()]
     maps = export_plans(args.floorplans, args.out / "maps", args.houses, args.seed) if args.houses else []
     rows = {}
-    for group, suite in suites(maps, args.offices, planners).items():
-        specs = expand_suite(suite)
+    for group, specs in groups(maps, args.offices, planners).items():
         run_specs(specs, args.out / group, jobs=args.jobs, progress=False)
         rows[group] = finished_rows(args.out / group, specs)
     both = [dict(r, world=f"{g}/{r['world']}") for g, rs in rows.items() for r in rs]
     print("per group: success, excess removed vs dynus [95 % interval], mean ratio to optimal")
     labels = [p.get("label", p["name"]) for p in planners]
-    groups = [*rows, "all"]
-    print(f"{'planner':<20}" + "".join(f"{g:>42}" for g in groups))
+    print(f"{'planner':<20}" + "".join(f"{g:>42}" for g in [*rows, "all"]))
     for label in labels:
         cells = [line(label, rows[g]) for g in rows] + [line(label, both)]
         print(f"{label:<20}" + "".join(f"{c:>42}" for c in cells))

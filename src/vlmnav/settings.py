@@ -415,6 +415,15 @@ class LearnedScorerSettings(_Section):
         description="Metres taken off straight on's expected cost (P/K, the way the baseline heads): "
         "a frontier must promise that much more to be chosen over it.",
     )
+    decision: Literal["lsp", "to_go"] = Field(
+        "to_go",
+        description="'lsp': the least expected cost over orderings of the candidates; 'to_go': the "
+        "known geodesic plus the predicted true distance on (a model with that output).",
+    )
+    min_success: float = Field(
+        0.0, ge=0, le=1,
+        description="lsp: when no candidate is at least this likely to lead to the goal, straight on.",
+    )
 
 
 class Settings(_Section):

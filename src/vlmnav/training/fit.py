@@ -6,7 +6,9 @@ layer list, is fitted to the labels of :mod:`vlmnav.training.labels`:
 * the probability that a candidate leads to the goal, by binary cross-entropy;
 * for the candidates that do, the log of the cost on over the route estimate
   (:func:`~vlmnav.scoring.learned.scorer.success_base_m`), by a Huber loss;
-* for those that do not, ``log(1 + explore_m)``, by a Huber loss.
+* for those that do not, ``log(1 + explore_m)``, by a Huber loss;
+* for every candidate, the log of the true distance on to the goal (through any space,
+  the oracle's number) over the route estimate, by a Huber loss.
 
 The inputs go through :func:`~vlmnav.scoring.learned.inputs.network_input`, the very
 function the scorer uses, and are mirrored across the goal's axis at random (a
@@ -30,9 +32,10 @@ import numpy as np
 from vlmnav.errors import ConfigError
 from vlmnav.scoring.learned.inputs import SCALAR_NAMES, InputSpec, network_input
 from vlmnav.scoring.learned.network import Layers, SubgoalModel
-from vlmnav.scoring.learned.ordering import first_subgoal_costs
+from vlmnav.scoring.learned.scorer import decision_costs as scorer_costs
 from vlmnav.scoring.learned.scorer import interpret_outputs, success_base_m
 from vlmnav.scoring.offline import fit_belief_temperature, softmax_beliefs
+from vlmnav.settings import LearnedScorerSettings
 
 #: The shipped architecture: about 160 000 weights, 5 ms for 8 candidates on one core.
 DEFAULT_LAYERS: Layers = {
@@ -41,12 +44,14 @@ DEFAULT_LAYERS: Layers = {
     "wide": [["patch", 3, 16], ["relu"], ["conv", 16, 32], ["relu"], ["pool"],
              ["conv", 32, 32], ["relu"], ["pool"]],
     "head": [["linear", 64 * 9 + 32 * 9 + len(SCALAR_NAMES), 128], ["relu"],
-             ["linear", 128, 64], ["relu"], ["linear", 64, 3]],
+             ["linear", 128, 64], ["relu"], ["linear", 64, 4]],
 }
 
 _LEFT = SCALAR_NAMES.index("robot_left_m")
 #: A choice's regret counts at most this much (a candidate with no true way counts this).
 MAX_REGRET_M = 30.0
+#: The true distance on of a candidate with no true way to the goal, for the to-go target.
+NO_WAY_M = 200.0
 
 
 @dataclass
@@ -97,16 +102,27 @@ def load_dataset(files: list[Path]) -> Dataset:
     return Dataset(**arrays, episodes=episodes)
 
 
-def targets(data: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(success, log cost ratio, log(1 + explore))`` per candidate (``float32``)."""
+def targets(data: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(success, log cost ratio, log(1 + explore), log to-go ratio)`` per candidate
+    (``float32``; a candidate with no true way on counts :data:`NO_WAY_M`)."""
     base = success_base_m(data.scalars)
+    to_go = true_to_go_m(data)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(data.success, np.log(np.maximum(data.success_m, 1e-3) / base), 0.0)
     return (
         data.success.astype(np.float32),
         np.clip(ratio, -1.0, 4.0).astype(np.float32),
         np.log1p(np.where(data.success, 0.0, data.explore_m)).astype(np.float32),
+        np.clip(np.log(np.maximum(to_go, 0.1) / base), -3.0, 4.0).astype(np.float32),
     )
+
+
+def true_to_go_m(data: Dataset) -> np.ndarray:
+    """The true distance on from each candidate to the goal (its true route less its
+    known geodesic), :data:`NO_WAY_M` where there is none."""
+    geo = data.scalars[:, SCALAR_NAMES.index("geodesic_m")].astype(float)
+    to_go = data.true_route_m.astype(float) - geo
+    return np.where(np.isfinite(to_go), to_go, NO_WAY_M)
 
 
 def torch_network(layers: Layers):
@@ -164,39 +180,56 @@ def fit_network(
     spec: InputSpec,
     layers: Layers = DEFAULT_LAYERS,
     epochs: int = 12,
-    batch: int = 256,
+    batch: int = 64,
     lr: float = 2e-3,
     seed: int = 0,
     log=print,
-    init: dict[str, np.ndarray] | None = None,
+    choice_weight: float = 0.2,
+    choice_temperature_m: float = 2.0,
 ) -> dict[str, np.ndarray]:
-    """Fit the network on ``train``; its weights as numpy arrays (the ``.npz`` keys)."""
+    """Fit the network on ``train``; its weights as numpy arrays (the ``.npz`` keys).
+
+    Batches hold ``batch`` whole decisions, so that besides each candidate's own losses
+    (module docstring) the choice between a decision's candidates is fitted too: with a
+    fourth output, the expected regret (metres, at most :data:`MAX_REGRET_M`) of a
+    softmax over ``geodesic + predicted distance on`` at ``choice_temperature_m``,
+    weighted ``choice_weight``. It is what the ``to_go`` decision minimises, and what the
+    oracle's choice has none of.
+    """
     import torch
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     net = torch_network(layers)
-    if init is not None:
-        net.load_state_dict({k: torch.from_numpy(v) for k, v in init.items()})
-    y_p, y_s, y_e = targets(train)
+    y_p, y_s, y_e, y_t = targets(train)
+    base = torch.from_numpy(success_base_m(train.scalars).astype(np.float32))
+    geo = torch.from_numpy(train.scalars[:, SCALAR_NAMES.index("geodesic_m")].astype(np.float32))
+    regret = torch.from_numpy(candidate_regrets(train).astype(np.float32))
+    groups = _groups(train.decision, train.decisions)
     opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
-    steps = epochs * math.ceil(len(train) / batch)
+    steps = epochs * math.ceil(len(groups) / batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.1)
     bce = torch.nn.BCEWithLogitsLoss()
     huber = torch.nn.SmoothL1Loss(reduction="none")
     for epoch in range(epochs):
-        order = rng.permutation(len(train))
+        order = rng.permutation(len(groups))
         net.train()
         total, count = 0.0, 0
         for start in range(0, len(order), batch):
-            idx = np.sort(order[start : start + batch])
+            chosen = [groups[d] for d in np.sort(order[start : start + batch])]
+            idx = np.concatenate(chosen)
             local, wide, scalars = batch_inputs(train, idx, spec, rng.random(len(idx)) < 0.5)
             out = net(torch.from_numpy(local), torch.from_numpy(wide), torch.from_numpy(scalars))
-            p, s, e = (torch.from_numpy(v[idx]) for v in (y_p, y_s, y_e))
+            p, s, e, to_go = (torch.from_numpy(v[idx]) for v in (y_p, y_s, y_e, y_t))
             loss = bce(out[:, 0], p)
             ok = p > 0.5
             loss = loss + (huber(out[:, 1], s) * ok).sum() / ok.sum().clamp(min=1)
             loss = loss + 0.5 * (huber(out[:, 2], e) * ~ok).sum() / (~ok).sum().clamp(min=1)
+            if out.shape[1] > 3:
+                loss = loss + huber(out[:, 3], to_go).mean()
+                if choice_weight:
+                    cost = geo[idx] + base[idx] * torch.exp(out[:, 3].clamp(-3.0, 4.0))
+                    loss = loss + choice_weight * _expected_regret(torch, cost, regret[idx], chosen, choice_temperature_m)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -205,6 +238,32 @@ def fit_network(
             count += len(idx)
         log(f"  epoch {epoch + 1}/{epochs}: loss {total / count:.4f}")
     return {k: v.detach().numpy().astype(np.float32) for k, v in net.state_dict().items()}
+
+
+def _expected_regret(torch, cost, regret, chosen: list[np.ndarray], temperature_m: float):
+    """Mean over the batch's decisions of ``sum_c softmax(-cost / T)_c regret_c``."""
+    sizes = [len(c) for c in chosen]
+    k = max(sizes)
+    rows = torch.full((len(sizes), k), float("inf"))
+    regrets = torch.zeros((len(sizes), k))
+    at = 0
+    for i, n in enumerate(sizes):
+        rows[i, :n] = cost[at : at + n]
+        regrets[i, :n] = regret[at : at + n]
+        at += n
+    weights = torch.softmax(-rows / temperature_m, dim=1)
+    return (weights * regrets).sum(dim=1).mean()
+
+
+def candidate_regrets(data: Dataset) -> np.ndarray:
+    """Per candidate, its true route over its decision's fastest (metres, at most
+    :data:`MAX_REGRET_M`; a candidate with no true way, or a decision with none, the cap)."""
+    out = np.full(len(data), MAX_REGRET_M)
+    for idx in _groups(data.decision, data.decisions):
+        t = data.true_route_m[idx].astype(float)
+        if np.isfinite(t).any():
+            out[idx] = np.minimum(np.nan_to_num(t - t[np.isfinite(t)].min(), nan=MAX_REGRET_M, posinf=MAX_REGRET_M), MAX_REGRET_M)
+    return out
 
 
 def predict(model: SubgoalModel, data: Dataset, batch: int = 1024) -> np.ndarray:
@@ -216,15 +275,14 @@ def predict(model: SubgoalModel, data: Dataset, batch: int = 1024) -> np.ndarray
     return np.concatenate(out)
 
 
-def decision_costs(data: Dataset, raw: np.ndarray) -> list[np.ndarray]:
-    """Per decision, each candidate's expected cost of heading for it first (metres)."""
-    base = success_base_m(data.scalars)
-    p, success, explore = interpret_outputs(raw, base)
-    geo = data.scalars[:, SCALAR_NAMES.index("geodesic_m")].astype(float)
+def decision_costs(data: Dataset, raw: np.ndarray, settings: LearnedScorerSettings | None = None) -> list[np.ndarray]:
+    """Per decision, each candidate's cost as the scorer reckons it (metres): the scorer's
+    own :func:`~vlmnav.scoring.learned.scorer.decision_costs`, with ``settings``."""
+    settings = settings or LearnedScorerSettings()
     costs = []
     for d, idx in enumerate(_groups(data.decision, data.decisions)):
         n = len(idx)
-        costs.append(first_subgoal_costs(p[idx], success[idx], explore[idx], geo[idx], data.between_m[d, :n, :n]))
+        costs.append(scorer_costs(raw[idx], data.scalars[idx], data.between_m[d, :n, :n], settings).cost_m)
     return costs
 
 
@@ -255,10 +313,13 @@ def fastest_sets(data: Dataset, within_m: float = 0.5) -> list[np.ndarray]:
     return out
 
 
-def calibrate(data: Dataset, raw: np.ndarray, within_m: float = 0.5) -> float:
-    """The temperature (metres) of the beliefs ``softmax(-cost / T)`` that maximises the
-    likelihood of the fastest candidates on ``data``'s decisions of two or more candidates."""
-    costs, fastest = decision_costs(data, raw), fastest_sets(data, within_m)
+def calibrate(
+    data: Dataset, raw: np.ndarray, settings: LearnedScorerSettings | None = None, within_m: float = 0.5
+) -> float:
+    """The temperature (metres) of the beliefs ``softmax(-cost / T)`` (the costs as
+    ``settings`` reckon them) that maximises the likelihood of the fastest candidates on
+    ``data``'s decisions of two or more candidates."""
+    costs, fastest = decision_costs(data, raw, settings), fastest_sets(data, within_m)
     keep = [i for i, c in enumerate(costs) if len(c) > 1 and fastest[i].any() and not fastest[i].all()]
     c, f = padded([costs[i] for i in keep], [fastest[i].astype(float) for i in keep], 0.0)
     return fit_belief_temperature(c, f > 0.5)
@@ -302,10 +363,14 @@ def reliability(prob: np.ndarray, outcome: np.ndarray, bins: int = 10) -> tuple[
     return float(ece), table
 
 
-def evaluate(model: SubgoalModel, data: Dataset, within_m: float = 0.5) -> dict[str, Any]:
+def evaluate(
+    model: SubgoalModel, data: Dataset, settings: LearnedScorerSettings | None = None, within_m: float = 0.5
+) -> dict[str, Any]:
     """What the model card reports on ``data``: the probability's AUC, log-loss and
     calibration; the cost estimates' errors; the beliefs' calibration; the regret per
-    decision of the model's choice, of the structural scorer's and of straight on."""
+    decision of the model's choice (as ``settings`` has it decide), of the structural
+    scorer's and of straight on."""
+    settings = settings or LearnedScorerSettings()
     raw = predict(model, data)
     base = success_base_m(data.scalars)
     p, success, explore = interpret_outputs(raw, base)
@@ -315,7 +380,7 @@ def evaluate(model: SubgoalModel, data: Dataset, within_m: float = 0.5) -> dict[
     ece, table = reliability(p, ok)
     s_err = success[ok] - data.success_m[ok]
     e_err = explore[~ok] - data.explore_m[~ok]
-    costs = decision_costs(data, raw)
+    costs = decision_costs(data, raw, settings)
     fastest = fastest_sets(data, within_m)
     groups = _groups(data.decision, data.decisions)
     proj = SCALAR_NAMES.index("projection")
@@ -350,13 +415,21 @@ def evaluate(model: SubgoalModel, data: Dataset, within_m: float = 0.5) -> dict[
                             "mae_route_estimate": round(float(np.abs(base[ok] - data.success_m[ok]).mean()), 2)},
         "explore_m_error": {"mae": round(float(np.abs(e_err).mean()), 2) if len(e_err) else None,
                             "median_abs": round(float(np.median(np.abs(e_err))), 2) if len(e_err) else None},
+        "to_go_m_error": _to_go_error(data, raw, base),
         "beliefs": {"temperature_m": model.temperature_m, "top_belief_ece": round(belief_ece, 3),
                     "reliability": belief_table},
         "regret_per_decision": summary,
     }
 
 
-def write_model(path: Path, spec: InputSpec, layers: Layers, weights, temperature_m: float, meta) -> SubgoalModel:
-    model = SubgoalModel(spec, layers, weights, temperature_m, meta)
-    model.save(path)
-    return model
+def _to_go_error(data: Dataset, raw: np.ndarray, base: np.ndarray) -> dict[str, float] | None:
+    """The predicted true distance on against the truth (a model with that output), beside
+    the route estimate's error, over the candidates with a true way on."""
+    if raw.shape[1] < 4:
+        return None
+    truth = data.true_route_m.astype(float) - data.scalars[:, SCALAR_NAMES.index("geodesic_m")]
+    ok = np.isfinite(truth)
+    predicted = base * np.exp(np.clip(raw[:, 3], -3.0, 4.0))
+    err = predicted[ok] - truth[ok]
+    return {"mae": round(float(np.abs(err).mean()), 2), "median_abs": round(float(np.median(np.abs(err))), 2),
+            "mae_route_estimate": round(float(np.abs(base[ok] - truth[ok]).mean()), 2)}

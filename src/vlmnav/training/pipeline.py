@@ -6,8 +6,8 @@
    ``validation`` split and procedural offices with seeds from 2000 on. The 17
    development buildings, the Willow Garage office and the evaluation's procedural
    seeds (1 to 10) are neither: they are for the benchmarks.
-2. **Round 0.** One episode per training world with the oracle driving (a random
-   candidate at 30 % of the decisions) and one with the structural offline scorer (15 %).
+2. **Round 0.** One episode per training world, driven in turn by the oracle (a random
+   candidate at 30 % of the decisions) and by the structural offline scorer (15 %).
 3. **Fit** the network on every round so far (:mod:`vlmnav.training.fit`).
 4. **Rounds 1 ..** One episode per training world with the model just fitted driving
    (10 %): the states it leads itself into, as DAgger collects them. Fit again.
@@ -38,7 +38,7 @@ from vlmnav.training.floorplans import PREFIX, choose_plans, read_index
 
 FIRST_TRAINING_SEED = 1000
 FIRST_VALIDATION_SEED = 2000
-OFFICE_SIZES = ((40, 30), (60, 40), (30, 24))
+OFFICE_SIZES = ((40, 30), (60, 40), (30, 24), (80, 50))
 HOUSE_SIZES = ("20x15", "16x12", "24x16")
 
 
@@ -49,13 +49,13 @@ class TrainingPlan:
     floorplans: str
     out: str
     seed: int = 0
-    houses: int = 900
-    offices: int = 120
-    procedural_houses: int = 80
+    houses: int = 1400
+    offices: int = 400
+    procedural_houses: int = 100
     validation_houses: int = 60
     validation_offices: int = 20
     rounds: int = 1
-    epochs: int = 12
+    epochs: int = 10
     jobs: int = 2
     min_floor_m2: float = 50.0
 
@@ -82,11 +82,14 @@ def _seed(*parts: Any) -> int:
     return zlib.crc32(json.dumps(parts).encode())
 
 
-def collection(plan: TrainingPlan, folder: str, worlds, behaviours, model: str | None) -> list[EpisodeJob]:
-    """The jobs of one collection: each world with each ``(behaviour, epsilon)``."""
+def collection(
+    plan: TrainingPlan, folder: str, worlds, behaviours, model: str | None, each: bool = True
+) -> list[EpisodeJob]:
+    """The jobs of one collection: each world with each ``(behaviour, epsilon)``, or
+    (``each=False``) with one of them in turn."""
     jobs = []
-    for world, distances in worlds:
-        for behaviour, epsilon in behaviours:
+    for i, (world, distances) in enumerate(worlds):
+        for behaviour, epsilon in (behaviours if each else [behaviours[i % len(behaviours)]]):
             seed = _seed(plan.seed, folder, world, behaviour)
             name = f"{zlib.crc32(f'{world}/{behaviour}'.encode()):08x}.npz"
             jobs.append(EpisodeJob(
@@ -142,7 +145,7 @@ def train(plan: TrainingPlan, write: str | None = None, log=print) -> SubgoalMod
     model: SubgoalModel | None = None
     for r in range(plan.rounds + 1):
         behaviours = [("oracle", 0.3), ("structural", 0.15)] if r == 0 else [("learned", 0.1)]
-        jobs = collection(plan, f"round{r}", train_worlds, behaviours, str(model_path) if model_path else None)
+        jobs = collection(plan, f"round{r}", train_worlds, behaviours, str(model_path) if model_path else None, each=False)
         files += run_collection(jobs, plan.jobs, log, f"round {r}")
         data = load_dataset(files)
         log(f"round {r}: {data.decisions} decisions, {len(data)} candidates from {len(files)} episodes")

@@ -218,5 +218,5 @@ def _check_shapes(model: SubgoalModel) -> None:
         np.zeros((1, 3, s.wide_px, s.wide_px), np.float32),
         np.zeros((1, len(SCALAR_NAMES)), np.float32),
     )
-    if out.shape != (1, 3):
-        raise ValueError(f"the network gives {out.shape[1]} outputs, not 3")
+    if out.shape not in ((1, 3), (1, 4)):
+        raise ValueError(f"the network gives {out.shape[1]} outputs, not 3 or 4")

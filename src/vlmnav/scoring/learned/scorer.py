@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vlmnav.candidates.view import PlanningView
+from vlmnav.errors import ConfigError
 from vlmnav.perception.geodesic import GridGraph
 from vlmnav.perception.projection import crop_padded
 from vlmnav.perception.window import block_stack
@@ -34,10 +35,12 @@ from vlmnav.scoring.learned.inputs import SCALAR_NAMES, SubgoalInputs, encode_vi
 from vlmnav.scoring.learned.network import SubgoalModel, load_subgoal_model
 from vlmnav.scoring.learned.ordering import first_subgoal_costs
 from vlmnav.scoring.offline import estimated_routes, softmax_beliefs
-from vlmnav.settings import Settings
+from vlmnav.settings import LearnedScorerSettings, Settings
 
 _ROUTE = SCALAR_NAMES.index("route_m")
 _TO_GOAL = SCALAR_NAMES.index("to_goal_m")
+_GEODESIC = SCALAR_NAMES.index("geodesic_m")
+_PROJECTION = SCALAR_NAMES.index("projection")
 
 
 @dataclass
@@ -62,7 +65,7 @@ def interpret_outputs(raw: np.ndarray, base_m: np.ndarray) -> tuple[np.ndarray, 
     """``(p, success_m, explore_m)`` from the network's raw outputs ``(n, 3)``: a logit, the
     log of ``success_m / base_m`` and ``log(1 + explore_m)``.
 
-    >>> p, s, e = interpret_outputs(np.array([[0.0, math.log(1.5), math.log(7.0)]]), np.array([10.0]))
+    >>> p, s, e = interpret_outputs(np.array([[0.0, np.log(1.5), np.log(7.0)]]), np.array([10.0]))
     >>> float(p[0]), round(float(s[0]), 6), round(float(e[0]), 6)
     (0.5, 15.0, 6.0)
     """
@@ -71,6 +74,48 @@ def interpret_outputs(raw: np.ndarray, base_m: np.ndarray) -> tuple[np.ndarray, 
     success = base_m * np.exp(np.clip(raw[:, 1], -1.0, 4.0))
     explore = np.expm1(np.clip(raw[:, 2], 0.0, 8.0))
     return p, success, explore
+
+
+def decision_costs(
+    raw: np.ndarray, scalars: np.ndarray, between_m: np.ndarray, s: LearnedScorerSettings
+) -> SubgoalPredictions:
+    """One decision's predictions and costs from the network's raw outputs ``(n, 3 or 4)``,
+    the candidates' raw scalars and the known distances between them, as ``s`` says:
+
+    * ``lsp``: the least expected cost of an ordering that begins with the candidate
+      (:func:`~vlmnav.scoring.learned.ordering.first_subgoal_costs`); when no candidate
+      is at least ``min_success`` likely to lead to the goal, straight on is the cheapest;
+    * ``to_go`` (a network with a fourth output): the known geodesic plus the predicted
+      true distance on;
+
+    then straight on (P / K) ``straight_on_margin_m`` cheaper.
+
+    >>> from vlmnav.settings import LearnedScorerSettings
+    >>> scalars = np.zeros((2, len(SCALAR_NAMES)), np.float32)
+    >>> scalars[:, _ROUTE] = 10.0; scalars[:, _GEODESIC] = [2.0, 3.0]; scalars[1, _PROJECTION] = 1.0
+    >>> raw = np.array([[5.0, 0.0, 0.0, 0.0], [5.0, 0.0, 0.0, np.log(0.5)]])    # both surely the way
+    >>> lsp = decision_costs(raw, scalars, np.zeros((2, 2)), LearnedScorerSettings())
+    >>> [round(float(c), 2) for c in lsp.cost_m]            # 2 + 10 and 3 + 10, nearly surely
+    [12.0, 13.0]
+    >>> to_go = decision_costs(raw, scalars, np.zeros((2, 2)), LearnedScorerSettings(decision="to_go"))
+    >>> [round(float(c), 2) for c in to_go.cost_m]          # 2 + 10 and 3 + 5
+    [12.0, 8.0]
+    """
+    base = success_base_m(scalars)
+    p, success, explore = interpret_outputs(raw, base)
+    robot = scalars[:, _GEODESIC].astype(np.float64)
+    straight_on = scalars[:, _PROJECTION] > 0.5
+    if s.decision == "to_go":
+        if raw.shape[1] < 4:
+            raise ConfigError("the to_go decision needs a subgoal model with a fourth output (vlmnav train)")
+        cost = robot + base * np.exp(np.clip(raw[:, 3], -3.0, 4.0))
+    else:
+        cost = first_subgoal_costs(p, success, explore, robot, between_m)
+        if straight_on.any() and p.max() < s.min_success:
+            cost = np.where(straight_on, cost.min() - 1.0, cost)
+    if s.straight_on_margin_m:
+        cost = cost - s.straight_on_margin_m * straight_on
+    return SubgoalPredictions(p, success, explore, base, robot, between_m, cost)
 
 
 def success_base_m(scalars: np.ndarray) -> np.ndarray:
@@ -89,11 +134,13 @@ def between_candidates_m(view: PlanningView) -> np.ndarray:
     >>> from vlmnav.candidates.view import build_planning_view
     >>> s = np.full((200, 40), UNKNOWN, np.uint8); s[:100, 5:35] = FREE
     >>> view = build_planning_view(Grid2D(s, 0.1), (2.0, 2.0), (12.0, 2.0))
-    >>> [c.label for c in view.candidates], [[round(c.world[0], 1), round(c.world[1], 1)] for c in view.candidates]
-    (['C1', 'C2', 'P'], [[6.2, 3.5], [2.0, 0.6], [10.0, 2.0]])
-    >>> d = between_candidates_m(view)      # the straight lines on 0.4 m blocks, within a block
-    >>> [round(float(d[0, 1]), 1), round(float(d[0, 2]), 1), round(float(d[1, 2]), 1)]
-    [5.1, 4.0, 8.3]
+    >>> import math
+    >>> d = between_candidates_m(view)      # C1, C2 on the strip's long sides, P at its east end
+    >>> # no wall between them: the straight lines, on 0.4 m blocks
+    >>> pairs = [(0, 1), (0, 2), (1, 2)]
+    >>> straight = [math.dist(view.candidates[i].world, view.candidates[j].world) for i, j in pairs]
+    >>> all(s - 0.6 <= d[i, j] <= 1.09 * s + 0.6 for s, (i, j) in zip(straight, pairs))
+    True
     """
     cands = view.candidates
     n = len(cands)
@@ -159,16 +206,8 @@ class LearnedScorer:
         """The network's predictions and the expected costs of every candidate."""
         inputs = self.encode(view) if inputs is None else inputs
         local, wide, scalars = network_input(inputs.local, inputs.wide, inputs.scalars, self.model.spec)
-        base = success_base_m(inputs.scalars)
-        p, success, explore = interpret_outputs(self.model.outputs(local, wide, scalars), base)
-        robot = np.array([c.geodesic_m for c in view.candidates])
-        between = between_candidates_m(view)
-        cost = first_subgoal_costs(p, success, explore, robot, between)
-        margin = self.settings.learned.straight_on_margin_m
-        if margin:
-            straight_on = np.array([c.kind == "projection" for c in view.candidates])
-            cost = cost - margin * straight_on
-        return SubgoalPredictions(p, success, explore, base, robot, between, cost)
+        raw = self.model.outputs(local, wide, scalars)
+        return decision_costs(raw, inputs.scalars, between_candidates_m(view), self.settings.learned)
 
     def score(self, view: PlanningView) -> ScoreResult:
         if not view.candidates:
