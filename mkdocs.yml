@@ -77,6 +77,7 @@ nav:
   - Simulator: simulator.md
   - Benchmarks: benchmarks.md
   - Offline scorer: offline-scorer.md
+  - Learned scorer: learned-scorer.md
   - Results: results.md
   - Command line: cli.md
   - API reference:
@@ -89,5 +90,6 @@ nav:
       - Rendering: reference/render.md
       - Simulator: reference/sim.md
       - Benchmarks: reference/bench.md
+      - Training: reference/training.md
   - Research scripts: research.md
   - Changelog: changelog.md

@@ -1,5 +1,6 @@
 """The offline structural scorer: rooms, corridors, dead ends and progress, from the view alone."""
 
+import dataclasses
 import inspect
 import math
 from dataclasses import replace
@@ -296,14 +297,20 @@ def test_the_bundled_beliefs_are_calibrated_not_one_hot():
     assert ece < 0.08
 
 
-def test_the_ground_truth_cannot_reach_the_scorer():
+@pytest.mark.parametrize("which", ["structural", "learned"])
+def test_the_ground_truth_cannot_reach_the_scorer(which):
     # The scorer is built from settings only and scores a planning view only.
-    # (the model is weights only: an OfflineModel holds numbers, no map)
-    assert list(inspect.signature(OfflineScorer).parameters) == ["settings", "model"]
+    # (the models are weights only: an OfflineModel or a SubgoalModel holds numbers, no map)
+    from vlmnav.scoring.learned.network import SubgoalModel
+    from vlmnav.scoring.learned.scorer import LearnedScorer
+
+    cls = OfflineScorer if which == "structural" else LearnedScorer
+    assert list(inspect.signature(cls).parameters) == ["settings", "model"]
     assert set(OfflineModel.model_fields) == {"features", "weights", "temperature_m", "fitted"}
-    assert list(inspect.signature(OfflineScorer.score).parameters) == ["self", "view"]
-    scorer = OfflineScorer()
-    assert isinstance(scorer, Scorer) and scorer.name == "offline"
+    assert [f.name for f in dataclasses.fields(SubgoalModel)] == ["spec", "layers", "weights", "temperature_m", "meta"]
+    assert list(inspect.signature(cls.score).parameters) == ["self", "view"]
+    scorer = cls()
+    assert isinstance(scorer, Scorer) and scorer.name == {"structural": "offline", "learned": "learned"}[which]
     # Two different worlds that look the same from where the robot stands: the second is
     # the Willow office with every cell the sensor did not see turned into open floor.
     truth = load_map("willow-2d")

@@ -1,22 +1,26 @@
-"""The learned subgoal scorer: Learning over Subgoals Planning on the robot's map.
+"""The learned subgoal scorer: what a network trained on floor plans expects of each candidate.
 
 For every candidate the network (:mod:`~vlmnav.scoring.learned.network`) reads the
 candidate's crops of the observed map and a few numbers (:mod:`~vlmnav.scoring.learned.inputs`)
-and predicts, as LSP does (Stein, Bradley, Roy, CoRL 2018):
+and predicts, as Learning over Subgoals Planning does (LSP: Stein, Bradley, Roy, CoRL 2018):
 
 * ``p`` -- the probability that the unknown space beyond the candidate leads to the goal;
-* ``success_m`` -- the expected cost from the candidate on to the goal if it does, as a
+* ``success_m`` -- the cost from the candidate on to the goal through it if it does, as a
   multiple of the route estimated through space not seen occupied
   (:func:`~vlmnav.scoring.offline.estimated_routes`);
-* ``explore_m`` -- the expected cost of exploring beyond it and coming back if it does not.
+* ``explore_m`` -- the cost of exploring beyond it and coming back if it does not;
 
-With the known distances from the robot and between the candidates, the expected cost
-of heading for a candidate first is the least expected cost of an ordering that begins
-with it (:func:`~vlmnav.scoring.learned.ordering.first_subgoal_costs`). Beliefs are a
-softmax over those costs, with a temperature calibrated on held-out decisions of
-buildings never trained on: a belief is the chance that the candidate's way is the
-fastest. The model was trained (``vlmnav train``) on HouseExpo floor plans and
-procedural offices only; it reads nothing but the planning view.
+and, beside them, ``to_go_m``: the true distance from the candidate on to the goal,
+through known space or unknown, the number the oracle chooses by.
+
+Two decision rules use them (``learned.decision``, :func:`decision_costs`): ``lsp``, the
+least expected cost over orderings of the candidates
+(:func:`~vlmnav.scoring.learned.ordering.first_subgoal_costs`), and ``to_go``, the known
+geodesic plus the predicted distance on. Beliefs are a softmax over the costs, with a
+temperature calibrated on held-out decisions of buildings never trained on: a belief is
+the chance that the candidate's way is the fastest. The model was trained (``vlmnav
+train``) on HouseExpo floor plans and procedural buildings only; it reads nothing but
+the planning view.
 """
 
 from __future__ import annotations
@@ -47,9 +51,11 @@ _PROJECTION = SCALAR_NAMES.index("projection")
 class SubgoalPredictions:
     """One view's predictions and costs, per candidate (metres; ``p`` a probability).
 
-    ``base_m`` is what ``success_m`` is a multiple of (the route estimate, or the
-    straight line where seen walls block every way); ``cost_m`` the expected cost of
-    heading for the candidate first (straight on's preference included).
+    ``base_m`` is what ``success_m`` and ``to_go_m`` are multiples of (the route
+    estimate, or the straight line where seen walls block every way); ``to_go_m`` the
+    predicted true distance on to the goal (``None``: a model without that output);
+    ``cost_m`` the cost of heading for the candidate first as the decision rule
+    reckons it (straight on's preference included).
     """
 
     p: np.ndarray
@@ -59,6 +65,7 @@ class SubgoalPredictions:
     robot_m: np.ndarray
     between_m: np.ndarray
     cost_m: np.ndarray
+    to_go_m: np.ndarray | None = None
 
 
 def interpret_outputs(raw: np.ndarray, base_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -94,7 +101,7 @@ def decision_costs(
     >>> scalars = np.zeros((2, len(SCALAR_NAMES)), np.float32)
     >>> scalars[:, _ROUTE] = 10.0; scalars[:, _GEODESIC] = [2.0, 3.0]; scalars[1, _PROJECTION] = 1.0
     >>> raw = np.array([[5.0, 0.0, 0.0, 0.0], [5.0, 0.0, 0.0, np.log(0.5)]])    # both surely the way
-    >>> lsp = decision_costs(raw, scalars, np.zeros((2, 2)), LearnedScorerSettings())
+    >>> lsp = decision_costs(raw, scalars, np.zeros((2, 2)), LearnedScorerSettings(decision="lsp"))
     >>> [round(float(c), 2) for c in lsp.cost_m]            # 2 + 10 and 3 + 10, nearly surely
     [12.0, 13.0]
     >>> to_go = decision_costs(raw, scalars, np.zeros((2, 2)), LearnedScorerSettings(decision="to_go"))
@@ -105,17 +112,18 @@ def decision_costs(
     p, success, explore = interpret_outputs(raw, base)
     robot = scalars[:, _GEODESIC].astype(np.float64)
     straight_on = scalars[:, _PROJECTION] > 0.5
+    to_go = base * np.exp(np.clip(raw[:, 3], -3.0, 4.0)) if raw.shape[1] > 3 else None
     if s.decision == "to_go":
-        if raw.shape[1] < 4:
+        if to_go is None:
             raise ConfigError("the to_go decision needs a subgoal model with a fourth output (vlmnav train)")
-        cost = robot + base * np.exp(np.clip(raw[:, 3], -3.0, 4.0))
+        cost = robot + to_go
     else:
         cost = first_subgoal_costs(p, success, explore, robot, between_m)
         if straight_on.any() and p.max() < s.min_success:
             cost = np.where(straight_on, cost.min() - 1.0, cost)
     if s.straight_on_margin_m:
         cost = cost - s.straight_on_margin_m * straight_on
-    return SubgoalPredictions(p, success, explore, base, robot, between_m, cost)
+    return SubgoalPredictions(p, success, explore, base, robot, between_m, cost, to_go)
 
 
 def success_base_m(scalars: np.ndarray) -> np.ndarray:
@@ -188,7 +196,7 @@ class LearnedScorer:
     >>> result = LearnedScorer().score(view)
     >>> sorted(result.beliefs) == view.labels, round(sum(result.beliefs.values()), 6)
     (True, 1.0)
-    >>> "likely to lead to the goal" in result.scores[0].justifications[0]
+    >>> "expected on to the goal" in result.scores[0].justifications[0]
     True
     """
 
@@ -230,13 +238,17 @@ def describe(pr: SubgoalPredictions, i: int) -> str:
     """The justification of candidate ``i``: the learned evidence in words.
 
     >>> pr = SubgoalPredictions(np.array([0.62]), np.array([14.2]), np.array([3.0]), np.array([11.0]),
-    ...                         np.array([4.5]), np.zeros((1, 1)), np.array([22.4]))
+    ...                         np.array([4.5]), np.zeros((1, 1)), np.array([22.4]), np.array([17.9]))
     >>> describe(pr, 0)
-    '62 % likely to lead to the goal; 14 m expected beyond if it does (11 m estimated through unknown space), 3 m to explore and come back if not; 4.5 m from the robot; expected cost 22.4 m'
+    '17.9 m expected on to the goal (11.0 m estimated through space not seen occupied); 62 % likely to lead there through the unknown beyond, 14 m if it does, 3 m to explore and come back if not; 4.5 m from the robot; cost 22.4 m'
     """
+    on = "" if pr.to_go_m is None else (
+        f"{pr.to_go_m[i]:.1f} m expected on to the goal ({pr.base_m[i]:.1f} m estimated through space "
+        "not seen occupied); "
+    )
     return (
-        f"{pr.p[i]:.0%}".replace("%", " %")
-        + f" likely to lead to the goal; {pr.success_m[i]:.0f} m expected beyond if it does "
-        f"({pr.base_m[i]:.0f} m estimated through unknown space), {pr.explore_m[i]:.0f} m to explore "
-        f"and come back if not; {pr.robot_m[i]:.1f} m from the robot; expected cost {pr.cost_m[i]:.1f} m"
+        on + f"{pr.p[i]:.0%}".replace("%", " %")
+        + f" likely to lead there through the unknown beyond, {pr.success_m[i]:.0f} m if it does, "
+        f"{pr.explore_m[i]:.0f} m to explore and come back if not; {pr.robot_m[i]:.1f} m from the robot; "
+        f"cost {pr.cost_m[i]:.1f} m"
     )
