@@ -8,7 +8,7 @@ measured, never tuned on. One sampled pair per world (detour ratio at least 1.3,
 apart in houses, 6 m in those too small; 15 m in offices, or 10 m), every planner on
 the same pairs and seeds.
 
-    python benchmarks/tune_learned.py --out runs/tune-learned --houses 60 --offices 20 \\
+    python research/tune_learned.py --out runs/tune-learned --houses 60 --offices 20 \\
         --variant margin3 learned.straight_on_margin_m=3 --variant mine learned.model=runs/train/subgoal_model.npz
 
 Prints per group success, excess removed against ``dynus`` (with its 95 % bootstrap

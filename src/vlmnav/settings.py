@@ -411,12 +411,12 @@ class LearnedScorerSettings(_Section):
         None, description="A trained subgoal model (.npz, vlmnav train) to use instead of the bundled one."
     )
     straight_on_margin_m: float = Field(
-        0.0,
+        4.0,
         description="Metres taken off straight on's expected cost (P/K, the way the baseline heads): "
         "a frontier must promise that much more to be chosen over it.",
     )
     decision: Literal["lsp", "to_go"] = Field(
-        "to_go",
+        "lsp",
         description="'lsp': the least expected cost over orderings of the candidates; 'to_go': the "
         "known geodesic plus the predicted true distance on (a model with that output).",
     )

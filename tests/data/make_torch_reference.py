@@ -10,9 +10,6 @@ layer types change:
 from pathlib import Path
 
 import numpy as np
-import torch
-
-from vlmnav.training.fit import torch_network
 
 LAYERS = {
     "local": [["patch", 3, 4], ["relu"], ["conv", 4, 5], ["relu"], ["pool"], ["conv", 5, 6], ["relu"], ["pool"]],
@@ -22,6 +19,10 @@ LAYERS = {
 
 
 def main() -> None:
+    import torch  # here, so that the test can import LAYERS without PyTorch
+
+    from vlmnav.training.fit import torch_network
+
     torch.manual_seed(0)
     net = torch_network(LAYERS)
     for p in net.parameters():  # biases too, so that they are tested

@@ -9,15 +9,19 @@
 2. **Round 0.** One episode per training world, driven in turn by the oracle (a random
    candidate at 30 % of the decisions) and by the structural offline scorer (15 %).
 3. **Fit** the network on every round so far (:mod:`vlmnav.training.fit`).
-4. **Rounds 1 ..** One episode per training world with the model just fitted driving
-   (10 %): the states it leads itself into, as DAgger collects them. Fit again.
+4. **Rounds 1 ..** One episode in every ``dagger_every``-th training world with the model
+   just fitted driving (10 %): the states it leads itself into, as DAgger collects them.
+   Fit again, on every round.
 5. **Validation.** Episodes on the validation worlds with the structural scorer and
    with the final model driving; the beliefs' temperature is calibrated there, and the
    model card's figures are measured there.
 
 Everything lands in ``OUT``: the episode files of each round (a second run skips the
-episodes already there, so a killed run resumes), each round's model, ``card.json``
-and the final ``subgoal_model.npz``.
+episodes already there, so a killed run resumes), each round's model (kept too: run
+again, only what is missing is done, and the temperature and card are made again with
+the decision rule of the settings of the time), ``card.json``, the final
+``subgoal_model.npz`` and ``minutes.json`` (each run's wall time: the card's minutes are
+their total, so a resumed training counts whole).
 """
 
 from __future__ import annotations
@@ -32,7 +36,8 @@ from typing import Any
 
 from vlmnav.errors import ConfigError
 from vlmnav.scoring.learned.inputs import InputSpec
-from vlmnav.scoring.learned.network import SubgoalModel
+from vlmnav.scoring.learned.network import SubgoalModel, load_subgoal_model
+from vlmnav.settings import Settings
 from vlmnav.training.collect import EpisodeJob, run_job
 from vlmnav.training.floorplans import PREFIX, choose_plans, read_index
 
@@ -49,12 +54,13 @@ class TrainingPlan:
     floorplans: str
     out: str
     seed: int = 0
-    houses: int = 1400
-    offices: int = 400
+    houses: int = 1200
+    offices: int = 250
     procedural_houses: int = 100
     validation_houses: int = 60
     validation_offices: int = 20
-    rounds: int = 1
+    rounds: int = 0
+    dagger_every: int = 2
     epochs: int = 10
     jobs: int = 2
     min_floor_m2: float = 50.0
@@ -137,6 +143,7 @@ def train(plan: TrainingPlan, write: str | None = None, log=print) -> SubgoalMod
     out.mkdir(parents=True, exist_ok=True)
     (out / "plan.json").write_text(json.dumps(plan.__dict__, indent=1))
     spec = InputSpec()
+    settings = Settings()  # the scorer's decision rule, as the model is calibrated and measured with
     t_start = time.perf_counter()
     train_worlds = training_worlds(plan, "train")
     log(f"{len(train_worlds)} training worlds")
@@ -145,25 +152,31 @@ def train(plan: TrainingPlan, write: str | None = None, log=print) -> SubgoalMod
     model: SubgoalModel | None = None
     for r in range(plan.rounds + 1):
         behaviours = [("oracle", 0.3), ("structural", 0.15)] if r == 0 else [("learned", 0.1)]
-        jobs = collection(plan, f"round{r}", train_worlds, behaviours, str(model_path) if model_path else None, each=False)
+        worlds = train_worlds if r == 0 else train_worlds[r % plan.dagger_every :: plan.dagger_every]
+        jobs = collection(plan, f"round{r}", worlds, behaviours, str(model_path) if model_path else None, each=False)
         files += run_collection(jobs, plan.jobs, log, f"round {r}")
+        model_path = out / f"model_round{r}.npz"
+        if model_path.exists():  # fitted by an earlier run of the same plan
+            model = load_subgoal_model(model_path)
+            continue
         data = load_dataset(files)
         log(f"round {r}: {data.decisions} decisions, {len(data)} candidates from {len(files)} episodes")
         weights = fit_network(data, spec, DEFAULT_LAYERS, plan.epochs, seed=plan.seed + r, log=log)
         model = SubgoalModel(spec, DEFAULT_LAYERS, weights, 2.0, {})
-        model_path = model.save(out / f"model_round{r}.npz")
+        model.save(model_path)
         del data
     assert model is not None and model_path is not None
     val_worlds = training_worlds(plan, "validation")
     jobs = collection(plan, "validation", val_worlds, [("structural", 0.0), ("learned", 0.0)], str(model_path))
     val = load_dataset(run_collection(jobs, plan.jobs, log, "validation"))
-    model.temperature_m = calibrate(val, predict(model, val))
-    card = evaluate(model, val)
+    model.temperature_m = calibrate(val, predict(model, val), settings.learned)
+    card = evaluate(model, val, settings.learned)
     card["validation_episodes"] = _episode_summary(val.episodes)
-    minutes = (time.perf_counter() - t_start) / 60
+    minutes = _add_minutes(out, (time.perf_counter() - t_start) / 60)
     model.meta = {
         "how": "vlmnav train: Learning over Subgoals Planning labels from the truth of training "
-        "worlds, a CNN fitted with PyTorch (binary cross-entropy and Huber losses), DAgger rounds",
+        "worlds, a CNN fitted with PyTorch (binary cross-entropy, Huber and expected-regret losses), "
+        f"{plan.rounds} DAgger round{'' if plan.rounds == 1 else 's'} after the first",
         "command": _command(plan),
         "training_worlds": {
             "houseexpo_plans": plan.houses, "procedural_offices": plan.offices,
@@ -174,7 +187,7 @@ def train(plan: TrainingPlan, write: str | None = None, log=print) -> SubgoalMod
             "first_seed": FIRST_VALIDATION_SEED,
         },
         "validation": card,
-        "minutes": round(minutes, 1),
+        "minutes": round(minutes, 1),  # every run on OUT until now: a resumed training counts whole
     }
     final = model.save(out / "subgoal_model.npz")
     (out / "card.json").write_text(json.dumps(model.meta, indent=1))
@@ -183,6 +196,15 @@ def train(plan: TrainingPlan, write: str | None = None, log=print) -> SubgoalMod
         model.save(write)
         log(f"wrote {write}")
     return model
+
+
+def _add_minutes(out: Path, minutes: float) -> float:
+    """Record one run's wall time in ``OUT/minutes.json``; the total of every run on ``OUT``."""
+    path = out / "minutes.json"
+    runs = json.loads(path.read_text())["runs"] if path.exists() else []
+    runs.append(round(minutes, 1))
+    path.write_text(json.dumps({"runs": runs}))
+    return sum(runs)
 
 
 def _episode_summary(episodes: list[dict[str, Any]]) -> dict[str, Any]:
@@ -203,5 +225,5 @@ def _command(plan: TrainingPlan) -> str:
         f"vlmnav train --floorplans FLOORPLANS --out OUT --seed {plan.seed} --houses {plan.houses} "
         f"--offices {plan.offices} --procedural-houses {plan.procedural_houses} "
         f"--validation-houses {plan.validation_houses} --validation-offices {plan.validation_offices} "
-        f"--rounds {plan.rounds} --epochs {plan.epochs}"
+        f"--rounds {plan.rounds} --dagger-every {plan.dagger_every} --epochs {plan.epochs}"
     )

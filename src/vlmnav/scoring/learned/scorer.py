@@ -101,12 +101,15 @@ def decision_costs(
     >>> scalars = np.zeros((2, len(SCALAR_NAMES)), np.float32)
     >>> scalars[:, _ROUTE] = 10.0; scalars[:, _GEODESIC] = [2.0, 3.0]; scalars[1, _PROJECTION] = 1.0
     >>> raw = np.array([[5.0, 0.0, 0.0, 0.0], [5.0, 0.0, 0.0, np.log(0.5)]])    # both surely the way
-    >>> lsp = decision_costs(raw, scalars, np.zeros((2, 2)), LearnedScorerSettings(decision="lsp"))
+    >>> lsp = decision_costs(raw, scalars, np.zeros((2, 2)), LearnedScorerSettings(decision="lsp", straight_on_margin_m=0))
     >>> [round(float(c), 2) for c in lsp.cost_m]            # 2 + 10 and 3 + 10, nearly surely
     [12.0, 13.0]
-    >>> to_go = decision_costs(raw, scalars, np.zeros((2, 2)), LearnedScorerSettings(decision="to_go"))
+    >>> to_go = decision_costs(raw, scalars, np.zeros((2, 2)), LearnedScorerSettings(decision="to_go", straight_on_margin_m=0))
     >>> [round(float(c), 2) for c in to_go.cost_m]          # 2 + 10 and 3 + 5
     [12.0, 8.0]
+    >>> default = decision_costs(raw, scalars, np.zeros((2, 2)), LearnedScorerSettings())
+    >>> [round(float(c), 2) for c in default.cost_m]        # lsp, straight on 4 m cheaper
+    [12.0, 9.0]
     """
     base = success_base_m(scalars)
     p, success, explore = interpret_outputs(raw, base)
