@@ -66,8 +66,11 @@ def subgoal_labels(
     entry_m
         Cells beyond within this distance of a candidate are where it leads in.
 
-    Returns ``None`` when the goal lies in the robot's known space or nowhere the
-    robot fits: there is nothing beyond to label.
+    Returns
+    -------
+    SubgoalLabels or None
+        ``None`` when the goal lies in the robot's known space or nowhere the robot
+        fits: there is nothing beyond to label.
 
     Examples
     --------
