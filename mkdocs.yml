@@ -83,6 +83,7 @@ nav:
   - API reference:
       - reference/index.md
       - Planner and Decision: reference/planner.md
+      - Navigation policy: reference/navigation.md
       - Settings: reference/settings.md
       - Maps: reference/maps.md
       - Candidates: reference/candidates.md

@@ -219,6 +219,13 @@ class PlannerSettings(_Section):
         None, gt=0, description="Decide again after this much time even if nothing changed."
     )
     blocking: bool = Field(False, description="True: the robot waits for each decision.")
+    stale_after_m: float | None = Field(
+        12.0,
+        gt=0,
+        description="A decision that arrives when the robot is farther than this from where it "
+        "was asked is dropped, and asked again: the robot has left the view it was decided in "
+        "(12 m: half the paper's 24 m window). None: never dropped.",
+    )
 
 
 class MotionSettings(_Section):
@@ -426,6 +433,49 @@ class LearnedScorerSettings(_Section):
     )
 
 
+class RosSettings(_Section):
+    """The ROS 2 node (``vlmnav ros node``): topics, the map it reads, the goal it sends.
+
+    A topic name without a leading ``/`` is relative to the namespace (``--namespace NX01``:
+    ``term_goal`` is ``/NX01/term_goal``). Defaults are DYNUS's (``../shared/ros``)."""
+
+    namespace: str = Field("", description="The robot's namespace, e.g. 'NX01' ('' for none).")
+    map_source: Literal["occupancy", "voxels"] = Field(
+        "occupancy",
+        description="'occupancy': a nav_msgs/OccupancyGrid on map_topic; 'voxels': DYNUS's "
+        "sensor_msgs/PointCloud2 clouds of voxel centres (occupied, free, unknown).",
+    )
+    map_topic: str = Field("map", description="The nav_msgs/OccupancyGrid.")
+    map_durability: Literal["transient_local", "volatile"] = Field(
+        "transient_local",
+        description="The map reader's durability: map servers and SLAM publish transient local; a "
+        "transient-local reader does not match a volatile publisher.",
+    )
+    occupied_topic: str = Field("occupied_grid", description="Occupied voxel centres (PointCloud2).")
+    free_topic: str = Field("free_grid", description="Free voxel centres (PointCloud2), where published.")
+    unknown_topic: str = Field("unknown_grid", description="Unknown voxel centres (PointCloud2), where published.")
+    voxel_size_m: float = Field(0.2, gt=0, description="The voxel clouds' voxel size (DYNUS: 0.2 m).")
+    pose_topic: str = Field("odom", description="The robot's pose.")
+    pose_type: Literal["odometry", "pose_stamped"] = Field(
+        "odometry", description="nav_msgs/Odometry or geometry_msgs/PoseStamped on pose_topic."
+    )
+    goal_topic: str = Field("vlmnav/goal", description="A geometry_msgs/PoseStamped here replaces the goal.")
+    term_goal_topic: str = Field("term_goal", description="Where the trajectory planner's goal goes.")
+    decision_topic: str = Field("vlmnav/decision", description="Each decision as JSON (std_msgs/String).")
+    image_topic: str = Field("vlmnav/image", description="The map the scorer saw (sensor_msgs/Image).")
+    status_topic: str = Field(
+        "vlmnav/status", description="After each map update: the target and why, as JSON (std_msgs/String)."
+    )
+    goal_z_m: float | None = Field(
+        None, description="The z of the goal sent; None: the robot's own z at the time (it keeps its height)."
+    )
+    frame_id: str | None = Field(
+        None,
+        description="The frame of maps and poses; None: the first map's. Messages in another frame "
+        "are skipped (vlmnav does no TF).",
+    )
+
+
 class Settings(_Section):
     """All of vlmnav's settings, one section per pipeline stage."""
 
@@ -440,6 +490,7 @@ class Settings(_Section):
     sim: SimSettings = SimSettings()
     offline: OfflineScorerSettings = OfflineScorerSettings()
     learned: LearnedScorerSettings = LearnedScorerSettings()
+    ros: RosSettings = RosSettings()
 
     def updated(self, **sections: dict) -> Settings:
         """Return a copy with some fields of some sections replaced.

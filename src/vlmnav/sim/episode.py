@@ -5,14 +5,10 @@ Each cycle of :func:`run_episode`:
 1. **sense** -- the range sensor scans the ground truth from the robot's pose and
    the robot's belief map accumulates it (a 3D world is sensed with the 3D LiDAR
    and the 2D map is the real 3D -> 2D step, :func:`~vlmnav.perception.projection.flatten_band`);
-2. **decide** (high-level planners only) when DESIGN.md "When to decide again" says
-   so: no subgoal yet, the subgoal reached, no longer a frontier, no longer
-   reachable (the local search cannot reach it, or the robot stalls on the way:
-   ``sim.stall_steps`` steps within ``sim.stuck_radius_m``; later decisions leave out
-   candidates near it, as they do a frontier reached that is still a frontier: standing
-   on it showed nothing beyond), or ``planner.redecide_period_s`` elapsed. When the goal is reachable
-   through known free space the robot heads straight for it, with no scorer call (a
-   ``"direct"`` decision);
+2. **decide** (high-level planners only): the :class:`~vlmnav.navigation.Navigator`,
+   the policy a robot runs too, says when a decision is needed and which target the
+   local planner gets (DESIGN.md "When to decide again"); the loop asks the planner,
+   and hands the decision back when it arrives on the simulated clock;
 3. **plan** -- the DYNUS-like local planner (:func:`~vlmnav.sim.dynus.plan_local`)
    toward the current subgoal (``dynus``: always the terminal goal);
 4. **drive** ``sim.step_m`` along the executed (known-free) part of the local plan
@@ -50,15 +46,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
-from vlmnav.candidates.frontier import frontier_mask
-from vlmnav.errors import PoseError, VlmnavError
-from vlmnav.maps.grid import FREE, Grid2D, VoxelGrid, finite_xy
+from vlmnav.candidates.view import to_2d
+from vlmnav.errors import PoseError
+from vlmnav.maps.grid import Grid2D, VoxelGrid, finite_xy
+from vlmnav.navigation import Navigator
 from vlmnav.perception.geodesic import polyline_length
-from vlmnav.perception.projection import flatten_band, nearest_true, reachable_map
 from vlmnav.planner.decision import Decision
 from vlmnav.settings import Settings
 from vlmnav.sim.dynus import (
@@ -184,23 +179,6 @@ def jittered_start(world: World, start, jitter_m: float, rng: np.random.Generato
     return start
 
 
-def belief_2d(belief: Grid2D | VoxelGrid, settings: Settings) -> Grid2D:
-    """The robot's 2D map: a 3D belief flattened over the robot's height band."""
-    if isinstance(belief, VoxelGrid):
-        r = settings.robot
-        return flatten_band(belief, r.z_min_m, r.z_max_m, r.min_free_fraction)
-    return belief
-
-
-@dataclass
-class _Pending:
-    """A decision asked for and not yet applied."""
-
-    record: dict
-    decision: Decision
-    arrives_s: float
-
-
 class EpisodeRun:
     """The state of one running episode and its cycle's steps.
 
@@ -213,7 +191,7 @@ class EpisodeRun:
         self.world, self.goal, self.planner, self.settings = world, goal, planner, settings
         self.sensor, self.result = sensor, result
         self.belief = BeliefMap(world.truth)
-        self._map_2d = belief_2d(self.belief.grid, settings)
+        self._map_2d = to_2d(self.belief.grid, settings)
         self.pos = start
         self.clock = 0.0  # the lower bound of the time passed (see the module docstring)
         self.wait = 0.0  # waiting for decisions
@@ -225,16 +203,10 @@ class EpisodeRun:
         self.stops: list[int] = []  # indices into driven where the robot stood still
         self.last_path: np.ndarray | None = None
         self.recent: list[tuple[float, float]] = [start]  # where each cycle ended, after the start
-        # high-level state
-        self.subgoal: tuple[float, float] | None = None
-        self.subgoal_kind: str | None = None
-        self.subgoal_done = False  # reached or unreachable: nothing to drive to
-        self.pending: _Pending | None = None
-        self.last_asked_s = -math.inf
+        # high-level state: the policy a robot runs too
+        self.nav = Navigator(goal, settings)
+        self.result.decision_log = self.nav.log
         self.latencies: list[float] = []
-        # subgoals the local planner found no way to, or stalled on: left out of later decisions
-        self.unreachable: list[tuple[float, float]] = []
-        self.stall_from = 0  # the step of the last stall reported or new subgoal applied
         self.walled_off = 0  # cycles in a row the robot's map has walled the goal off
 
     # -- the loop --------------------------------------------------------------
@@ -265,8 +237,7 @@ class EpisodeRun:
         if not plan.ok:
             if self.planner.high_level and target != self.goal:
                 # no longer reachable: decide again, without candidates near it
-                self.subgoal_done = True
-                self.unreachable.append(target)
+                self.nav.target_unreachable()
                 self._idle()
                 return None
             # the goal walled off: stand and scan again, as a noisy return may have closed
@@ -345,7 +316,7 @@ class EpisodeRun:
             wx, wy = obs.window[0], obs.window[1]
             r = belief.resolution
             origin = (belief.origin[0] + wx.start * r, belief.origin[1] + wy.start * r, belief.origin[2])
-            part = belief_2d(VoxelGrid(belief.states[wx, wy, :], r, origin), self.settings)
+            part = to_2d(VoxelGrid(belief.states[wx, wy, :], r, origin), self.settings)
             self._map_2d.states[wx, wy] = part.states
         else:
             self._map_2d = belief
@@ -437,65 +408,17 @@ class EpisodeRun:
     # -- decisions -------------------------------------------------------------
 
     def _high_level_target(self, grid: Grid2D) -> tuple[float, float]:
-        """The subgoal to drive to now; asks for, waits for and applies decisions."""
-        if self.pending is not None and self.clock >= self.pending.arrives_s:
-            self.apply(self.pending)
-        if self.heads_for_goal(grid):
-            return self.goal
-        trigger = self.trigger(grid)
-        if trigger is not None and self.pending is None:
+        """The subgoal to drive to now: the navigator's, after asking for and waiting for
+        the decisions it needs."""
+        nav = self.nav
+        trigger = nav.update(grid, self.pos, self.clock)
+        if trigger is not None:
             self._ask(trigger)
-        if (self.subgoal is None or self.subgoal_done) and self.pending is not None:
+        if nav.waiting:
             # nothing to drive to: wait for the decision
-            self._wait(self.pending.arrives_s - self.clock)
-            self.apply(self.pending)
-        return self.local_target()
-
-    def local_target(self) -> tuple[float, float]:
-        """Where the local planner heads for the current subgoal."""
-        if self.subgoal is None or self.subgoal_kind == "projection":
-            # straight on (P / K) is where the way to the goal enters unknown space or
-            # the goal's projection: heading there is heading for the goal, as DYNUS does
-            return self.goal
-        return self.subgoal
-
-    def trigger(self, grid: Grid2D) -> str | None:
-        """Why the high-level planner must decide again now (DESIGN.md), or ``None``."""
-        p = self.settings.planner
-        if self.subgoal is None:
-            return "start"
-        if self.subgoal_kind == "goal":
-            return None
-        if self.subgoal_kind is None:
-            # no candidate and no frontier beyond the window (or no view could be built):
-            # heading for the goal, asking again each cycle, for the map grows
-            return "no candidate in view"
-        if self.subgoal_done:
-            return "subgoal reached or unreachable"
-        if self.stalled():
-            # the local planner oscillates (DYNUS can, between two ways round a wall): the
-            # place counts as unreachable, as when its search fails
-            self.unreachable.append(self.subgoal)
-            self.subgoal_done = True
-            self.stall_from = self.steps
-            return "no progress toward the subgoal"
-        if self.subgoal_kind == "projection":
-            # the goal's projection moves with the robot: each decision holds for one cycle
-            return "heading for the goal's projection"
-        if math.dist(self.pos, self.subgoal) <= p.subgoal_reached_m:
-            self.subgoal_done = True
-            if self.subgoal_kind == "frontier" and _near_frontier(grid, self.subgoal):
-                # standing on it showed nothing beyond (a 3D LiDAR's blind zone; in 2D,
-                # unknown cells behind a staircase wall that no ray reaches): choosing it
-                # again would only swing the robot back to it
-                self.unreachable.append(self.subgoal)
-                return "frontier reached and still unseen beyond"
-            return "subgoal reached"
-        if self.subgoal_kind == "frontier" and not _near_frontier(grid, self.subgoal):
-            return "subgoal no longer a frontier"
-        if p.redecide_period_s is not None and self.clock - self.last_asked_s >= p.redecide_period_s:
-            return "period"
-        return None
+            self._wait(nav.awaiting.arrives_s - self.clock)
+            nav.arrived(self.clock)
+        return nav.target_xy
 
     def stayed(self, steps: int) -> bool:
         """Has the robot stayed within ``sim.stuck_radius_m`` for the last ``steps`` steps:
@@ -503,95 +426,20 @@ class EpisodeRun:
         r = self.settings.sim.stuck_radius_m
         return len(self.recent) > steps and all(math.dist(p, self.pos) <= r for p in self.recent[-(steps + 1):])
 
-    def stalled(self) -> bool:
-        """Has the robot stayed put (:meth:`stayed`) for ``sim.stall_steps`` steps, all
-        since the last stall it reported and since its subgoal was set?"""
-        n = self.settings.sim.stall_steps
-        return n is not None and self.steps - self.stall_from >= n and self.stayed(n)
-
     def _ask(self, trigger: str) -> None:
-        decision = self.planner.decide(self.belief.grid, self.pos, self.goal, self.unreachable)
+        request = self.nav.ask(trigger, self.clock)
+        decision = self.planner.decide(self.belief.grid, self.pos, self.goal, request.exclude_xy)
         latency = simulated_latency(decision, self.settings)
-        pending = self.submit(decision, trigger, latency)
-        if self.settings.planner.blocking:
-            self._wait(latency)
-            self.apply(pending)
-        elif pending.arrives_s <= self.clock:
-            self.apply(pending)  # no latency: nothing to drive on the old subgoal meanwhile
-        else:
-            self.pending = pending
-
-    def submit(self, decision: Decision, trigger: str, latency_s: float) -> _Pending:
-        """Log and count a decision asked now; it arrives ``latency_s`` later."""
-        self.latencies.append(latency_s)
-        self.last_asked_s = self.clock
-        record = _decision_record(decision)
-        record.update(
-            trigger=trigger,
-            robot_xy=list(self.pos),
-            asked_at_s=self.clock,
-            latency_s=latency_s,
-            applied_at_s=None,
-            superseded=False,
-        )
-        self.result.decision_log.append(record)
+        self.latencies.append(latency)
         self._count(decision)
-        return _Pending(record, decision, self.clock + latency_s)
-
-    def apply(self, pending: _Pending) -> None:
-        """Make an arrived decision's subgoal the current one."""
-        d = pending.decision
-        # straight on, or the goal itself when no view could be built or no candidate was
-        # in it: either way the robot heads for the goal (local_target), the same way on
-        heading_for_goal = (None, "projection")
-        was_straight_on = self.subgoal is not None and self.subgoal_kind in heading_for_goal
-        self.subgoal = (float(d.subgoal_xy[0]), float(d.subgoal_xy[1]))
-        self.subgoal_kind = d.subgoal.kind if d.subgoal is not None else None
-        if d.subgoal is not None and d.subgoal.known_way_out:
-            # straight on out of a window without frontiers: a place to drive to
-            self.subgoal_kind = "way out"
-        elif d.beyond_view:
-            # no candidate in the window: the frontier beyond it, driven to like any
-            # frontier. Asking again each cycle on the way would let straight on, back in
-            # view as the robot swings, pull it back to where it stalled.
-            self.subgoal_kind = "frontier"
-        if not (was_straight_on and self.subgoal_kind in heading_for_goal):
-            # a new subgoal (straight on again is the same way on): the robot has not
-            # stalled on it yet, whatever it did before
-            self.stall_from = self.steps
-        self.subgoal_done = False
-        pending.record["applied_at_s"] = self.clock
-        self.pending = None
-
-    def heads_for_goal(self, grid: Grid2D) -> bool:
-        """Is the robot now heading straight for the goal? It starts to (:meth:`head_for_goal`)
-        the first time the goal is reachable through known free space."""
-        if self.subgoal_kind != "goal" and self.goal_known_reachable(grid):
-            self.head_for_goal()
-        return self.subgoal_kind == "goal"
-
-    def head_for_goal(self) -> None:
-        """The goal is reachable through known free space: go straight to it, no scorer."""
-        if self.pending is not None:
-            self.pending.record["superseded"] = True
-            self.pending = None
-        decision = Decision(subgoal_xy=self.goal, label="G", source="direct")
-        record = _decision_record(decision)
-        record.update(
-            trigger="goal reachable through known free space",
-            robot_xy=list(self.pos),
-            asked_at_s=self.clock,
-            latency_s=0.0,
-            applied_at_s=self.clock,
-            superseded=False,
-        )
-        self.result.decision_log.append(record)
-        self.result.decisions += 1
-        self.subgoal, self.subgoal_kind, self.subgoal_done = self.goal, "goal", False
+        # a decision that takes no time applies at once: nothing to drive on the old subgoal meanwhile
+        self.nav.deliver(request, decision, latency)
+        if self.settings.planner.blocking and self.nav.awaiting is request:
+            self._wait(latency)
+            self.nav.arrived(self.clock)
 
     def _count(self, d: Decision) -> None:
         r = self.result
-        r.decisions += 1
         if d.samples_requested > 0:
             r.vlm_calls += 1
         r.input_tokens += d.input_tokens
@@ -599,26 +447,14 @@ class EpisodeRun:
         # one decision at no known price makes the episode's cost unknown, not lower
         r.cost_usd = None if r.cost_usd is None or d.cost_usd is None else r.cost_usd + d.cost_usd
 
-    def goal_known_reachable(self, grid: Grid2D) -> bool:
-        """As the planning view judges it: a passable cell near the goal is connected to the
-        robot through known free space. Checked only once known free space nears the goal."""
-        r = self.settings.robot.radius_m
-        goal_cell = grid.cell_of(self.goal, "goal")
-        # cheap test first: no known free cell near the goal, no need for the whole map
-        if nearest_true(grid.states == FREE, goal_cell, r / grid.resolution + 2) is None:
-            return False
-        try:
-            reach = reachable_map(grid, self.pos, r)
-        except VlmnavError:
-            return False
-        return reach.reachable_near(goal_cell) is not None
-
     # -- the end ---------------------------------------------------------------
 
     def finish(self, reason: str) -> None:
         """Fill in the result's metrics and log."""
         r = self.result
         steps = self.steps
+        self.nav.close()
+        r.decisions = len(r.decision_log)
         r.success = reason == "goal reached"
         r.reason = reason
         r.steps = steps
@@ -634,8 +470,6 @@ class EpisodeRun:
         if self.latencies:
             r.decision_latency_mean_s = float(np.mean(self.latencies))
             r.decision_latency_max_s = float(np.max(self.latencies))
-        if self.pending is not None:
-            self.pending.record["superseded"] = True
 
 
 def simulated_latency(decision: Decision, settings: Settings) -> float:
@@ -649,29 +483,3 @@ def simulated_latency(decision: Decision, settings: Settings) -> float:
     if fixed is not None:
         return float(fixed)
     return float(decision.model_latency_s or 0.0)
-
-
-def _near_frontier(grid: Grid2D, xy, radius_cells: int = 2) -> bool:
-    """Is there a frontier cell (free, with an unknown 8-neighbour) within ``radius_cells``
-    of ``xy``? The frontier moves a little as the map grows; a cell or two of slack keeps
-    a subgoal valid until the unknown space beyond it is really seen."""
-    ix, iy = grid.world_to_cell(xy)
-    lo = (max(ix - radius_cells - 1, 0), max(iy - radius_cells - 1, 0))
-    hi = (min(ix + radius_cells + 2, grid.shape[0]), min(iy + radius_cells + 2, grid.shape[1]))
-    window = grid.states[lo[0] : hi[0], lo[1] : hi[1]]
-    mask = frontier_mask(window)
-    # the window's rim stands in for the map beyond it: judge the inner cells only
-    ix0, iy0 = max(ix - radius_cells, 0) - lo[0], max(iy - radius_cells, 0) - lo[1]
-    ix1 = min(ix + radius_cells + 1, grid.shape[0]) - lo[0]
-    iy1 = min(iy + radius_cells + 1, grid.shape[1]) - lo[1]
-    return bool(mask[ix0:ix1, iy0:iy1].any())
-
-
-def _decision_record(decision: Decision) -> dict:
-    """``Decision.to_dict()`` without the heavy parts (the view keeps its target and window)."""
-    d = decision.to_dict()
-    view = d.pop("view", None)
-    if view is not None:
-        d["target"] = view.get("target")
-        d["window"] = view.get("window")
-    return d

@@ -168,6 +168,8 @@ class SubgoalNavEnv(gymnasium.Env):
         result.optimal_xy = best[0].tolist()
         self._run = EpisodeRun(self.world, goal, _Agent(), self.settings, sensor, actual, result)
         self._run.takeoff()
+        # the first cycle: the navigator sees the robot where the first choice is made
+        self._run.nav.update(self._run.map_2d(), self._run.pos, self._run.clock, decide=False)
         self._ended = False
         self._trigger = "start"
         self._view = self._planning_view()
@@ -189,14 +191,16 @@ class SubgoalNavEnv(gymnasium.Env):
             decision = Decision(
                 subgoal_xy=c.world, label=c.label, source="agent", subgoal=c, candidates=list(view.candidates)
             )
-            run.apply(run.submit(decision, self._trigger, 0.0))
-            reason = self._drive_until_trigger()
+            reason = self._drive_until_trigger(decision)
         else:
             grid = run.map_2d()
             reason = run.ended(grid) or run.cycle(grid, run.goal)
             reason = reason or run.ended(run.map_2d())
+            if reason is None:
+                # the next cycle begins where the next choice is made
+                run.nav.update(run.map_2d(), run.pos, run.clock, decide=False)
         reward = -(polyline_length(np.asarray(run.driven)) - before)
-        decisions = run.result.decisions
+        decisions = len(run.result.decision_log)
         truncated = False
         terminated = False
         if reason == "goal reached":
@@ -235,26 +239,29 @@ class SubgoalNavEnv(gymnasium.Env):
             raise ResetNeededError(f"call reset() before {call}")
         return self._run
 
-    def _drive_until_trigger(self) -> str | None:
-        """Cycles toward the chosen subgoal until an end (its reason) or a re-decision trigger.
+    def _drive_until_trigger(self, decision: Decision) -> str | None:
+        """Cycles toward the agent's ``decision`` until an end (its reason) or a re-decision trigger.
 
         The first cycle always runs, as in the simulator's own loop: straight on (P / K)
-        triggers a new decision every cycle, and holds for that one cycle.
+        triggers a new decision every cycle, and holds for that one cycle. The navigator
+        has seen that cycle already (at the reset, or when it asked for this choice).
         """
         run = self._require_run()
+        nav = run.nav
+        nav.deliver(nav.ask(self._trigger, run.clock), decision, 0.0)
         first = True
         while True:
             grid = run.map_2d()
             reason = run.ended(grid)
             if reason is not None:
                 return reason
-            if not first and not run.heads_for_goal(grid):
-                trigger = run.trigger(grid)
+            if not first:
+                trigger = nav.update(grid, run.pos, run.clock)
                 if trigger is not None:
                     self._trigger = trigger
                     return None
             first = False
-            reason = run.cycle(grid, run.local_target())
+            reason = run.cycle(grid, nav.target_xy)
             if reason is not None:
                 return reason
 
