@@ -61,6 +61,7 @@ Straight on hands the trajectory planner the goal, and holds for one cycle:
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -126,27 +127,36 @@ class Navigator:
         ``"way out"``, or ``None`` when the decision chose no candidate.
     awaiting
         The decision asked for and not yet applied, or ``None``.
+    applied
+        The request whose decision set the current subgoal (its ``decision``), or ``None``.
     excluded
         Places left out of later decisions: found unreachable, stalled on, or frontiers
         reached that stayed frontiers.
     log
-        One record per decision asked or made, in the order asked: the decision's
+        One record per decision asked or made (the last ``keep_log`` of them, when it is
+        set: a robot's node runs for hours), in the order asked: the decision's
         fields and ``trigger``, ``robot_xy``, ``asked_at_s``, ``latency_s``,
         ``applied_at_s`` (``None`` when it never was) and ``superseded``; a stale
         decision dropped also has ``dropped``, the reason.
     """
 
-    def __init__(self, goal_xy: Sequence[float], settings: Settings | None = None) -> None:
+    def __init__(
+        self, goal_xy: Sequence[float], settings: Settings | None = None, *, keep_log: int | None = None
+    ) -> None:
         self.goal_xy = finite_xy(goal_xy, "goal")
         self.settings = settings or Settings()
+        self.keep_log = keep_log
         self.subgoal_xy: tuple[float, float] | None = None
         self.subgoal_kind: str | None = None
         self.subgoal_done = False  # reached or unreachable: nothing to drive to
         self.awaiting: DecisionRequest | None = None
+        self.applied: DecisionRequest | None = None
         self.last_asked_s = -math.inf
         self.excluded: list[tuple[float, float]] = []
         self.log: list[dict] = []
-        self._poses: list[tuple[float, float]] = []  # the robot at each cycle
+        # the robot at the last cycles, as many as the stall rule looks back on
+        self._poses: deque[tuple[float, float]] = deque(maxlen=(self.settings.sim.stall_steps or 0) + 1)
+        self._cycles = 0
         self._now_s = -math.inf  # the time of the last update
         self._stall_from = 0  # the cycle of the last stall reported or new subgoal applied
 
@@ -175,7 +185,7 @@ class Navigator:
     @property
     def cycles(self) -> int:
         """The number of cycles seen (calls to :meth:`update`)."""
-        return len(self._poses)
+        return self._cycles
 
     # -- what the driver tells it ----------------------------------------------
 
@@ -191,6 +201,7 @@ class Navigator:
         agent's choice.
         """
         self._poses.append(finite_xy(robot_xy, "robot"))
+        self._cycles += 1
         self._now_s = now_s
         request = self.awaiting
         if request is not None and request.arrives_s is not None and now_s >= request.arrives_s:
@@ -219,6 +230,8 @@ class Navigator:
         }
         request = DecisionRequest(trigger, robot, now_s, tuple(self.excluded), record)
         self.log.append(record)
+        if self.keep_log is not None and len(self.log) > self.keep_log:
+            del self.log[: len(self.log) - self.keep_log]
         self.awaiting = request
         self.last_asked_s = now_s
         return request
@@ -276,6 +289,7 @@ class Navigator:
             )
             return
         request.record["applied_at_s"] = now_s
+        self.applied = request
         d = request.decision
         was_straight_on = self.subgoal_xy is not None and self.subgoal_kind in _HEADING_FOR_GOAL
         self.subgoal_xy = (float(d.subgoal_xy[0]), float(d.subgoal_xy[1]))
@@ -339,7 +353,7 @@ class Navigator:
             return False
         r = self.settings.sim.stuck_radius_m
         here = self._poses[-1]
-        return all(math.dist(p, here) <= r for p in self._poses[-(n + 1):])
+        return all(math.dist(p, here) <= r for p in self._poses)  # the last n + 1
 
     def goal_known_reachable(self, grid: Grid2D) -> bool:
         """As the planning view judges it: a passable cell near the goal is connected to the

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -80,6 +80,8 @@ def run_episode(
     planner: DynusPlanner | SubgoalPlanner | str,
     settings: Settings | None = None,
     seed: int | None = None,
+    *,
+    run_type: Callable[..., EpisodeRun] | None = None,
 ) -> EpisodeResult:
     """Drive from ``start`` to ``goal`` in ``world`` with ``planner``; the episode's metrics and log.
 
@@ -95,6 +97,9 @@ def run_episode(
         All parameters; defaults are the paper's.
     seed
         Seeds the start jitter and the sensor noise; the same seed gives the same episode.
+    run_type
+        Builds the :class:`EpisodeRun` (its arguments); a subclass that takes the
+        high-level targets from elsewhere (:mod:`vlmnav.ros.sim_bridge`: a node over DDS).
 
     Returns
     -------
@@ -134,7 +139,7 @@ def run_episode(
         result.reason = unreachable
         result.wall_time_s = time.perf_counter() - wall0
         return result
-    EpisodeRun(world, goal, planner, settings, sensor, start_actual, result).run()
+    (run_type or EpisodeRun)(world, goal, planner, settings, sensor, start_actual, result).run()
     result.wall_time_s = time.perf_counter() - wall0
     return result
 
