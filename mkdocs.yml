@@ -92,5 +92,6 @@ nav:
       - Simulator: reference/sim.md
       - Benchmarks: reference/bench.md
       - Training: reference/training.md
+      - ROS 2: reference/ros.md
   - Research scripts: research.md
   - Changelog: changelog.md

@@ -10,12 +10,13 @@ user message of the decision the front page shows.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import io
 import os
 import re
 
-CLI_HELP = re.compile(r"<!-- cli-help (\w+) -->")
+CLI_HELP = re.compile(r"<!-- cli-help (\w+(?: \w+)?) -->")
 
 
 def settings_reference() -> str:
@@ -45,8 +46,9 @@ def _yaml_value(value) -> str:
 def cli_help(command: str) -> str:
     from vlmnav.cli.main import build_parser
 
-    parser = build_parser()
-    sub = next(a for a in parser._actions if a.dest == "command").choices[command]
+    sub = build_parser()
+    for word in command.split():  # "ros node": a command's own sub-command
+        sub = next(a for a in sub._actions if isinstance(a, argparse._SubParsersAction)).choices[word]
     old = os.environ.get("COLUMNS")
     os.environ["COLUMNS"] = "100"
     try:
