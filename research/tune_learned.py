@@ -10,6 +10,8 @@ the same pairs and seeds.
 
     python research/tune_learned.py --out runs/tune-learned --houses 60 --offices 20 \\
         --variant margin3 learned.straight_on_margin_m=3 --variant mine learned.model=runs/train/subgoal_model.npz
+    python research/tune_learned.py --out runs/tune-switch --scorer structural \
+        --variant s0 --variant s15 planner.switch_margin=0.15
 
 Prints per group success, excess removed against ``dynus`` (with its 95 % bootstrap
 interval) and the mean ratio to the optimum. Results are kept in ``OUT/<group>``.
@@ -123,12 +125,14 @@ def main() -> None:
     parser.add_argument("--variant", nargs="+", action="append", default=[], metavar=("LABEL", "KEY=VALUE"),
                         help="a learned variant: label, then settings (section.key=value; section defaults to learned)")
     parser.add_argument("--structural", action="store_true", help="also run the structural offline scorer")
+    parser.add_argument("--scorer", choices=("learned", "structural"), default="learned",
+                        help="the scorer the variants change (default learned)")
     args = parser.parse_args()
     variants = dict(parse_variant(v) for v in args.variant) or {"learned": {}}
     planners = [{"name": "dynus"}, {"name": "oracle"}]
     if args.structural:
         planners.append({"name": "structural"})
-    planners += [{"name": "learned", "label": label, "settings": s} for label, s in variants.items()]
+    planners += [{"name": args.scorer, "label": label, "settings": s} for label, s in variants.items()]
     maps = export_plans(args.floorplans, args.out / "maps", args.houses, args.seed) if args.houses else []
     rows = {}
     for group, specs in groups(maps, args.offices, planners).items():

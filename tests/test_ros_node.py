@@ -20,7 +20,7 @@ from vlmnav.navigation import Navigator  # noqa: E402
 from vlmnav.planner import Planner  # noqa: E402
 from vlmnav.ros import messages as m  # noqa: E402
 from vlmnav.ros.convert import voxel_centres  # noqa: E402
-from vlmnav.ros.dds import QOS_CLOUD, QOS_GOAL, QOS_MAP, QOS_OUT, QOS_POSE, QOS_TERM_GOAL  # noqa: E402
+from vlmnav.ros.dds import QOS_CLOUD, QOS_GOAL, QOS_IMAGE, QOS_MAP, QOS_OUT, QOS_POSE, QOS_TERM_GOAL  # noqa: E402
 from vlmnav.settings import Settings  # noqa: E402
 
 GOAL = (36.0, 42.0)
@@ -49,6 +49,7 @@ def test_the_node_sends_the_decision_the_planner_makes_in_process(domain):
     d, dp = domain
     goals = reader(dp, "term_goal", m.PoseStamped, QOS_TERM_GOAL)
     decisions = reader(dp, "vlmnav/decision", m.String, QOS_OUT)
+    images = reader(dp, "vlmnav/image", m.Image, QOS_IMAGE)
     node = NodeProcess(d, "--namespace", "NX01", "--goal", *map(str, GOAL))
     try:
         node.wait_for_line("node up")
@@ -77,11 +78,38 @@ def test_the_node_sends_the_decision_the_planner_makes_in_process(domain):
         assert sent["subgoal"]["world"] == pytest.approx(list(expected.subgoal_xy))
         assert sent["navigation"]["trigger"] == "start"
         assert [c["label"] for c in sent["candidates"]] == [c.label for c in expected.candidates]
+        picture = wait_for(images, 5.0)  # the map the scorer saw, drawn for a subscriber
+        assert picture is not None and picture.encoding == "rgb8"
+        px = Settings().render.image_px
+        assert (picture.height, picture.width, picture.step, len(picture.data)) == (px, px, 3 * px, 3 * px * px)
     finally:
         code = node.stop()
     assert code == 0, node.log
     assert "stopped after" in node.log and "Traceback" not in node.log
     assert "decision offline" in node.log  # one line per decision
+
+
+def test_without_a_goal_the_node_waits_for_one_on_its_goal_topic(domain):
+    d, dp = domain
+    goals = reader(dp, "term_goal", m.PoseStamped, QOS_TERM_GOAL)
+    node = NodeProcess(d, "--namespace", "NX01")
+    try:
+        node.wait_for_line("waiting for a PoseStamped on rt/NX01/vlmnav/goal")
+        writer(dp, "map", m.OccupancyGrid, QOS_MAP).write(m.occupancy_grid(seen_from(ROBOT)))
+        odom = writer(dp, "odom", m.Odometry, QOS_POSE)
+        for _ in range(10):
+            odom.write(m.odometry((*ROBOT, 1.0)))
+            time.sleep(0.1)
+        assert wait_for(goals, 0.5) is None  # no goal, nothing to send
+        time.sleep(0.5)  # discovery of the goal writer
+        writer(dp, "vlmnav/goal", m.PoseStamped, QOS_GOAL).write(m.pose_stamped((*GOAL, 0.0)))
+        goal = wait_for(goals, 5.0)
+        assert goal is not None, node.log
+        assert (goal.pose.position.x, goal.pose.position.y) == GOAL  # straight on: the goal itself
+        assert "goal (36.00, 42.00)" in node.log
+    finally:
+        code = node.stop()
+    assert code == 0, node.log
 
 
 def test_the_node_outlives_its_publisher_and_garbage_and_decides_again(domain):
@@ -170,8 +198,7 @@ def test_a_node_on_voxel_clouds_decides_and_skips_bad_clouds(domain):
             goal = wait_for(goals, 0.5)
         assert goal is not None, node.log
         assert "no y field" in node.log and "sizes disagree" in node.log
-        last = wait_for(status, 5.0)
-        assert last is not None and json.loads(last.data)["decisions"] >= 1
+        assert wait_for(status, 5.0, lambda s: json.loads(s.data)["decisions"] >= 1) is not None
     finally:
         code = node.stop()
     assert code == 0, node.log

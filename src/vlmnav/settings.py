@@ -219,6 +219,14 @@ class PlannerSettings(_Section):
         None, gt=0, description="Decide again after this much time even if nothing changed."
     )
     blocking: bool = Field(False, description="True: the robot waits for each decision.")
+    switch_margin: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="Keep the way the robot is on (straight on, or the frontier it drives to) unless "
+        "the decision's choice has at least this much more belief than that way: hysteresis "
+        "against swinging between two ways as the map grows. 0: always take the choice.",
+    )
     stale_after_m: float | None = Field(
         12.0,
         gt=0,

@@ -99,14 +99,22 @@ def cloud_points(msg: Any) -> np.ndarray:
         if int(f.offset) + np.dtype(kind).itemsize > step:
             raise MapError(f"PointCloud2 field {c!r} at offset {f.offset} lies beyond the point step {step}")
         fields.append((c, order + kind, int(f.offset)))
-    dtype = np.dtype({"names": [c for c, _, _ in fields], "formats": [k for _, k, _ in fields],
-                      "offsets": [o for _, _, o in fields], "itemsize": step})
     if msg.height > 1 and int(msg.row_step) != int(msg.width) * step:
         rows = np.frombuffer(data, np.uint8)[: int(msg.height) * int(msg.row_step)]
         rows = rows.reshape(int(msg.height), int(msg.row_step))[:, : int(msg.width) * step]
         data = np.ascontiguousarray(rows).tobytes()
-    rec = np.frombuffer(data, dtype, count=n)
-    xyz = np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float64)
+    kinds = {k for _, k, _ in fields}
+    offsets = [o for _, _, o in fields]
+    size = np.dtype(fields[0][1]).itemsize
+    if len(kinds) == 1 and offsets == [0, size, 2 * size] and step % size == 0:
+        # x, y, z side by side at the start of each point (DYNUS, PCL): one strided view
+        flat = np.frombuffer(data, fields[0][1], count=n * step // size)
+        xyz = flat.reshape(n, step // size)[:, :3].astype(np.float64)
+    else:
+        dtype = np.dtype({"names": [c for c, _, _ in fields], "formats": [k for _, k, _ in fields],
+                          "offsets": offsets, "itemsize": step})
+        rec = np.frombuffer(data, dtype, count=n)
+        xyz = np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float64)
     return xyz[np.isfinite(xyz).all(axis=1)]
 
 
@@ -128,15 +136,14 @@ def voxel_grid_from_clouds(
         raise MapError(f"voxel size must be a positive number of metres, got {voxel_size_m!r}")
     if free is None and unknown is None:
         raise MapError("a voxel map needs the free or the unknown voxel cloud beside the occupied one")
-    clouds = [np.asarray(c, float).reshape(-1, 3) for c in (occupied, free, unknown) if c is not None]
-    every = np.concatenate(clouds)
-    if len(every) == 0:
-        raise MapError("the voxel clouds hold no point")
     r = float(voxel_size_m)
-    idx = [np.rint(np.asarray(c, float).reshape(-1, 3) / r - 0.5).astype(np.int64) if c is not None else None
+    idx = [None if c is None else np.rint(np.asarray(c, float).reshape(-1, 3) / r - 0.5).astype(np.int64)
            for c in (occupied, free, unknown)]
-    lo = np.min(np.concatenate([i for i in idx if i is not None]), axis=0) - 1
-    hi = np.max(np.concatenate([i for i in idx if i is not None]), axis=0) + 2
+    present = [i for i in idx if i is not None and len(i)]
+    if not present:
+        raise MapError("the voxel clouds hold no point")
+    lo = np.min([i.min(axis=0) for i in present], axis=0) - 1
+    hi = np.max([i.max(axis=0) for i in present], axis=0) + 2
     shape = tuple(int(n) for n in hi - lo)
     if math.prod(shape) > MAX_VOXELS:
         raise MapError(f"the voxel clouds span {shape} voxels of {r:g} m, more than {MAX_VOXELS:,}")

@@ -102,7 +102,8 @@ class DdsOutputs:
         d["navigation"] = {k: record.get(k) for k in ("trigger", "robot_xy", "asked_at_s", "latency_s",
                                                        "applied_at_s", "superseded", "dropped")}
         self.decision_writer.write(m.String(json.dumps(d)))
-        if decision.view is not None:
+        # drawn only for a subscriber: a picture costs tens of milliseconds of the loop
+        if decision.view is not None and self.image_writer.get_matched_subscriptions():
             from vlmnav.render.image import render_window
 
             rgb = np.asarray(render_window(decision.view).convert("RGB"))

@@ -29,7 +29,7 @@ import numpy as np
 
 from vlmnav.candidates.view import to_2d
 from vlmnav.errors import MapError, PoseError, VlmnavError
-from vlmnav.maps.grid import Grid2D, VoxelGrid
+from vlmnav.maps.grid import Grid2D
 from vlmnav.maps.ros import from_occupancy_grid
 from vlmnav.navigation import DecisionRequest, Navigator
 from vlmnav.planner.decision import Decision
@@ -114,7 +114,6 @@ class NavigationNode:
         self.executor = executor or ThreadPoolExecutor(1, thread_name_prefix="vlmnav-decide")
         self.nav: Navigator | None = self._navigator(goal_xy) if goal_xy is not None else None
         self.frame_id: str | None = settings.ros.frame_id
-        self.map: Grid2D | VoxelGrid | None = None
         self.map_2d: Grid2D | None = None
         self.map_stamp_s: float | None = None
         self._new_map = False
@@ -137,8 +136,7 @@ class NavigationNode:
         """A ``nav_msgs/OccupancyGrid``: the robot's map."""
         with self._skipping("map"):
             self._check_frame(msg.header, "map")
-            grid = from_occupancy_grid(msg)
-            self._set_map(grid, grid, msg.header)
+            self._set_map(from_occupancy_grid(msg), msg.header)
 
     def on_cloud(self, kind: str, msg: Any) -> None:
         """A ``sensor_msgs/PointCloud2`` of ``kind`` (``occupied``, ``free``, ``unknown``)
@@ -157,7 +155,7 @@ class NavigationNode:
                 self._clouds["occupied"], self._clouds["free"], self._clouds["unknown"],
                 voxel_size_m=self.settings.ros.voxel_size_m,
             )
-            self._set_map(voxels, to_2d(voxels, self.settings), msg.header)
+            self._set_map(to_2d(voxels, self.settings), msg.header)
 
     def on_pose(self, msg: Any) -> None:
         """A ``nav_msgs/Odometry`` or ``geometry_msgs/PoseStamped``: where the robot is."""
@@ -180,7 +178,7 @@ class NavigationNode:
             self.nav.close()
         self.nav = self._navigator(goal_xy)
         self.sent = None
-        self._new_map = self.map is not None  # decide on the map there is
+        self._new_map = self.map_2d is not None  # decide on the map there is
         log.info("goal (%.2f, %.2f)", *self.nav.goal_xy)
 
     # -- the loop ----------------------------------------------------------------
@@ -206,8 +204,9 @@ class NavigationNode:
         # a node runs for hours: its navigator keeps the last decisions' records only
         return Navigator(goal_xy, self.settings, keep_log=KEEP_DECISIONS)
 
-    def _set_map(self, full: Grid2D | VoxelGrid, grid_2d: Grid2D, header: Any) -> None:
-        self.map, self.map_2d = full, grid_2d
+    def _set_map(self, grid_2d: Grid2D, header: Any) -> None:
+        # the planner is given the 2D map too: it would flatten a voxel grid the same way
+        self.map_2d = grid_2d
         self.map_stamp_s = stamp_seconds(header)
         self._new_map = True
 
@@ -222,17 +221,19 @@ class NavigationNode:
             return
         self.cycles += 1
         if nav.applied is not before:  # a direct drive to the goal, decided without the planner
-            self._decided(nav.applied.decision, nav.applied.record)
+            self._note_decision(nav.applied.decision, nav.applied.record)
+            self.outputs.decision(nav.applied.decision, nav.applied.record)
         if trigger is not None and self.in_flight is None:
             request = nav.ask(trigger, now)
             future = self.executor.submit(
-                self.planner.decide, self.map, request.robot_xy, nav.goal_xy, request.exclude_xy
+                self.planner.decide, self.map_2d, request.robot_xy, nav.goal_xy, request.exclude_xy
             )
             self.in_flight = _InFlight(nav, request, future, time.perf_counter())
-            self._collect()  # an inline executor (the replay) has decided already
+            if self._collect(trigger):  # an inline executor (the replay) has decided already
+                return
         self._send(trigger)
 
-    def _collect(self) -> bool:
+    def _collect(self, trigger: str | None = None) -> bool:
         job = self.in_flight
         if job is None or not job.future.done():
             return False
@@ -249,15 +250,11 @@ class NavigationNode:
         job.nav.deliver(job.request, decision, latency)
         if job.nav.awaiting is job.request:
             job.nav.arrived(self.now())
+        self._note_decision(decision, job.request.record)
         if job.nav is self.nav:
-            self._send(None)  # the trajectory planner first: the rest can wait
-        self._decided(decision, job.request.record)
+            self._send(trigger)  # the trajectory planner first: the rest can wait
+        self.outputs.decision(decision, job.request.record)
         return True
-
-    def _decided(self, decision: Decision, record: dict) -> None:
-        self.decisions += 1
-        self._log_decision(decision, record)
-        self.outputs.decision(decision, record)
 
     def _send(self, trigger: str | None) -> None:
         nav = self.nav
@@ -279,7 +276,8 @@ class NavigationNode:
             "skipped": self.skipped,
         })
 
-    def _log_decision(self, decision: Decision, record: dict) -> None:
+    def _note_decision(self, decision: Decision, record: dict) -> None:
+        self.decisions += 1
         fallback = f", fallback: {decision.fallback_reason}" if decision.fallback_reason else ""
         fate = record.get("dropped") or ("superseded" if record["superseded"] else "applied")
         log.info(
