@@ -31,6 +31,7 @@ import random  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -83,10 +84,12 @@ def main() -> int:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     cores = os.sched_getaffinity(0)
     node_core, own_core = (0, 1) if {0, 1} <= cores else (min(cores), min(cores))
+    # the node's log (a line per decision) goes to a file: an unread pipe would fill and stall it
+    node_log = tempfile.TemporaryFile("w+")
     node = subprocess.Popen(
         [sys.executable, "-m", "vlmnav", "ros", "node", "--namespace", "NX01", "--goal", *map(str, GOAL),
          "--map-source", "voxels", "--voxel-size", "0.1"],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        env=env, stdout=subprocess.DEVNULL, stderr=node_log, text=True,
         preexec_fn=lambda: os.sched_setaffinity(0, {node_core}),
     )
     os.sched_setaffinity(0, {own_core})
@@ -100,7 +103,8 @@ def main() -> int:
     try:
         while not (occupied.get_matched_subscriptions() and status.get_matched_publications()):
             if node.poll() is not None:
-                raise RuntimeError(f"the node exited: {node.stderr.read()}")
+                node_log.seek(0)
+                raise RuntimeError(f"the node exited: {node_log.read()}")
             time.sleep(0.05)
         print(f"{len(maps[-1][1].data) // 12:,} occupied and {len(maps[-1][2].data) // 12:,} free voxels "
               f"at the last place", flush=True)
@@ -138,6 +142,7 @@ def main() -> int:
         if args.minutes > 0:
             t_start = time.monotonic()
             samples = []
+            cycles = first_cycles = None
             i = args.updates + 1
             next_sample = t_start
             while (now := time.monotonic()) - t_start < 60 * args.minutes:
@@ -146,7 +151,9 @@ def main() -> int:
                 fr.header.stamp = occ.header.stamp = m.time_of(float(i))
                 free.write(fr)
                 occupied.write(occ)
-                status.take(N=256)
+                for msg in status.take(N=256):
+                    cycles = json.loads(msg.data)["cycle"]
+                    first_cycles = cycles if first_cycles is None else first_cycles
                 i += 1
                 if now >= next_sample:
                     samples.append((now - t_start, rss_kb(node.pid)))
@@ -160,9 +167,15 @@ def main() -> int:
                   f"{samples[-1][1] / 1024:.0f} MB at the end; largest after the first minute "
                   f"{max(late) / 1024:.0f} MB ({(max(late) - after_1) / 1024:+.1f} MB)")
             print("RSS every 10 s (MB): " + " ".join(f"{kb / 1024:.0f}" for _, kb in samples))
+            sent = i - args.updates - 1
+            took = (cycles or 0) - (first_cycles or 0)
+            print(f"the node took {took} of the {sent} map updates (it takes the newest when it falls behind)")
     finally:
-        node.terminate()
-        node.wait(10)
+        node.terminate()  # SIGTERM: the node stops as on Ctrl-C
+        code = node.wait(10)
+        node_log.seek(0)
+        lines = node_log.read().splitlines()
+        print(f"node stopped, exit code {code}: {lines[-1] if lines else ''}")
     return 0
 
 

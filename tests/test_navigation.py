@@ -220,43 +220,6 @@ def test_a_decision_that_arrives_after_the_robot_left_its_view_is_dropped_and_as
     assert nav.target_xy == FRONTIER and "dropped" not in nav.log[0]
 
 
-def scored(choice: str, beliefs: dict[str, float]) -> Decision:
-    """A decision between straight on (K) and the frontier C1, with these beliefs."""
-    from vlmnav.scoring.base import CandidateScore
-
-    k = Candidate("K", "projection", (100, 20), (10.05, 2.05), (0, 0), 7.0, 16.0)
-    c1 = Candidate("C1", "frontier", (119, 20), FRONTIER, (0, 0), 9.0, 12.0)
-    chosen = {"K": k, "C1": c1}[choice]
-    return Decision(subgoal_xy=chosen.world, label=choice, source="offline", subgoal=chosen, candidates=[k, c1],
-                    scores=[CandidateScore(label, b) for label, b in beliefs.items()])
-
-
-def test_a_switch_margin_keeps_the_way_on_unless_the_choice_is_clearly_better():
-    settings = S.updated(planner={"switch_margin": 0.2})
-    grid, nav = office(), Navigator(GOAL, settings)
-    nav.update(grid, HERE, 0.0)
-    decide(nav, "start", scored("K", {"K": 0.6, "C1": 0.4}), 0.0)
-    assert nav.update(grid, HERE, 1.0) == "heading for the goal's projection"
-    decide(nav, "heading for the goal's projection", scored("C1", {"K": 0.45, "C1": 0.55}), 1.0)
-    assert nav.subgoal_kind == "projection" and nav.target_xy == GOAL
-    assert nav.log[-1]["held"] == "kept K (0.45) over C1 (0.55): within planner.switch_margin 0.2"
-    assert nav.log[-1]["subgoal"]["label"] == "K"
-    nav.update(grid, HERE, 2.0)
-    decide(nav, "heading for the goal's projection", scored("C1", {"K": 0.3, "C1": 0.7}), 2.0)
-    assert nav.target_xy == FRONTIER and "held" not in nav.log[-1]
-    # on the frontier, straight on must be clearly better to turn back to it
-    nav.update(grid, HERE, 3.0)
-    decide(nav, "period", scored("K", {"K": 0.55, "C1": 0.45}), 3.0)
-    assert nav.target_xy == FRONTIER and nav.log[-1]["held"].startswith("kept C1")
-    # without the margin (the default) every choice is taken
-    nav = Navigator(GOAL, S)
-    nav.update(grid, HERE, 0.0)
-    decide(nav, "start", scored("K", {"K": 0.6, "C1": 0.4}), 0.0)
-    nav.update(grid, HERE, 1.0)
-    decide(nav, "heading for the goal's projection", scored("C1", {"K": 0.49, "C1": 0.51}), 1.0)
-    assert nav.target_xy == FRONTIER
-
-
 def test_closing_records_the_decision_in_flight_as_never_applied():
     grid, nav = office(), Navigator(GOAL, S)
     nav.update(grid, HERE, 0.0)

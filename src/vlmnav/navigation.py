@@ -22,8 +22,6 @@ The rules (DESIGN.md, "When to decide again"):
 * once the goal is reachable through known free space, drive straight to it with no
   scorer (a ``"direct"`` decision), superseding any decision in flight;
 * optionally decide again every ``planner.redecide_period_s``;
-* optionally (``planner.switch_margin``) keep the way the robot is on unless the new
-  choice has that much more belief;
 * a decision that arrives when the robot has moved more than ``planner.stale_after_m``
   from where it was asked is dropped (recorded with the reason under ``"dropped"``);
   the next cycle asks again if its reason still holds.
@@ -62,7 +60,6 @@ Straight on hands the trajectory planner the goal, and holds for one cycle:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -293,7 +290,7 @@ class Navigator:
             return
         request.record["applied_at_s"] = now_s
         self.applied = request
-        d = self._held(request)
+        d = request.decision
         was_straight_on = self.subgoal_xy is not None and self.subgoal_kind in _HEADING_FOR_GOAL
         self.subgoal_xy = (float(d.subgoal_xy[0]), float(d.subgoal_xy[1]))
         self.subgoal_kind = d.subgoal.kind if d.subgoal is not None else None
@@ -310,39 +307,6 @@ class Navigator:
             # stalled on it yet, whatever it did before
             self._stall_from = self.cycles - 1
         self.subgoal_done = False
-
-    def _held(self, request: DecisionRequest) -> Decision:
-        """The decision to apply: the scorer's, or the way the robot is on when the scorer
-        prefers another by less than ``planner.switch_margin`` (recorded under ``"held"``)."""
-        d = request.decision
-        margin = self.settings.planner.switch_margin
-        if not margin or self.subgoal_xy is None or self.subgoal_done or d.subgoal is None or not d.scores:
-            return d
-        on = self._current_way(d.candidates)
-        if on is None or on.label == d.label:
-            return d
-        beliefs = {s.label: s.belief for s in d.scores}
-        chosen, current = beliefs.get(d.label, 0.0), beliefs.get(on.label, 0.0)
-        if chosen - current >= margin:
-            return d
-        held = dataclasses.replace(d, subgoal_xy=on.world, label=on.label, subgoal=on)
-        request.record.update(decision_record(held))
-        request.record["held"] = (
-            f"kept {on.label} ({current:.2f}) over {d.label} ({chosen:.2f}): "
-            f"within planner.switch_margin {margin:g}"
-        )
-        return held
-
-    def _current_way(self, candidates):
-        """The candidate that stands for the way the robot is on: straight on again, or a
-        frontier where the current one was (the frontier moves a little as the map grows)."""
-        if self.subgoal_kind == "projection":
-            return next((c for c in candidates if c.kind == "projection" and not c.known_way_out), None)
-        if self.subgoal_kind == "frontier":
-            r = self.settings.candidates.exclude_radius_m
-            near = [c for c in candidates if c.kind == "frontier" and math.dist(c.world, self.subgoal_xy) <= r]
-            return min(near, key=lambda c: math.dist(c.world, self.subgoal_xy), default=None)
-        return None
 
     def _trigger(self, grid: Grid2D, now_s: float) -> str | None:
         """Why the high-level planner must decide again now (DESIGN.md), or ``None``."""

@@ -219,14 +219,6 @@ class PlannerSettings(_Section):
         None, gt=0, description="Decide again after this much time even if nothing changed."
     )
     blocking: bool = Field(False, description="True: the robot waits for each decision.")
-    switch_margin: float = Field(
-        0.0,
-        ge=0,
-        le=1,
-        description="Keep the way the robot is on (straight on, or the frontier it drives to) unless "
-        "the decision's choice has at least this much more belief than that way: hysteresis "
-        "against swinging between two ways as the map grows. 0: always take the choice.",
-    )
     stale_after_m: float | None = Field(
         12.0,
         gt=0,
@@ -445,7 +437,7 @@ class RosSettings(_Section):
     """The ROS 2 node (``vlmnav ros node``): topics, the map it reads, the goal it sends.
 
     A topic name without a leading ``/`` is relative to the namespace (``--namespace NX01``:
-    ``term_goal`` is ``/NX01/term_goal``). Defaults are DYNUS's (``../shared/ros``)."""
+    ``term_goal`` is ``/NX01/term_goal``). Defaults are DYNUS's topics."""
 
     namespace: str = Field("", description="The robot's namespace, e.g. 'NX01' ('' for none).")
     map_source: Literal["occupancy", "voxels"] = Field(

@@ -1,7 +1,7 @@
 """The node on DDS: ROS 2 topics through Cyclone DDS, with no ROS installed.
 
 Topic names, type names, CDR and ``ROS_DOMAIN_ID`` follow ROS 2's conventions, so the node
-talks to ROS 2 nodes on Fast DDS or Cyclone DDS (``../shared/ros/DYNUS-INTERFACE.md``).
+talks to ROS 2 nodes on Fast DDS or Cyclone DDS (docs: "Use it from a robot").
 The readers' QoS match the usual publishers: the map reliable and transient local (or
 volatile, ``ros.map_durability``), voxel clouds reliable, poses best effort (which matches
 any publisher), goals reliable. ``term_goal`` is reliable, volatile, depth 10, as DYNUS

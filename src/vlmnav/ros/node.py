@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import logging
 import math
+import queue
+import threading
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from concurrent.futures import Executor, Future
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -66,6 +68,36 @@ class _InFlight:
     asked_wall_s: float
 
 
+class WorkerThread(Executor):
+    """One daemon thread that runs the jobs in turn. Stopping the node does not wait for a
+    decision in flight (a VLM's can take a minute); it is recorded as never applied."""
+
+    def __init__(self, name: str = "vlmnav-decide") -> None:
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        self._jobs.put((future, fn, args, kwargs))
+        return future
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        self._jobs.put(None)
+        if wait:
+            self._thread.join()
+
+    def _run(self) -> None:
+        while (job := self._jobs.get()) is not None:
+            future, fn, args, kwargs = job
+            if not future.set_running_or_notify_cancel():
+                continue
+            try:
+                future.set_result(fn(*args, **kwargs))
+            except BaseException as exc:  # handed to the node through the future
+                future.set_exception(exc)
+
+
 class InlineExecutor(Executor):
     """Runs each job as it is submitted (the replay decides in bag time, not in a thread)."""
 
@@ -94,7 +126,7 @@ class NavigationNode:
     clock
         Seconds, monotonic: the navigator's time. The replay passes the bag's.
     executor
-        Where decisions run; by default one worker thread.
+        Where decisions run; by default one daemon worker thread (:class:`WorkerThread`).
     """
 
     def __init__(
@@ -111,7 +143,7 @@ class NavigationNode:
         self.planner = planner or Planner(settings)
         self.clock = clock
         self._t0 = clock()
-        self.executor = executor or ThreadPoolExecutor(1, thread_name_prefix="vlmnav-decide")
+        self.executor = executor or WorkerThread()
         self.nav: Navigator | None = self._navigator(goal_xy) if goal_xy is not None else None
         self.frame_id: str | None = settings.ros.frame_id
         self.map_2d: Grid2D | None = None
@@ -196,7 +228,7 @@ class NavigationNode:
         """Stop: a decision in flight is recorded as never applied."""
         if self.nav is not None:
             self.nav.close()
-        self.executor.shutdown(wait=False, cancel_futures=True)
+        self.executor.shutdown(wait=False)
 
     # -- internals ---------------------------------------------------------------
 
