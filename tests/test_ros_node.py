@@ -223,3 +223,20 @@ def test_the_simulator_driven_by_the_node_over_dds_drives_the_in_process_path(do
     assert over.success and here.success
     assert over.path_length_m == pytest.approx(here.path_length_m, rel=0.02)
     assert f"stopped after {over.steps} map updates" in node.log
+
+
+def test_bad_set_up_is_named_before_the_node_starts(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, ROS_DOMAIN_ID="lots")
+    r = subprocess.run([sys.executable, "-m", "vlmnav", "ros", "node", "--goal", "1", "2"], env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "ROS_DOMAIN_ID must be a whole number from 0 to 232, got 'lots'" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "vlmnav", "ros", "node", "--goal", "1", "nan"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "goal" in r.stderr and "finite" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "vlmnav", "ros", "node", "--duration", "0"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--duration must be positive" in r.stderr
