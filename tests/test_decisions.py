@@ -1,0 +1,94 @@
+"""The labelled decision set: labels against an independent shortest path, and the set's round trip."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vlmnav.bench.decisions import (
+    label_candidates,
+    load_decision_set,
+    snapshots_of_episode,
+    write_decision_set,
+)
+from vlmnav.bench.suite import expand_suite, load_suite
+from vlmnav.candidates.view import build_planning_view
+from vlmnav.errors import ConfigError
+from vlmnav.maps.grid import FREE, OCCUPIED, UNKNOWN, Grid2D
+from vlmnav.scoring.oracle import OracleScorer
+from vlmnav.settings import Settings
+from vlmnav.sim.worlds import load_world
+
+S = Settings()
+RES = 0.1
+
+
+def octile_m(a_xy, b_xy) -> float:
+    """The 8-connected grid distance between the cells of two points in open space, by hand."""
+    (ax, ay), (bx, by) = [(math.floor(x / RES), math.floor(y / RES)) for x, y in (a_xy, b_xy)]
+    dx, dy = abs(ax - bx), abs(ay - by)
+    return (max(dx, dy) - min(dx, dy) + math.sqrt(2) * min(dx, dy)) * RES
+
+
+def labelled(truth: np.ndarray, seen: np.ndarray, robot, goal):
+    view = build_planning_view(Grid2D(seen, RES), robot, goal, S)
+    return view, label_candidates(view, OracleScorer(Grid2D(truth, RES), S))
+
+
+def test_labels_in_a_straight_corridor_are_the_distance_along_it():
+    # 30 x 3 m, walled; the robot has seen its first 10 m; the goal 15 m beyond
+    truth = np.full((300, 30), OCCUPIED, np.uint8)
+    truth[1:299, 1:29] = FREE
+    seen = truth.copy()
+    seen[100:] = UNKNOWN
+    view, labels = labelled(truth, seen, (2.05, 1.45), (25.05, 1.45))
+    assert labels and len(labels) == len(view.candidates)
+    for c, label in zip(view.candidates, labels, strict=True):
+        assert label["true_route_m"] == pytest.approx(c.geodesic_m + octile_m(c.world, (25.05, 1.45)), abs=1e-9)
+    assert min(label["regret_m"] for label in labels) == 0.0
+
+
+def test_labels_in_an_open_room_are_the_octile_distance_on():
+    # a 12 x 12 m room, the robot seeing a 3 m square around it: every way on is open
+    truth = np.full((120, 120), OCCUPIED, np.uint8)
+    truth[1:119, 1:119] = FREE
+    seen = np.full_like(truth, UNKNOWN)
+    seen[10:50, 10:50] = truth[10:50, 10:50]
+    goal = (10.05, 9.05)
+    view, labels = labelled(truth, seen, (3.05, 3.05), goal)
+    assert len(labels) >= 2
+    best = min(c.geodesic_m + octile_m(c.world, goal) for c in view.candidates)
+    for c, label in zip(view.candidates, labels, strict=True):
+        expected = c.geodesic_m + octile_m(c.world, goal)
+        assert label["true_route_m"] == pytest.approx(expected, abs=1e-9)
+        assert label["regret_m"] == pytest.approx(expected - best, abs=1e-9)
+
+
+@pytest.fixture(scope="module")
+def snapshots():
+    spec = expand_suite(load_suite("procedural"), planners=["dynus"], trials=1)[0]
+    return spec, snapshots_of_episode(spec, "structural", 6) + snapshots_of_episode(spec, "greedy-frontier", 6)
+
+
+def test_a_set_round_trips_and_rebuilds_the_planners_views(snapshots, tmp_path):
+    spec, snaps = snapshots
+    assert 2 <= len(snaps) <= 12 and {s.behaviour for s in snaps} == {"structural", "greedy-frontier"}
+    summary = write_decision_set(snaps, tmp_path, {"test": True})
+    assert summary["snapshots"] == len(snaps) and summary["worlds"] == 1
+    back = load_decision_set(tmp_path)
+    truth = load_world(spec.world_spec, S).truth_2d
+    oracle = OracleScorer(truth, S)
+    for s, b in zip(snaps, back, strict=True):
+        assert b.id == s.id and np.array_equal(b.states, s.states) and b.candidates == s.candidates
+        view = b.view()
+        assert [c.label for c in view.candidates] == [c["label"] for c in b.candidates]
+        for c, stored in zip(view.candidates, b.candidates, strict=True):
+            assert c.world == pytest.approx(tuple(stored["world"]), abs=1e-9) and c.kind == stored["kind"]
+        # the oracle's choice is the best candidate: top-1, no regret
+        assert oracle.score(view).best_label(view) == b.best
+        assert next(c for c in b.candidates if c["label"] == b.best)["regret_m"] == 0.0
+    (tmp_path / "decisions.json").write_text('{"version": 0}')
+    with pytest.raises(ConfigError, match="version 0; this vlmnav reads version 1"):
+        load_decision_set(tmp_path)
+    with pytest.raises(ConfigError, match="cannot read the decision set"):
+        load_decision_set(tmp_path / "nowhere")
