@@ -92,3 +92,42 @@ def test_a_set_round_trips_and_rebuilds_the_planners_views(snapshots, tmp_path):
         load_decision_set(tmp_path)
     with pytest.raises(ConfigError, match="cannot read the decision set"):
         load_decision_set(tmp_path / "nowhere")
+
+
+def test_the_oracle_is_always_right_and_straight_on_takes_the_heading(snapshots):
+    from vlmnav.bench.decisions import evaluate_decision_set
+
+    _, snaps = snapshots
+    rows, summary = evaluate_decision_set(snaps, "oracle")
+    assert summary["top1"] == 1.0 and summary["mean_regret_m"] == 0.0 and summary["log_loss"] == 0.0
+    assert summary["brier"] == 0.0 and summary["cost_usd"] == 0.0
+    rows, _ = evaluate_decision_set(snaps, "straight-on")
+    for s, r in zip(snaps, rows, strict=True):
+        kinds = {c["label"]: c["kind"] for c in s.candidates}
+        assert kinds[r["choice"]] == "projection"
+        assert r["regret_m"] == next(c["regret_m"] for c in s.candidates if c["label"] == r["choice"])
+
+
+def test_an_evaluation_goes_on_where_it_stopped(snapshots, tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from vlmnav.bench.decisions import evaluate_decision_set
+
+    _, snaps = snapshots
+    first, _ = evaluate_decision_set(snaps[:2], "offline", out=tmp_path / "run")
+    rows, summary = evaluate_decision_set(snaps, "offline", out=tmp_path / "run")
+    assert rows[:2] == first and summary["snapshots"] == len(snaps)
+    lines = (tmp_path / "run" / "results.jsonl").read_text().splitlines()
+    assert len(lines) == len(snaps)  # the first two were not decided again
+    assert 0.0 <= summary["top1"] <= 1.0 and summary["mean_regret_m"] >= 0.0
+    # the command, on a set written to disk
+    write_decision_set(snaps, tmp_path / "set", {"test": True})
+    r = subprocess.run([sys.executable, "-m", "vlmnav", "decisions", "eval", "--set", str(tmp_path / "set"),
+                        "--scorer", "greedy-frontier", "--limit", "3", "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["snapshots"] == 3
+    r = subprocess.run([sys.executable, "-m", "vlmnav", "decisions", "eval", "--set", str(tmp_path / "set"),
+                        "--scorer", "vlm"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--scorer vlm needs a model" in r.stderr

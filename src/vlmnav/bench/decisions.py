@@ -242,3 +242,113 @@ def load_decision_set(folder: str | Path) -> list[Snapshot]:
                      states=maps[entry["id"]])
             for entry in index["snapshots"]
         ]
+
+
+# -- evaluating a scorer on the set ------------------------------------------------
+
+#: Scorers ``vlmnav decisions eval`` knows: the planner's, and two references.
+EVAL_SCORERS = ("offline", "structural", "learned", "greedy-frontier", "straight-on", "oracle", "vlm")
+#: A choice this close to the best candidate's true route counts as the best (top-1).
+TOP1_M = 0.5
+
+
+def _choose(snapshot: Snapshot, scorer: str, planner: Planner | None, settings: Settings) -> dict[str, Any]:
+    """One snapshot decided by ``scorer``: the choice and the beliefs, with the model's cost."""
+    labels = [c["label"] for c in snapshot.candidates]
+    if scorer in ("oracle", "straight-on"):
+        if scorer == "oracle":
+            choice = snapshot.best
+        else:  # the baseline's own heading: P or K, where there is one
+            choice = next((c["label"] for c in snapshot.candidates if c["kind"] == "projection"), None)
+        return {"choice": choice, "beliefs": {k: float(k == choice) for k in labels}, "cost_usd": 0.0}
+    decision = planner.decide_view(snapshot.view(settings))
+    beliefs = {s.label: float(s.belief) for s in decision.scores}
+    return {
+        "choice": decision.label or None, "beliefs": {k: beliefs.get(k, 0.0) for k in labels},
+        "source": decision.source, "fallback_reason": decision.fallback_reason,
+        "latency_s": decision.model_latency_s if decision.model_latency_s is not None
+        else decision.timings.get("scoring_s"),
+        "input_tokens": decision.input_tokens, "output_tokens": decision.output_tokens,
+        "cost_usd": decision.cost_usd, "vlm_calls": int(decision.samples_requested > 0),
+    }
+
+
+def evaluate_snapshot(snapshot: Snapshot, scorer: str, planner: Planner | None, settings: Settings) -> dict[str, Any]:
+    """The result of one snapshot: the choice, its regret, the belief given to the best."""
+    out = {"id": snapshot.id, "world": snapshot.world, "best": snapshot.best, **_choose(snapshot, scorer, planner, settings)}
+    regret = {c["label"]: c["regret_m"] for c in snapshot.candidates}
+    out["regret_m"] = regret.get(out["choice"], max(regret.values()))  # no choice: the worst
+    out["belief_best"] = out["beliefs"].get(snapshot.best, 0.0)
+    return out
+
+
+def summarize_results(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Top-1 (regret at most :data:`TOP1_M`), regret, and the beliefs' log-loss and Brier score
+    against the best candidate."""
+    if not rows:
+        return {"snapshots": 0}
+    regret = np.array([r["regret_m"] for r in rows])
+    best = np.array([r["belief_best"] for r in rows])
+    brier = [sum((b - float(k == r["best"])) ** 2 for k, b in r["beliefs"].items()) for r in rows]
+    costs = [r.get("cost_usd") for r in rows]
+    return {
+        "snapshots": len(rows),
+        "top1": float(np.mean(regret <= TOP1_M)),
+        "mean_regret_m": float(regret.mean()),
+        "median_regret_m": float(np.median(regret)),
+        "over_5m": float(np.mean(regret > 5.0)),
+        "log_loss": float(np.mean(-np.log(np.clip(best, 1e-6, 1.0)))),
+        "brier": float(np.mean(brier)),
+        "vlm_calls": int(sum(r.get("vlm_calls", 0) for r in rows)),
+        "cost_usd": None if any(c is None for c in costs) else float(sum(c or 0.0 for c in costs)),
+    }
+
+
+def evaluate_decision_set(
+    snapshots: list[Snapshot],
+    scorer: str,
+    settings: Settings | None = None,
+    out: str | Path | None = None,
+    progress=None,
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Every snapshot decided by ``scorer`` (one of :data:`EVAL_SCORERS`); the rows and their summary.
+
+    With ``out``, each row is appended to ``out/results.jsonl`` as it is made and rows
+    already there are kept: a stopped run goes on where it was.
+    """
+    if scorer not in EVAL_SCORERS:
+        raise ConfigError(f"unknown scorer {scorer!r}; choose one of {', '.join(EVAL_SCORERS)}")
+    settings = settings or Settings()
+    planner = None
+    if scorer not in ("oracle", "straight-on"):
+        from vlmnav.scoring.factory import make_scorer
+
+        name = {"greedy-frontier": "greedy"}.get(scorer, scorer)
+        planner = Planner(settings, scorer=make_scorer(name, settings))
+    done: dict[str, dict[str, Any]] = {}
+    results = None
+    if out is not None:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        path = Path(out) / "results.jsonl"
+        if path.exists():
+            for line in path.read_text(encoding="utf-8").splitlines():
+                if line.strip():
+                    row = json.loads(line)
+                    done[row["id"]] = row
+        results = path.open("a", encoding="utf-8")
+    rows = []
+    try:
+        for s in snapshots:
+            row = done.get(s.id)
+            if row is None:
+                row = evaluate_snapshot(s, scorer, planner, settings)
+                if results is not None:
+                    results.write(json.dumps(row) + "\n")
+                    results.flush()
+            rows.append(row)
+            if progress is not None:
+                progress()
+    finally:
+        if results is not None:
+            results.close()
+    return rows, summarize_results(rows)

@@ -3,12 +3,21 @@
 ``vlmnav decisions build --out DIR [--seed S] [--per-episode N] [--jobs N]`` builds it
 (:mod:`vlmnav.bench.decisions`): snapshots where the structural scorer and greedy frontier
 had to decide, in the bundled suites' buildings, each candidate labelled from the truth.
+
+``vlmnav decisions eval --set DIR --scorer NAME [--model SPEC] [--samples N] [--format
+image|string] [--limit K] [--out DIR] [--json]`` decides every snapshot with one scorer and
+scores the choices against the labels.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 from pathlib import Path
+
+from vlmnav.bench.decisions import EVAL_SCORERS
+from vlmnav.errors import ConfigError
 
 
 def register(subparsers) -> None:
@@ -24,6 +33,59 @@ def register(subparsers) -> None:
                        help="at most N snapshots per episode, evenly spread (default 8)")
     build.add_argument("--jobs", type=int, default=2, metavar="N", help="worker processes (default 2)")
     build.set_defaults(func=run_build)
+
+    ev = sub.add_parser("eval", help="score a scorer's decisions on the set",
+                        description="Decide every snapshot of a decision set with one scorer; top-1, "
+                        "regret, log-loss and Brier score of its beliefs against the best candidate.")
+    ev.add_argument("--set", type=Path, required=True, metavar="DIR", dest="decision_set",
+                    help="a folder vlmnav decisions build wrote")
+    ev.add_argument("--scorer", required=True, choices=EVAL_SCORERS, help="who decides")
+    ev.add_argument("--model", metavar="SPEC", help="the VLM for --scorer vlm: openai:NAME, replay:PATH, ...")
+    ev.add_argument("--samples", type=int, metavar="N", help="VLM samples per decision (default 3)")
+    ev.add_argument("--format", choices=("image", "string"), help="the map format sent to the VLM")
+    ev.add_argument("--limit", type=int, metavar="K", help="the first K snapshots only")
+    ev.add_argument("--out", type=Path, metavar="DIR", help="results.jsonl (resumable) and summary.json here")
+    ev.add_argument("--json", action="store_true", help="print the summary as JSON")
+    ev.add_argument("--config", type=Path, metavar="FILE", help="settings file (YAML or TOML)")
+    ev.set_defaults(func=run_eval)
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from vlmnav.bench.decisions import evaluate_decision_set, load_decision_set
+    from vlmnav.settings import load_settings
+
+    settings = load_settings(args.config)
+    vlm: dict = {"model": args.model} if args.model else {}
+    if args.samples is not None:
+        if args.samples < 1:
+            raise ConfigError(f"--samples must be at least 1, got {args.samples}")
+        vlm["samples"] = args.samples
+    if args.out is not None and args.scorer == "vlm" and settings.vlm.transcript is None:
+        vlm["transcript"] = str(args.out / "transcript.jsonl")
+    settings = settings.updated(vlm=vlm, render={"format": args.format} if args.format else {})
+    if args.scorer == "vlm" and not settings.vlm.model:
+        raise ConfigError("--scorer vlm needs a model: pass --model SPEC (e.g. openai:gpt-4.1-2025-04-14)")
+    if args.limit is not None and args.limit < 1:
+        raise ConfigError(f"--limit must be at least 1, got {args.limit}")
+    snapshots = load_decision_set(args.decision_set)[: args.limit]
+    with Progress(transient=True, disable=args.json or not sys.stderr.isatty()) as bar:
+        task = bar.add_task(f"{args.scorer} on {len(snapshots)} decisions", total=len(snapshots))
+        _, summary = evaluate_decision_set(snapshots, args.scorer, settings, args.out,
+                                           progress=lambda: bar.advance(task))
+    summary["scorer"] = args.scorer
+    if args.out is not None:
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    cost = "-" if summary["cost_usd"] is None else f"{summary['cost_usd']:.2f}"
+    print(f"{args.scorer}: {summary['snapshots']} decisions, top-1 {summary['top1']:.1%}, regret mean "
+          f"{summary['mean_regret_m']:.2f} m, median {summary['median_regret_m']:.2f} m, over 5 m "
+          f"{summary['over_5m']:.1%}; log-loss {summary['log_loss']:.3f}, Brier {summary['brier']:.3f}; "
+          f"{summary['vlm_calls']} VLM calls, cost {cost} USD")
+    return 0
 
 
 def run_build(args: argparse.Namespace) -> int:
