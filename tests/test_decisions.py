@@ -19,6 +19,8 @@ from vlmnav.scoring.oracle import OracleScorer
 from vlmnav.settings import Settings
 from vlmnav.sim.worlds import load_world
 
+pytest_plugins = ["conftest_vlm"]
+
 S = Settings()
 RES = 0.1
 
@@ -131,3 +133,29 @@ def test_an_evaluation_goes_on_where_it_stopped(snapshots, tmp_path):
     r = subprocess.run([sys.executable, "-m", "vlmnav", "decisions", "eval", "--set", str(tmp_path / "set"),
                         "--scorer", "vlm"], capture_output=True, text=True)
     assert r.returncode == 2 and "--scorer vlm needs a model" in r.stderr
+
+
+def test_a_vlm_on_the_set_through_a_local_server_replays_identically(snapshots, chat_server, fake_keys, tmp_path):
+    from vlm_servers import favour
+
+    from vlmnav.bench.decisions import evaluate_decision_set
+
+    _, snaps = snapshots
+    picked = [s for s in snaps if any(c["label"] == "C1" for c in s.candidates)][:3]
+    assert len(picked) == 3
+    transcript = tmp_path / "transcript.jsonl"
+    chat_server.script = [favour("C1")] * 3
+    live = S.updated(vlm={"model": "openai:gpt-4.1", "base_url": chat_server.base_url,
+                          "transcript": str(transcript), "samples": 1})
+    rows, summary = evaluate_decision_set(picked, "vlm", live, out=tmp_path / "live")
+    assert [r["choice"] for r in rows] == ["C1"] * 3 and {r["source"] for r in rows} == {"vlm"}
+    assert summary["vlm_calls"] == 3 and len(chat_server.requests) == 3
+    assert all(r["input_tokens"] > 0 for r in rows)
+    chat_server.stop()  # offline from here on
+    replayed, again = evaluate_decision_set(picked, "vlm", S.updated(vlm={"model": f"replay:{transcript}", "samples": 1}))
+
+    def same(row):
+        return {k: v for k, v in row.items() if k != "latency_s"}
+
+    assert [same(r) for r in replayed] == [same(r) for r in rows]
+    assert {k: v for k, v in again.items()} == summary
