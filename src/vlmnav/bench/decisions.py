@@ -19,6 +19,7 @@ episode, evenly spread. It writes ``decisions.json`` (the index, the labels) and
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -29,8 +30,9 @@ from typing import Any
 
 import numpy as np
 
+from vlmnav.bench.store import ResultsWriter, latest_rows, read_rows
 from vlmnav.bench.suite import EpisodeSpec, expand_suite, load_suite
-from vlmnav.candidates.view import PlanningView, build_planning_view
+from vlmnav.candidates.view import PlanningView, ViewRepeats, build_planning_view
 from vlmnav.errors import ConfigError
 from vlmnav.maps.grid import UNKNOWN, Grid2D
 from vlmnav.planner.planner import Planner
@@ -112,21 +114,15 @@ class _Recorder:
         self.name = behaviour.name
         self.oracle = OracleScorer(truth, settings)
         self.kept: list[tuple[PlanningView, list[dict[str, Any]]]] = []
-        self._last: tuple | None = None
+        self.repeats = ViewRepeats(REPEAT_M)
 
     def score(self, view: PlanningView):
-        if len(view.candidates) >= 2 and not self._repeats(view):
+        if len(view.candidates) >= 2 and not self.repeats.repeats(view):
             labels = label_candidates(view, self.oracle)
             if labels is not None and all(math.isfinite(c["true_route_m"]) for c in labels):
-                self._last = (view.robot_xy, tuple(view.labels))
+                self.repeats.note(view)
                 self.kept.append((view, labels))
         return self.behaviour.score(view)
-
-    def _repeats(self, view: PlanningView) -> bool:
-        if self._last is None:
-            return False
-        xy, labels = self._last
-        return labels == tuple(view.labels) and math.dist(xy, view.robot_xy) < REPEAT_M
 
 
 def _crop(grid: Grid2D, k: int) -> tuple[np.ndarray, tuple[float, float]]:
@@ -325,30 +321,18 @@ def evaluate_decision_set(
 
         name = {"greedy-frontier": "greedy"}.get(scorer, scorer)
         planner = Planner(settings, scorer=make_scorer(name, settings))
-    done: dict[str, dict[str, Any]] = {}
-    results = None
-    if out is not None:
-        Path(out).mkdir(parents=True, exist_ok=True)
-        path = Path(out) / "results.jsonl"
-        if path.exists():
-            for line in path.read_text(encoding="utf-8").splitlines():
-                if line.strip():
-                    row = json.loads(line)
-                    done[row["id"]] = row
-        results = path.open("a", encoding="utf-8")
+    writer = None if out is None else ResultsWriter(Path(out) / "results.jsonl")
     rows = []
-    try:
+    with writer or contextlib.nullcontext():
+        # a stopped run's rows stand (a torn last line is cut when the writer opens)
+        done = {} if writer is None else latest_rows(read_rows(writer.path))
         for s in snapshots:
             row = done.get(s.id)
             if row is None:
                 row = evaluate_snapshot(s, scorer, planner, settings)
-                if results is not None:
-                    results.write(json.dumps(row) + "\n")
-                    results.flush()
+                if writer is not None:
+                    writer.append(row)
             rows.append(row)
             if progress is not None:
                 progress()
-    finally:
-        if results is not None:
-            results.close()
     return rows, summarize_results(rows)

@@ -139,6 +139,26 @@ class PlanningView:
         }
 
 
+class ViewRepeats:
+    """Tells a view that repeats the last one noted: the same candidate labels, the robot
+    within ``within_m`` of where it was (straight on is decided again every cycle, half a
+    metre on, with the same candidates). For recorders that keep one snapshot of each.
+    """
+
+    def __init__(self, within_m: float = 1.0) -> None:
+        self.within_m = within_m
+        self._last: tuple[tuple[float, float], tuple[str, ...]] | None = None
+
+    def repeats(self, view: PlanningView) -> bool:
+        if self._last is None:
+            return False
+        xy, labels = self._last
+        return labels == tuple(view.labels) and math.dist(xy, view.robot_xy) < self.within_m
+
+    def note(self, view: PlanningView) -> None:
+        self._last = (view.robot_xy, tuple(view.labels))
+
+
 def to_2d(occupancy: Grid2D | VoxelGrid, settings: Settings) -> Grid2D:
     """The 2D map of an occupancy input: a voxel grid is flattened over the robot's band."""
     if isinstance(occupancy, Grid2D):

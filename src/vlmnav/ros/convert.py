@@ -1,4 +1,4 @@
-"""ROS 2 messages to vlmnav's maps and poses, and vlmnav's decisions to messages.
+"""ROS 2 messages to vlmnav's maps and poses, and topic names.
 
 Reading is duck-typed, like :func:`vlmnav.maps.ros.from_occupancy_grid`: the node's DDS
 types (:mod:`vlmnav.ros.messages`), ``rosbags`` messages and ``rclpy`` messages all work.

@@ -24,7 +24,7 @@ from vlmnav.errors import ConfigError
 from vlmnav.planner.decision import Decision
 from vlmnav.ros import messages as m
 from vlmnav.ros.convert import resolve_topic
-from vlmnav.ros.node import NavigationNode
+from vlmnav.ros.node import NavigationNode, decision_json
 from vlmnav.settings import RosSettings, Settings
 
 try:
@@ -71,6 +71,11 @@ def stamp_now() -> m.Time:
     return m.Time(sec, nsec)
 
 
+def ros_dds_topic(participant: DomainParticipant, ros: RosSettings, name: str, kind: type) -> Topic:
+    """The DDS topic of a topic setting: under the namespace, ``rt/`` in front, as ROS 2 names it."""
+    return Topic(participant, m.ros_topic(resolve_topic(ros.namespace, name)), kind)
+
+
 @dataclass
 class _Input:
     reader: DataReader
@@ -84,7 +89,7 @@ class DdsOutputs:
 
     def __init__(self, participant: DomainParticipant, ros: RosSettings) -> None:
         def writer(name: str, kind: type, qos: Qos) -> DataWriter:
-            return DataWriter(participant, Topic(participant, m.ros_topic(resolve_topic(ros.namespace, name)), kind), qos)
+            return DataWriter(participant, ros_dds_topic(participant, ros, name, kind), qos)
 
         self.goal_writer = writer(ros.term_goal_topic, m.PoseStamped, QOS_TERM_GOAL)
         self.decision_writer = writer(ros.decision_topic, m.String, QOS_OUT)
@@ -98,10 +103,7 @@ class DdsOutputs:
         self.goal_writer.write(m.PoseStamped(m.Header(stamp_now(), frame_id), pose))
 
     def decision(self, decision: Decision, record: dict) -> None:
-        d = decision.to_dict()
-        d["navigation"] = {k: record.get(k) for k in ("trigger", "robot_xy", "asked_at_s", "latency_s",
-                                                       "applied_at_s", "superseded", "dropped")}
-        self.decision_writer.write(m.String(json.dumps(d)))
+        self.decision_writer.write(m.String(json.dumps(decision_json(decision, record))))
         # drawn only for a subscriber: a picture costs tens of milliseconds of the loop
         if decision.view is not None and self.image_writer.get_matched_subscriptions():
             from vlmnav.render.image import render_window
@@ -150,7 +152,7 @@ class DdsNode:
         return [("/" + name.removeprefix("rt/"), kind, way) for name, kind, way in out]
 
     def _input(self, name: str, kind: type, qos: Qos, handle, what: str) -> None:
-        topic = Topic(self.participant, m.ros_topic(resolve_topic(self.node.settings.ros.namespace, name)), kind)
+        topic = ros_dds_topic(self.participant, self.node.settings.ros, name, kind)
         self.inputs.append(_Input(DataReader(self.participant, topic, qos), kind, handle, what))
 
     def poll(self) -> bool:

@@ -202,15 +202,16 @@ def time_of(seconds: float) -> Time:
 
 
 def occupancy_grid(grid, frame_id: str = "map", stamp_s: float = 0.0) -> OccupancyGrid:
-    """The ``nav_msgs/OccupancyGrid`` of a :class:`~vlmnav.maps.grid.Grid2D`."""
-    from vlmnav.maps.ros import states_to_occupancy
+    """The ``nav_msgs/OccupancyGrid`` of a :class:`~vlmnav.maps.grid.Grid2D`
+    (:func:`vlmnav.maps.ros.to_occupancy_grid`, as this DDS type)."""
+    from vlmnav.maps.ros import to_occupancy_grid
 
-    stamp = time_of(stamp_s)
-    nx, ny = grid.shape
-    origin = Pose(Point(float(grid.origin[0]), float(grid.origin[1]), 0.0), Quaternion())
-    info = MapMetaData(stamp, float(grid.resolution), nx, ny, origin)
-    # states[ix, iy] is cell ix + iy * width: the row-major flattening of states.T
-    return OccupancyGrid(Header(stamp, frame_id), info, states_to_occupancy(grid.states.T).tobytes())
+    plain = to_occupancy_grid(grid, frame_id, round(float(stamp_s) * 1e9))
+    info, stamp = plain.info, time_of(stamp_s)
+    p = info.origin.position
+    origin = Pose(Point(float(p.x), float(p.y), 0.0), Quaternion())
+    meta = MapMetaData(stamp, float(info.resolution), info.width, info.height, origin)
+    return OccupancyGrid(Header(stamp, frame_id), meta, plain.data.tobytes())
 
 
 def odometry(xyz, frame_id: str = "map", stamp_s: float = 0.0, child_frame_id: str = "base_link") -> Odometry:

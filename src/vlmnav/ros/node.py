@@ -43,6 +43,9 @@ log = logging.getLogger("vlmnav.ros")
 
 CLOUDS = ("occupied", "free", "unknown")
 
+#: What a decision's ``navigation`` part holds (its record in the navigator's log).
+NAVIGATION_FIELDS = ("trigger", "robot_xy", "asked_at_s", "latency_s", "applied_at_s", "superseded", "dropped")
+
 #: Decision records a node's navigator keeps (each has gone out on the decision topic).
 KEEP_DECISIONS = 100
 
@@ -65,7 +68,6 @@ class _InFlight:
     nav: Navigator
     request: DecisionRequest
     future: Future
-    asked_wall_s: float
 
 
 class WorkerThread(Executor):
@@ -260,7 +262,7 @@ class NavigationNode:
             future = self.executor.submit(
                 self.planner.decide, self.map_2d, request.robot_xy, nav.goal_xy, request.exclude_xy
             )
-            self.in_flight = _InFlight(nav, request, future, time.perf_counter())
+            self.in_flight = _InFlight(nav, request, future)
             if self._collect(trigger):  # an inline executor (the replay) has decided already
                 return
         self._send(trigger)
@@ -270,15 +272,14 @@ class NavigationNode:
         if job is None or not job.future.done():
             return False
         self.in_flight = None
-        latency = time.perf_counter() - job.asked_wall_s
+        # on the node's clock: the replay's, the bag's, stands still while it decides
+        latency = self.now() - job.request.asked_at_s
         try:
             decision = job.future.result()
         except Exception as exc:  # planner.decide returns a decision for what a model does
             log.error("decision failed: %s: %s", type(exc).__name__, exc)
             decision = Decision(subgoal_xy=job.nav.goal_xy, label="", source="fallback",
                                 fallback_reason=f"the planner raised {type(exc).__name__}: {exc}")
-        if isinstance(self.executor, InlineExecutor):
-            latency = 0.0  # decided in bag time: no time passes
         job.nav.deliver(job.request, decision, latency)
         if job.nav.awaiting is job.request:
             job.nav.arrived(self.now())
@@ -346,3 +347,11 @@ class NavigationNode:
             self._said.add(key)
             log.info(text)
 
+
+
+def decision_json(decision: Decision, record: dict) -> dict:
+    """A decision as the node publishes and the replay writes it: the ``vlmnav score --json``
+    object, and under ``navigation`` why and when it was asked and what became of it."""
+    d = decision.to_dict()
+    d["navigation"] = {k: record.get(k) for k in NAVIGATION_FIELDS}
+    return d

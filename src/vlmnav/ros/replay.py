@@ -16,6 +16,7 @@ so that a stopped replay keeps what it did:
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from vlmnav.errors import MapError, missing_extra
 from vlmnav.maps.ros import _bag_errors
 from vlmnav.planner.decision import Decision
 from vlmnav.ros.convert import resolve_topic
-from vlmnav.ros.node import InlineExecutor, NavigationNode
+from vlmnav.ros.node import InlineExecutor, NavigationNode, decision_json
 from vlmnav.settings import Settings
 
 
@@ -47,10 +48,7 @@ class FileOutputs:
 
     def decision(self, decision: Decision, record: dict) -> None:
         self.decisions += 1
-        d = decision.to_dict()
-        d["navigation"] = {k: v for k, v in record.items() if k in (
-            "trigger", "robot_xy", "asked_at_s", "latency_s", "applied_at_s", "superseded", "dropped")}
-        self._decisions.write(json.dumps(d) + "\n")
+        self._decisions.write(json.dumps(decision_json(decision, record)) + "\n")
         self._decisions.flush()
         if decision.view is not None:
             from vlmnav.render.figure import decision_figure
@@ -109,7 +107,7 @@ def replay_bag(bag: str | Path, goal_xy, settings: Settings, out: str | Path) ->
         outputs = FileOutputs(out, lambda: now[0])
         node = NavigationNode(goal_xy, settings, outputs, clock=lambda: now[0], executor=InlineExecutor())
         try:
-            for connection, timestamp, raw in _chain(first, messages):
+            for connection, timestamp, raw in itertools.chain([first], messages):
                 now[0] = (timestamp - t0) * 1e-9
                 try:
                     msg = reader.deserialize(raw, connection.msgtype)
@@ -141,7 +139,3 @@ def replay_bag(bag: str | Path, goal_xy, settings: Settings, out: str | Path) ->
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
 
-
-def _chain(first, rest):
-    yield first
-    yield from rest

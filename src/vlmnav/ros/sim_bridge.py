@@ -18,8 +18,7 @@ from functools import partial
 from vlmnav.errors import VlmnavError
 from vlmnav.maps.grid import Grid2D
 from vlmnav.ros import messages as m
-from vlmnav.ros.convert import resolve_topic
-from vlmnav.ros.dds import QOS_MAP, QOS_OUT, QOS_POSE, QOS_TERM_GOAL
+from vlmnav.ros.dds import QOS_MAP, QOS_OUT, QOS_POSE, QOS_TERM_GOAL, ros_dds_topic
 from vlmnav.settings import Settings
 from vlmnav.sim.episode import EpisodeRun, run_episode
 from vlmnav.sim.results import EpisodeResult
@@ -28,7 +27,6 @@ try:
     from cyclonedds.domain import DomainParticipant
     from cyclonedds.pub import DataWriter
     from cyclonedds.sub import DataReader
-    from cyclonedds.topic import Topic
 except ImportError as exc:  # pragma: no cover - exercised without the extra
     from vlmnav.errors import missing_extra
 
@@ -49,7 +47,7 @@ class _Bridge:
         ros = settings.ros
 
         def topic(name, kind):
-            return Topic(participant, m.ros_topic(resolve_topic(ros.namespace, name)), kind)
+            return ros_dds_topic(participant, ros, name, kind)
 
         self.map = DataWriter(participant, topic(ros.map_topic, m.OccupancyGrid), QOS_MAP)
         self.odom = DataWriter(participant, topic(ros.pose_topic, m.Odometry), QOS_POSE)

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from vlmnav.candidates.view import ViewRepeats
 from vlmnav.errors import MapError
 from vlmnav.planner.planner import Planner
 from vlmnav.scoring.base import CandidateScore, ScoreResult
@@ -109,18 +110,17 @@ class RecordingScorer:
         self.structural = behaviour if isinstance(behaviour, OfflineScorer) else OfflineScorer(settings)
         self.rng = np.random.default_rng(seed)
         self.records: list[dict[str, Any]] = []
-        self.last: tuple | None = None
-        self.repeat_m = 1.0
+        self.repeats = ViewRepeats(within_m=1.0)
 
     def score(self, view) -> ScoreResult:
         result = self.behaviour.score(view)
         if not view.candidates:
             return result
-        if self._repeats(view):
+        if self.repeats.repeats(view):
             return self._explore(view, result)
         labels = subgoal_labels(view, self.truth, self.passable, self.to_goal)
         if labels is not None:
-            self.last = (view.robot_xy, tuple(view.labels))
+            self.repeats.note(view)
             inputs = encode_view(view, estimated_routes(view, self.settings.offline), self.spec)
             structural = result if self.structural is self.behaviour else self.structural.score(view)
             self.records.append({
@@ -130,14 +130,6 @@ class RecordingScorer:
                 "structural_pick": view.labels.index(structural.best_label(view)) if structural.scores else -1,
             })
         return self._explore(view, result)
-
-    def _repeats(self, view) -> bool:
-        """Is this view nearly the last one recorded: the same labels, the robot within
-        ``repeat_m``? (Straight on is decided again every cycle, half a metre apart.)"""
-        if self.last is None:
-            return False
-        xy, labels = self.last
-        return labels == tuple(view.labels) and math.dist(xy, view.robot_xy) < self.repeat_m
 
     def _explore(self, view, result: ScoreResult) -> ScoreResult:
         """``result``, or with probability ``epsilon`` all belief on a random candidate."""
