@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from vlmnav.bench.decisions import (
+    decision_set_specs,
     label_candidates,
     load_decision_set,
     snapshots_of_episode,
@@ -89,11 +90,27 @@ def test_a_set_round_trips_and_rebuilds_the_planners_views(snapshots, tmp_path):
         # the oracle's choice is the best candidate: top-1, no regret
         assert oracle.score(view).best_label(view) == b.best
         assert next(c for c in b.candidates if c["label"] == b.best)["regret_m"] == 0.0
-    (tmp_path / "decisions.json").write_text('{"version": 0}')
-    with pytest.raises(ConfigError, match="version 0; this vlmnav reads version 1"):
+    import gzip
+
+    (tmp_path / "decisions.json.gz").write_bytes(gzip.compress(b'{"version": 0}'))
+    with pytest.raises(ConfigError, match="version 0; this vlmnav reads version 2"):
         load_decision_set(tmp_path)
     with pytest.raises(ConfigError, match="cannot read the decision set"):
         load_decision_set(tmp_path / "nowhere")
+
+
+def test_the_shipped_set_is_what_the_build_command_makes():
+    shipped = load_decision_set()
+    assert len(shipped) >= 300 and len({s.world for s in shipped}) >= 15
+    assert 0.1 <= sum(not s.straight_on_best for s in shipped) / len(shipped) <= 0.9  # easy and hard
+    by_id = {s.id: s for s in shipped}
+    spec = next(s for s in decision_set_specs(seed=0) if s.world_spec.startswith("procedural"))
+    again = snapshots_of_episode(spec, "structural", 8)
+    assert len(again) >= 2
+    for s in again:
+        kept = by_id[s.id]
+        assert kept.world_spec == spec.world_spec and kept.candidates == s.candidates
+        assert np.array_equal(kept.states, s.states) and kept.origin == pytest.approx(s.origin, abs=0.0)
 
 
 def test_the_oracle_is_always_right_and_straight_on_takes_the_heading(snapshots):
@@ -159,3 +176,40 @@ def test_a_vlm_on_the_set_through_a_local_server_replays_identically(snapshots, 
 
     assert [same(r) for r in replayed] == [same(r) for r in rows]
     assert {k: v for k, v in again.items()} == summary
+
+
+def test_a_vlm_run_decides_snapshots_at_once_keeps_its_cache_and_its_deadline(snapshots, chat_server, fake_keys,
+                                                                               tmp_path):
+    from dataclasses import replace
+
+    from vlm_servers import Behaviour, hang
+
+    from vlmnav.bench.decisions import evaluate_decision_set
+
+    _, snaps = snapshots
+    picked = [s for s in snaps if any(c["label"] == "C1" for c in s.candidates)][:4]
+    chat_server.script = [replace(Behaviour("favour", "C1"), delay_s=0.3)]
+    live = S.updated(vlm={"model": "openai:gpt-4.1", "base_url": chat_server.base_url, "samples": 2,
+                          "max_concurrency": 8, "cache_dir": str(tmp_path / "cache")})
+    ticks = []
+    rows, summary = evaluate_decision_set(picked, "vlm", live, out=tmp_path / "live", progress=lambda: ticks.append(1))
+    # 8 // 2 = 4 snapshots at once, two samples each: more in flight than one decision sends
+    assert 2 < chat_server.max_in_flight <= 8
+    assert [r["id"] for r in rows] == [s.id for s in picked] and len(ticks) == len(picked)
+    assert [r["choice"] for r in rows] == ["C1"] * len(picked) and len(chat_server.requests) == 2 * len(picked)
+    # the same decisions again, into a new folder: every answer from the cache, none asked
+    chat_server.script = [hang()]
+    again, _ = evaluate_decision_set(picked, "vlm", live, out=tmp_path / "again")
+    assert len(chat_server.requests) == 2 * len(picked)
+    assert [(r["choice"], r["beliefs"]) for r in again] == [(r["choice"], r["beliefs"]) for r in rows]
+    # a server that never answers: each decision returns at its deadline, by the fallback
+    late = live.updated(vlm={"cache_dir": None, "decision_deadline_s": 0.5, "samples": 1})
+    cut, summary = evaluate_decision_set(picked[:2], "vlm", late)
+    assert {r["source"] for r in cut} == {"fallback"}
+    assert all("deadline" in r["fallback_reason"] for r in cut)
+    assert all(r["choice"] in {c["label"] for c in s.candidates} for r, s in zip(cut, picked, strict=False))
+    # a run that goes on must be the same run
+    with pytest.raises(ConfigError, match="use another --out"):
+        evaluate_decision_set(picked, "vlm", live.updated(vlm={"samples": 3}), out=tmp_path / "live")
+    with pytest.raises(ConfigError, match="use another --out"):
+        evaluate_decision_set(picked, "offline", out=tmp_path / "live")

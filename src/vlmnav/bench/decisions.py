@@ -13,18 +13,24 @@ offline scorer and of greedy frontier on the bundled suites ``dev-maps`` (the 17
 buildings), ``paper`` (the Willow Garage office) and ``procedural`` (offices), every
 decision with at least two candidates recorded (a straight-on decision repeated half a
 metre on with the same candidates counts once), at most ``per_episode`` of them per
-episode, evenly spread. It writes ``decisions.json`` (the index, the labels) and
-``decisions.npz`` (the maps, compressed); :func:`load_decision_set` reads them back.
+episode, evenly spread. It writes ``decisions.json.gz`` (the index, the labels) and
+``decisions.npz.xz`` (the maps); :func:`load_decision_set` reads them back. The set
+built with seed 0 ships with the package (:data:`BUNDLED_SET`, about 1 MB).
 """
 
 from __future__ import annotations
 
 import contextlib
+import gzip
 import hashlib
+import io
 import json
+import lzma
 import math
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
+from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +47,12 @@ from vlmnav.scoring.offline import OfflineScorer
 from vlmnav.scoring.oracle import OracleScorer
 from vlmnav.settings import Settings
 
-#: Bumped whenever what a snapshot holds or how it is labelled changes.
-DECISION_SET_VERSION = 1
+#: Bumped whenever what a snapshot holds, how it is labelled or how it is stored changes.
+DECISION_SET_VERSION = 2
+INDEX_FILE = "decisions.json.gz"
+MAPS_FILE = "decisions.npz.xz"
+#: The set ``vlmnav decisions build --seed 0`` makes, shipped with the package.
+BUNDLED_SET = resources.files("vlmnav").joinpath("data", "decisions")
 SUITES = ("dev-maps", "paper", "procedural")
 BEHAVIOURS = ("structural", "greedy-frontier")
 #: A view this close to the last one recorded, with the same labels, is the same decision.
@@ -55,6 +65,7 @@ class Snapshot:
 
     id: str
     world: str
+    world_spec: str
     behaviour: str
     robot_xy: tuple[float, float]
     goal_xy: tuple[float, float]
@@ -164,7 +175,8 @@ def snapshots_of_episode(spec: EpisodeSpec, behaviour: str, per_episode: int) ->
         states, origin = _crop(view.map, view.window.k)
         key = f"{spec.id}:{behaviour}:{view.robot_xy[0]:.3f},{view.robot_xy[1]:.3f}"
         out.append(Snapshot(
-            id=hashlib.sha256(key.encode()).hexdigest()[:12], world=spec.world, behaviour=behaviour,
+            id=hashlib.sha256(key.encode()).hexdigest()[:12], world=spec.world, world_spec=spec.world_spec,
+            behaviour=behaviour,
             robot_xy=tuple(float(v) for v in view.robot_xy), goal_xy=tuple(float(v) for v in view.goal_xy),
             resolution=float(view.map.resolution), origin=origin, candidates=labels, states=states,
             exclude_xy=[(float(x), float(y)) for x, y in view.excluded_xy],
@@ -177,10 +189,9 @@ def _job(args) -> list[Snapshot]:
     return snapshots_of_episode(EpisodeSpec.model_validate_json(spec_json), behaviour, per_episode)
 
 
-def build_decision_set(out: str | Path, seed: int = 0, per_episode: int = 8, jobs: int = 2) -> dict[str, Any]:
-    """Build the decision set into ``out`` (see the module docstring); its summary."""
-    if per_episode < 1 or jobs < 1:
-        raise ConfigError(f"per_episode and jobs must be at least 1, got {per_episode} and {jobs}")
+def decision_set_specs(seed: int = 0) -> list[EpisodeSpec]:
+    """The episodes the set is taken from: one of each pair of :data:`SUITES`, pairs and
+    episodes seeded by ``seed``."""
     specs = []
     for name in SUITES:
         suite = load_suite(name)
@@ -189,6 +200,14 @@ def build_decision_set(out: str | Path, seed: int = 0, per_episode: int = 8, job
             update["sample"] = suite.sample.model_copy(update={"seed": seed})
         suite = suite.model_copy(update=update)
         specs += expand_suite(suite, planners=["dynus"], trials=1)
+    return specs
+
+
+def build_decision_set(out: str | Path, seed: int = 0, per_episode: int = 8, jobs: int = 2) -> dict[str, Any]:
+    """Build the decision set into ``out`` (see the module docstring); its summary."""
+    if per_episode < 1 or jobs < 1:
+        raise ConfigError(f"per_episode and jobs must be at least 1, got {per_episode} and {jobs}")
+    specs = decision_set_specs(seed)
     work = [(s.model_dump_json(), b, per_episode) for s in specs for b in BEHAVIOURS]
     with ProcessPoolExecutor(jobs) as pool:
         snapshots = [snap for batch in pool.map(_job, work) for snap in batch]
@@ -207,37 +226,59 @@ def summarize(snapshots: list[Snapshot]) -> dict[str, Any]:
 
 
 def write_decision_set(snapshots: list[Snapshot], out: str | Path, made_by: dict[str, Any]) -> dict[str, Any]:
-    """``decisions.json`` and ``decisions.npz`` in ``out``; the summary."""
+    """:data:`INDEX_FILE` and :data:`MAPS_FILE` in ``out``; the summary.
+
+    The maps hold three states, mostly in long runs: xz packs them three times smaller
+    than the zip deflate of ``np.savez_compressed``."""
+    ids = [s.id for s in snapshots]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"{len(ids) - len(set(ids))} snapshots share an id with another")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(snapshots)
     index = {"version": DECISION_SET_VERSION, "made_by": made_by, "summary": summary,
              "snapshots": [s.index_entry() for s in snapshots]}
-    np.savez_compressed(out / "decisions.npz", **{s.id: s.states for s in snapshots})
-    (out / "decisions.json").write_text(json.dumps(index, indent=1) + "\n", encoding="utf-8")
+    buffer = io.BytesIO()
+    np.savez(buffer, **{s.id: s.states for s in snapshots})
+    (out / MAPS_FILE).write_bytes(lzma.compress(buffer.getvalue(), preset=9))
+    # mtime=0: the same set gives the same bytes
+    with gzip.GzipFile(out / INDEX_FILE, "wb", mtime=0) as f:
+        f.write((json.dumps(index, indent=1) + "\n").encode("utf-8"))
     return summary
 
 
-def load_decision_set(folder: str | Path) -> list[Snapshot]:
-    """The snapshots in ``folder``; :class:`ConfigError` naming what is missing or of another version."""
-    folder = Path(folder)
+def load_decision_set(folder: str | Path | Traversable = BUNDLED_SET) -> list[Snapshot]:
+    """The snapshots in ``folder`` (default: the bundled set); :class:`ConfigError` naming
+    what is missing or of another version.
+
+    >>> snapshots = load_decision_set()
+    >>> len(snapshots) >= 300, len({s.world for s in snapshots}) >= 15
+    (True, True)
+    """
+    folder = Path(folder) if isinstance(folder, str) else folder
     try:
-        index = json.loads((folder / "decisions.json").read_text(encoding="utf-8"))
-        maps = np.load(folder / "decisions.npz", allow_pickle=False)
-    except (OSError, ValueError) as exc:
+        index = json.loads(gzip.decompress(folder.joinpath(INDEX_FILE).read_bytes()))
+    except (OSError, ValueError, EOFError) as exc:
         raise ConfigError(f"cannot read the decision set in {str(folder)!r}: {exc}") from None
     if index.get("version") != DECISION_SET_VERSION:
         raise ConfigError(
             f"the decision set in {str(folder)!r} is version {index.get('version')!r}; this vlmnav reads "
             f"version {DECISION_SET_VERSION}: build it again (vlmnav decisions build)"
         )
+    try:
+        maps = np.load(io.BytesIO(lzma.decompress(folder.joinpath(MAPS_FILE).read_bytes())), allow_pickle=False)
+    except (OSError, ValueError, lzma.LZMAError) as exc:
+        raise ConfigError(f"cannot read the maps of the decision set in {str(folder)!r}: {exc}") from None
     with maps:
-        return [
-            Snapshot(**{**entry, "robot_xy": tuple(entry["robot_xy"]), "goal_xy": tuple(entry["goal_xy"]),
-                        "origin": tuple(entry["origin"]), "exclude_xy": [tuple(p) for p in entry["exclude_xy"]]},
-                     states=maps[entry["id"]])
-            for entry in index["snapshots"]
-        ]
+        try:
+            return [
+                Snapshot(**{**entry, "robot_xy": tuple(entry["robot_xy"]), "goal_xy": tuple(entry["goal_xy"]),
+                            "origin": tuple(entry["origin"]), "exclude_xy": [tuple(p) for p in entry["exclude_xy"]]},
+                         states=maps[entry["id"]])
+                for entry in index["snapshots"]
+            ]
+        except (KeyError, TypeError) as exc:
+            raise ConfigError(f"the decision set in {str(folder)!r} is incomplete: {exc!r} missing") from None
 
 
 # -- evaluating a scorer on the set ------------------------------------------------
@@ -258,9 +299,13 @@ def _choose(snapshot: Snapshot, scorer: str, planner: Planner | None, settings: 
             choice = next((c["label"] for c in snapshot.candidates if c["kind"] == "projection"), None)
         return {"choice": choice, "beliefs": {k: float(k == choice) for k in labels}, "cost_usd": 0.0}
     decision = planner.decide_view(snapshot.view(settings))
-    beliefs = {s.label: float(s.belief) for s in decision.scores}
+    scores = {s.label: s for s in decision.scores}
     return {
-        "choice": decision.label or None, "beliefs": {k: beliefs.get(k, 0.0) for k in labels},
+        "choice": decision.label or None,
+        "beliefs": {k: float(scores[k].belief) if k in scores else 0.0 for k in labels},
+        "mad": {k: float(scores[k].mad) for k in labels if k in scores},
+        "justifications": {k: list(scores[k].justifications) for k in labels if k in scores},
+        "analysis": decision.analysis,
         "source": decision.source, "fallback_reason": decision.fallback_reason,
         "latency_s": decision.model_latency_s if decision.model_latency_s is not None
         else decision.timings.get("scoring_s"),
@@ -300,39 +345,141 @@ def summarize_results(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+#: Settings a run may change when it goes on: where its records go, how many requests at once.
+_RUN_FREE_SETTINGS = {"vlm": ("transcript", "cache_dir", "max_concurrency")}
+
+
+def _check_run(out: Path, run: dict[str, Any]) -> None:
+    """Write ``out/run.json``, or check that the run already there is ``run``."""
+    def decisive(r: dict[str, Any]) -> dict[str, Any]:
+        settings = {k: dict(v) for k, v in r["settings"].items()}
+        for section, names in _RUN_FREE_SETTINGS.items():
+            for name in names:
+                settings.get(section, {}).pop(name, None)
+        return {**r, "settings": settings}
+
+    path = out / "run.json"
+    if path.is_file():
+        try:
+            before = json.loads(path.read_text(encoding="utf-8"))
+            differs = decisive(before) != decisive(run)
+        except (ValueError, KeyError, TypeError, AttributeError):
+            raise ConfigError(f"{path} is not a decision-eval run record: use another --out") from None
+        if differs:
+            raise ConfigError(
+                f"{out} holds a run of scorer {before.get('scorer')!r} with other settings or on another set: "
+                "use another --out to start a new run"
+            )
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(run, indent=1) + "\n", encoding="utf-8")
+
+
+def read_run(out: str | Path) -> dict[str, Any]:
+    """The ``run.json`` of a decision-eval folder: scorer, settings, set."""
+    path = Path(out) / "run.json"
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a decision-eval folder ({exc})") from None
+
+
+def default_parallel(scorer: str, settings: Settings) -> int:
+    """Snapshots decided at once: for a VLM, as many as keep ``vlm.max_concurrency``
+    requests in flight (each decision sends ``vlm.samples`` at once); for the local
+    scorers, which are bound by the CPU, one worker process per core."""
+    from vlmnav.bench.runner import default_jobs
+
+    if scorer == "vlm":
+        return max(1, settings.vlm.max_concurrency // settings.vlm.samples)
+    return 1 if scorer in ("oracle", "straight-on") else default_jobs()
+
+
+def _eval_planner(scorer: str, settings: Settings) -> Planner | None:
+    """The planner that decides for ``scorer`` (``None``: the choice needs no planner)."""
+    if scorer in ("oracle", "straight-on"):
+        return None
+    from vlmnav.scoring.factory import make_scorer
+
+    name = {"greedy-frontier": "greedy"}.get(scorer, scorer)
+    return Planner(settings, scorer=make_scorer(name, settings))
+
+
+#: A worker process's planner, built once per (scorer, settings) it is sent.
+_WORKER_PLANNERS: dict[tuple[str, str], Planner | None] = {}
+
+
+def _evaluate_in_worker(chunk: list[Snapshot], scorer: str, settings_json: str) -> list[dict[str, Any]]:
+    settings = Settings.model_validate_json(settings_json)
+    key = (scorer, settings_json)
+    if key not in _WORKER_PLANNERS:
+        _WORKER_PLANNERS[key] = _eval_planner(scorer, settings)
+    return [evaluate_snapshot(s, scorer, _WORKER_PLANNERS[key], settings) for s in chunk]
+
+
 def evaluate_decision_set(
     snapshots: list[Snapshot],
     scorer: str,
     settings: Settings | None = None,
     out: str | Path | None = None,
     progress=None,
+    parallel: int | None = None,
+    set_folder: str | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Every snapshot decided by ``scorer`` (one of :data:`EVAL_SCORERS`); the rows and their summary.
+    """Every snapshot decided by ``scorer`` (one of :data:`EVAL_SCORERS`); the rows, in the
+    order of ``snapshots``, and their summary.
 
-    With ``out``, each row is appended to ``out/results.jsonl`` as it is made and rows
-    already there are kept: a stopped run goes on where it was.
+    ``parallel`` snapshots are decided at once (default: :func:`default_parallel`): a VLM's
+    on threads, each decision with its own deadline, retries, transcript lines and cache
+    entries, as in an episode; a local scorer's in as many worker processes. With ``out``,
+    each row is appended to ``out/results.jsonl`` as it is made and rows already there are
+    kept: a stopped run goes on where it was. ``out/run.json`` says who decided, with what
+    settings, on which set (``set_folder``; ``None``: the bundled one), and a run that goes
+    on must be the same (:class:`ConfigError` otherwise). ``progress`` is called once per
+    snapshot, done or kept.
     """
     if scorer not in EVAL_SCORERS:
         raise ConfigError(f"unknown scorer {scorer!r}; choose one of {', '.join(EVAL_SCORERS)}")
     settings = settings or Settings()
-    planner = None
-    if scorer not in ("oracle", "straight-on"):
-        from vlmnav.scoring.factory import make_scorer
-
-        name = {"greedy-frontier": "greedy"}.get(scorer, scorer)
-        planner = Planner(settings, scorer=make_scorer(name, settings))
-    writer = None if out is None else ResultsWriter(Path(out) / "results.jsonl")
-    rows = []
+    parallel = default_parallel(scorer, settings) if parallel is None else parallel
+    if parallel < 1:
+        raise ConfigError(f"parallel must be at least 1, got {parallel}")
+    writer = None
+    if out is not None:
+        _check_run(Path(out), {"scorer": scorer, "set": set_folder, "settings": settings.model_dump(mode="json")})
+        writer = ResultsWriter(Path(out) / "results.jsonl")
+    rows: dict[str, dict[str, Any]] = {}
     with writer or contextlib.nullcontext():
         # a stopped run's rows stand (a torn last line is cut when the writer opens)
         done = {} if writer is None else latest_rows(read_rows(writer.path))
+        todo = []
         for s in snapshots:
-            row = done.get(s.id)
-            if row is None:
-                row = evaluate_snapshot(s, scorer, planner, settings)
-                if writer is not None:
-                    writer.append(row)
-            rows.append(row)
-            if progress is not None:
-                progress()
-    return rows, summarize_results(rows)
+            if s.id in done:
+                rows[s.id] = done[s.id]
+                if progress is not None:
+                    progress()
+            else:
+                todo.append(s)
+        in_processes = scorer != "vlm" and parallel > 1 and len(todo) > 1
+        if in_processes:
+            pool = ProcessPoolExecutor(parallel)
+            size = max(1, math.ceil(len(todo) / (8 * parallel)))  # a few chunks per worker: even loads
+            settings_json = settings.model_dump_json()
+            futures = [pool.submit(_evaluate_in_worker, todo[i:i + size], scorer, settings_json)
+                       for i in range(0, len(todo), size)]
+        else:
+            pool = ThreadPoolExecutor(parallel, thread_name_prefix="vlmnav-eval")
+            planner = _eval_planner(scorer, settings)
+            futures = [pool.submit(lambda s: [evaluate_snapshot(s, scorer, planner, settings)], s) for s in todo]
+        try:
+            for future in as_completed(futures):
+                for row in future.result():
+                    rows[row["id"]] = row
+                    if writer is not None:  # only this thread writes: rows land whole, one by one
+                        writer.append(row)
+                    if progress is not None:
+                        progress()
+        finally:  # stopped (Ctrl-C, an error): what was not started is not sent
+            pool.shutdown(wait=True, cancel_futures=True)
+    ordered = [rows[s.id] for s in snapshots]
+    return ordered, summarize_results(ordered)

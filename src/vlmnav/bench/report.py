@@ -13,6 +13,8 @@
   beliefs and MAD (the grid-world view); the episode is replayed from its seed to
   recover the maps it saw, and the replay is checked against the logged decisions (a
   figure that cannot be drawn is named on the page, as above);
+* ``viewer-<id>.html`` for that episode: its decisions to step through
+  (:mod:`vlmnav.bench.viewer`), linked from the page;
 * ``index.html``: all of it on one page that opens from the disk, offline (the
   figures are files next to it, no script, no external resource).
 """
@@ -67,6 +69,8 @@ class ReportFiles:
     decision_figures: list[tuple[str, str]] = field(default_factory=list)
     #: Path figures that raised while drawing: file name (not written) and what went wrong.
     failed_figures: list[tuple[str, str]] = field(default_factory=list)
+    #: The decision viewer of the chosen episode (file name), when one was written.
+    viewer: str | None = None
 
 
 def _slug(text: str, identity: Any = None) -> str:
@@ -182,9 +186,20 @@ def write_report(
                 if caption is not None:
                     files.path_figures.append((name, caption))
     if episode is not None:
+        from vlmnav.bench.viewer import episode_page, page_html
+
         row = find_episode(rows, episode)
-        files.decision_figures, failed = draw_decisions(row, folder, f"{FIGURES_DIR}/decision-{row['id']}")
+        decisions, replay = replay_decisions(row)
+        files.decision_figures, failed = draw_decisions(
+            row, decisions, replay, folder, f"{FIGURES_DIR}/decision-{row['id']}"
+        )
         files.failed_figures += failed
+        viewer = f"viewer-{_slug(str(row['id']))}.html"
+        try:
+            (folder / viewer).write_text(page_html(episode_page(row, decisions, replay)), encoding="utf-8")
+            files.viewer = viewer
+        except Exception as exc:  # the viewer is one more view of the episode: the report stands without it
+            files.failed_figures.append((viewer, f"episode {row['id']}: {_one_line(exc)}"))
     files.html.write_text(render_html(rows, files), encoding="utf-8")
     return files
 
@@ -315,15 +330,14 @@ def replay_decisions(row: dict[str, Any]) -> tuple[list, Any]:
 
 
 def draw_decisions(
-    row: dict[str, Any], folder: Path, stem: str
+    row: dict[str, Any], decisions: list, replay, folder: Path, stem: str
 ) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
     """One grid-world figure (map, beliefs, MAD) per scored decision of the episode of ``row``,
-    replayed (:func:`replay_decisions`): file names and captions of those drawn, and file
-    names and errors of those that could not be. The first caption says whether the
-    replay matched the logged run."""
+    replayed (``decisions`` and ``replay`` from :func:`replay_decisions`): file names and
+    captions of those drawn, and file names and errors of those that could not be. The
+    first caption says whether the replay matched the logged run."""
     from vlmnav.render.figure import decision_figure
 
-    decisions, replay = replay_decisions(row)
     scored = [d for d in decisions if d.view is not None]
     same = math.isclose(replay.path_length_m, row.get("path_length_m") or 0.0, abs_tol=1e-6)
     out, failed = [], []
@@ -454,6 +468,9 @@ def render_html(rows: list[dict[str, Any]], files: ReportFiles) -> str:
         ]
     if files.decision_figures:
         parts.append("<h2>Decisions of one episode</h2>")
+        if files.viewer:
+            parts.append(f'<p><a href="{e(files.viewer)}">Step through these decisions</a> (beliefs, MAD, '
+                         "justifications, each candidate's regret on the true map, the path so far).</p>")
         parts += [
             f'<figure><img src="{e(name)}" alt="{e(caption)}"><figcaption>{e(caption)}</figcaption></figure>'
             for name, caption in files.decision_figures
@@ -465,6 +482,8 @@ def render_html(rows: list[dict[str, Any]], files: ReportFiles) -> str:
     episode_header = [h for h, _, _ in _EPISODE_COLUMNS]
     parts += [
         "<h2>Episodes</h2>",
+        "<p>To draw one episode's decisions and step through them: <code>vlmnav report DIR --episode ID</code> "
+        "or <code>vlmnav view DIR --episode ID</code>.</p>",
         _html_table(episode_header, _episode_cells(rows), "episodes", 8,
                     ["" if r.get("success") else "failed" for r in rows]),
     ]

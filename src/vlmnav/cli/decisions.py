@@ -4,9 +4,10 @@
 (:mod:`vlmnav.bench.decisions`): snapshots where the structural scorer and greedy frontier
 had to decide, in the bundled suites' buildings, each candidate labelled from the truth.
 
-``vlmnav decisions eval --set DIR --scorer NAME [--model SPEC] [--samples N] [--format
-image|string] [--limit K] [--out DIR] [--json]`` decides every snapshot with one scorer and
-scores the choices against the labels.
+``vlmnav decisions eval --scorer NAME [--set DIR] [--model SPEC] [--samples N] [--format
+image|string] [--limit K] [--parallel N] [--out DIR] [--json]`` decides every snapshot of a
+set (default: the one shipped with the package) with one scorer and scores the choices
+against the labels.
 """
 
 from __future__ import annotations
@@ -37,13 +38,15 @@ def register(subparsers) -> None:
     ev = sub.add_parser("eval", help="score a scorer's decisions on the set",
                         description="Decide every snapshot of a decision set with one scorer; top-1, "
                         "regret, log-loss and Brier score of its beliefs against the best candidate.")
-    ev.add_argument("--set", type=Path, required=True, metavar="DIR", dest="decision_set",
-                    help="a folder vlmnav decisions build wrote")
+    ev.add_argument("--set", type=Path, metavar="DIR", dest="decision_set",
+                    help="a folder vlmnav decisions build wrote (default: the set shipped with vlmnav)")
     ev.add_argument("--scorer", required=True, choices=EVAL_SCORERS, help="who decides")
     ev.add_argument("--model", metavar="SPEC", help="the VLM for --scorer vlm: openai:NAME, replay:PATH, ...")
     ev.add_argument("--samples", type=int, metavar="N", help="VLM samples per decision (default 3)")
     ev.add_argument("--format", choices=("image", "string"), help="the map format sent to the VLM")
     ev.add_argument("--limit", type=int, metavar="K", help="the first K snapshots only")
+    ev.add_argument("--parallel", type=int, metavar="N",
+                    help="snapshots decided at once (default: vlm.max_concurrency // samples for a VLM, else 1)")
     ev.add_argument("--out", type=Path, metavar="DIR", help="results.jsonl (resumable) and summary.json here")
     ev.add_argument("--json", action="store_true", help="print the summary as JSON")
     ev.add_argument("--config", type=Path, metavar="FILE", help="settings file (YAML or TOML)")
@@ -53,7 +56,7 @@ def register(subparsers) -> None:
 def run_eval(args: argparse.Namespace) -> int:
     from rich.progress import Progress
 
-    from vlmnav.bench.decisions import evaluate_decision_set, load_decision_set
+    from vlmnav.bench.decisions import BUNDLED_SET, evaluate_decision_set, load_decision_set
     from vlmnav.settings import load_settings
 
     settings = load_settings(args.config)
@@ -69,11 +72,14 @@ def run_eval(args: argparse.Namespace) -> int:
         raise ConfigError("--scorer vlm needs a model: pass --model SPEC (e.g. openai:gpt-4.1-2025-04-14)")
     if args.limit is not None and args.limit < 1:
         raise ConfigError(f"--limit must be at least 1, got {args.limit}")
-    snapshots = load_decision_set(args.decision_set)[: args.limit]
+    if args.parallel is not None and args.parallel < 1:
+        raise ConfigError(f"--parallel must be at least 1, got {args.parallel}")
+    snapshots = load_decision_set(args.decision_set or BUNDLED_SET)[: args.limit]
     with Progress(transient=True, disable=args.json or not sys.stderr.isatty()) as bar:
         task = bar.add_task(f"{args.scorer} on {len(snapshots)} decisions", total=len(snapshots))
         _, summary = evaluate_decision_set(snapshots, args.scorer, settings, args.out,
-                                           progress=lambda: bar.advance(task))
+                                           progress=lambda: bar.advance(task), parallel=args.parallel,
+                                           set_folder=None if args.decision_set is None else str(args.decision_set.resolve()))
     summary["scorer"] = args.scorer
     if args.out is not None:
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")

@@ -14,7 +14,7 @@ import sys
 from vlmnav.errors import VlmnavError
 
 # Sub-command modules, in the order ``vlmnav --help`` lists them.
-COMMANDS = ["candidates", "score", "sim", "bench", "report", "demo", "train", "ros", "decisions"]
+COMMANDS = ["candidates", "score", "sim", "bench", "report", "view", "demo", "train", "ros", "decisions"]
 
 
 def build_parser() -> argparse.ArgumentParser:
