@@ -213,3 +213,30 @@ def test_a_vlm_run_decides_snapshots_at_once_keeps_its_cache_and_its_deadline(sn
         evaluate_decision_set(picked, "vlm", live.updated(vlm={"samples": 3}), out=tmp_path / "live")
     with pytest.raises(ConfigError, match="use another --out"):
         evaluate_decision_set(picked, "offline", out=tmp_path / "live")
+
+
+def test_the_eval_command_shows_its_progress_on_a_terminal(tmp_path):
+    import os
+    import pty
+    import subprocess
+    import sys
+
+    # the bundled set; stderr a terminal, stdout a pipe: the bar goes to the terminal only
+    leader, follower = pty.openpty()
+    r = subprocess.run([sys.executable, "-m", "vlmnav", "decisions", "eval", "--scorer", "straight-on", "--limit",
+                        "7", "--out", str(tmp_path / "run")], stdout=subprocess.PIPE, stderr=follower,
+                       env={**os.environ, "COLUMNS": "120", "TERM": "xterm"}, timeout=120)
+    os.close(follower)
+    shown = b""
+    while True:
+        try:
+            chunk = os.read(leader, 65536)
+        except OSError:  # the terminal closed
+            break
+        if not chunk:
+            break
+        shown += chunk
+    os.close(leader)
+    assert r.returncode == 0
+    assert b"straight-on decisions" in shown and b"7/7" in shown
+    assert r.stdout.decode().startswith("straight-on: 7 decisions, top-1") and b"7/7" not in r.stdout

@@ -250,7 +250,10 @@ def test_report_files_figures_and_replayed_decisions(small_run: Path):
     scored = sum(1 for d in log.decision_log if d["source"] != "direct")
     assert len(files.decision_figures) == scored >= 1
     assert "same path as the logged run" in files.decision_figures[0][1]
+    # and the page to step through them, linked
+    assert files.viewer is not None and (files.folder / files.viewer).read_text().count('"path_points"') == scored
     page = files.html.read_text()
+    assert f'<a href="{files.viewer}">' in page
     assert page.count("<img ") == 2 + scored
     # offline: no script, no external resource
     assert "<script" not in page and not re.search(r"""(src|href)=["']?(https?:)?//""", page)

@@ -15,6 +15,9 @@ from vlmnav.bench.runner import finished_rows, run_specs
 from vlmnav.bench.suite import expand_suite, load_suite, parse_suite
 from vlmnav.bench.viewer import eval_page, write_viewer
 from vlmnav.errors import VlmnavError
+from vlmnav.settings import Settings
+
+pytest_plugins = ["conftest_vlm"]
 
 SMALL = """
 name: small
@@ -93,6 +96,27 @@ def test_an_episode_page_labels_each_decision_on_the_true_map_and_draws_the_path
         write_viewer(episode_run, episode="zzz")
     with pytest.raises(VlmnavError, match="neither a decision-eval folder"):
         write_viewer(episode_run / "episodes")
+
+
+def test_a_vlm_run_in_the_string_format_shows_the_text_it_read_and_its_justifications(eval_run, chat_server,
+                                                                                       fake_keys, tmp_path):
+    from vlm_servers import favour
+
+    root, snaps, _ = eval_run
+    picked = [s for s in snaps if any(c["label"] == "C1" for c in s.candidates)][:2]
+    chat_server.script = [favour("C1")]
+    live = Settings().updated(vlm={"model": "openai:gpt-4.1", "base_url": chat_server.base_url, "samples": 2},
+                              render={"format": "string"})
+    evaluate_decision_set(picked, "vlm", live, out=tmp_path / "run", set_folder=str(root / "set"))
+    page = eval_page(tmp_path / "run")
+    assert "(openai:gpt-4.1, string)" in page.title and len(page.steps) == 2
+    from vlmnav.render.text import render_window_string
+
+    for step, snap in zip(page.steps, picked, strict=True):
+        assert step.choice == "C1" and step.map_text == render_window_string(snap.view(live))
+        chosen = next(c for c in step.candidates if c.label == "C1")
+        assert chosen.belief == 1.0 and chosen.mad == 0.0 and chosen.justifications == ["why C1", "why C1"]
+    assert eval_page(root / "run").steps[0].map_text is None  # the offline scorer read no text
 
 
 def test_the_view_command(eval_run, tmp_path):

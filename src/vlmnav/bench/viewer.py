@@ -33,7 +33,7 @@ from PIL import Image
 
 from vlmnav.errors import VlmnavError
 
-#: Decisions a page shows at most by default: about 30 kB each.
+#: Decisions a page shows at most by default: about 12 kB each.
 DEFAULT_LIMIT = 300
 ORDERS = ("run", "regret")
 #: The true map around the driven path, in metres.
@@ -71,6 +71,8 @@ class ViewerStep:
     regret_m: float | None = None
     #: Points of :attr:`ViewerPage.path` driven when this decision was asked.
     path_points: int | None = None
+    #: The map as the model read it, when it was sent as a string (``render.format``).
+    map_text: str | None = None
 
 
 @dataclass
@@ -100,7 +102,7 @@ class ViewerPage:
 
 
 def image_data_uri(image: Image.Image) -> str:
-    """``image`` as a palette PNG data URI (a map has few colours: about 30 kB at 768 px).
+    """``image`` as a palette PNG data URI (a map has few colours: about 12 kB at 768 px).
 
     >>> image_data_uri(Image.new("RGB", (4, 4), (255, 255, 255))).startswith("data:image/png;base64,")
     True
@@ -132,6 +134,7 @@ def eval_page(folder: str | Path, limit: int | None = DEFAULT_LIMIT, order: str 
     from vlmnav.bench.decisions import BUNDLED_SET, load_decision_set, read_run, summarize_results
     from vlmnav.bench.store import latest_rows, read_rows
     from vlmnav.render.image import render_window
+    from vlmnav.render.text import render_window_string
     from vlmnav.settings import Settings
 
     if order not in ORDERS:
@@ -151,6 +154,7 @@ def eval_page(folder: str | Path, limit: int | None = DEFAULT_LIMIT, order: str 
     rows.sort(key=(lambda r: -r["regret_m"]) if order == "regret" else (lambda r: order_of[r["id"]]))
     summary = summarize_results(rows)
     shown = rows if limit is None else rows[:limit]
+    sent_as_text = run["scorer"] == "vlm" and settings.render.format == "string"
     steps = []
     for k, row in enumerate(shown, start=1):
         snap = snapshots[row["id"]]
@@ -175,6 +179,7 @@ def eval_page(folder: str | Path, limit: int | None = DEFAULT_LIMIT, order: str 
             source=row.get("source", run["scorer"]), candidates=candidates, facts=facts,
             fallback_reason=row.get("fallback_reason"), analysis=row.get("analysis", ""),
             regret_m=row["regret_m"],
+            map_text=render_window_string(view) if sent_as_text else None,
         ))
     model = settings.vlm.model if run["scorer"] == "vlm" else None
     subtitle = (
@@ -396,9 +401,11 @@ h1 { font-size: 1.3em; margin: 0.2em 0; } .sub { color: #555; margin: 0 0 0.8em;
 #main { display: flex; flex-wrap: wrap; gap: 1.5em; align-items: flex-start; margin-bottom: 1em; }
 #map { width: 540px; max-width: 100%; border: 1px solid #bbb; image-rendering: pixelated; }
 #path { border: 1px solid #bbb; image-rendering: pixelated; }
+#maptext { font-size: 7px; line-height: 1; margin: 0.5em 0; }
+#details { flex: 1 1 480px; min-width: 0; }
 table { border-collapse: collapse; font-size: 0.9em; }
 th, td { border-bottom: 1px solid #ddd; padding: 0.25em 0.5em; text-align: left; vertical-align: top; }
-td.num { text-align: right; font-variant-numeric: tabular-nums; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 tr.chosen { background: #e8f0fe; } tr.best td.label::after { content: " ★"; color: #b8860b; }
 .bar { position: relative; width: 160px; height: 14px; background: #f0f0f0; }
 .bar .fill { position: absolute; left: 0; top: 0; bottom: 0; background: #3b6fb6; }
@@ -419,19 +426,19 @@ tr.chosen { background: #e8f0fe; } tr.best td.label::after { content: " ★"; co
 </div>
 <div id="title"></div>
 <div id="main">
-  <div><img id="map" alt="the annotated map the model saw"></div>
+  <div><img id="map" alt="the annotated map the model saw"><pre id="maptext" hidden></pre></div>
   <div id="pathbox" hidden>
     <canvas id="path"></canvas>
     <div class="legend">path so far, speed: 0 <span class="ramp"></span> <span id="vmax"></span> m/s;
       the robot in black, the goal in red</div>
   </div>
-</div>
-<div id="details">
+  <div id="details">
     <table id="candidates"><thead><tr><th>candidate</th><th>kind</th><th>belief (bar) and MAD (orange)</th>
       <th>belief</th><th>MAD</th><th>true route</th><th>regret</th></tr></thead><tbody></tbody></table>
     <p id="fallback" class="fallback"></p>
     <p id="analysis" class="why"></p>
     <table class="facts"><tbody id="facts"></tbody></table>
+  </div>
 </div>
 <p class="sub">← → or the slider: previous and next decision; Home, End: the first and the last.</p>
 <script id="data" type="application/json">{{data}}</script>
@@ -483,6 +490,9 @@ function show(k) {
   document.getElementById("counter").textContent = (current + 1) + " / " + steps.length;
   document.getElementById("title").textContent = s.title;
   document.getElementById("map").src = s.image;
+  const maptext = document.getElementById("maptext");
+  maptext.hidden = !s.map_text;
+  maptext.textContent = s.map_text || "";
   const body = document.querySelector("#candidates tbody");
   body.replaceChildren();
   for (const c of s.candidates) {

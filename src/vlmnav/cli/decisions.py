@@ -54,7 +54,15 @@ def register(subparsers) -> None:
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from rich.progress import Progress
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     from vlmnav.bench.decisions import BUNDLED_SET, evaluate_decision_set, load_decision_set
     from vlmnav.settings import load_settings
@@ -75,8 +83,11 @@ def run_eval(args: argparse.Namespace) -> int:
     if args.parallel is not None and args.parallel < 1:
         raise ConfigError(f"--parallel must be at least 1, got {args.parallel}")
     snapshots = load_decision_set(args.decision_set or BUNDLED_SET)[: args.limit]
-    with Progress(transient=True, disable=args.json or not sys.stderr.isatty()) as bar:
-        task = bar.add_task(f"{args.scorer} on {len(snapshots)} decisions", total=len(snapshots))
+    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("ETA"), TimeRemainingColumn())
+    # on stderr, so that stdout keeps only the results
+    with Progress(*columns, console=Console(stderr=True), disable=args.json or not sys.stderr.isatty()) as bar:
+        task = bar.add_task(f"{args.scorer} decisions", total=len(snapshots))
         _, summary = evaluate_decision_set(snapshots, args.scorer, settings, args.out,
                                            progress=lambda: bar.advance(task), parallel=args.parallel,
                                            set_folder=None if args.decision_set is None else str(args.decision_set.resolve()))
