@@ -240,3 +240,32 @@ def test_the_eval_command_shows_its_progress_on_a_terminal(tmp_path):
     assert r.returncode == 0
     assert b"straight-on decisions" in shown and b"7/7" in shown
     assert r.stdout.decode().startswith("straight-on: 7 decisions, top-1") and b"7/7" not in r.stdout
+
+
+def test_two_runs_compared_on_the_snapshots_both_decided(snapshots, tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from vlmnav.bench.decisions import compare_results, evaluate_decision_set
+
+    _, snaps = snapshots
+    write_decision_set(snaps, tmp_path / "set", {"test": True})
+    a, _ = evaluate_decision_set(snaps, "oracle", out=tmp_path / "oracle", set_folder=str(tmp_path / "set"))
+    b, _ = evaluate_decision_set(snaps[:-2], "straight-on", out=tmp_path / "straight", set_folder=str(tmp_path / "set"))
+    c = compare_results(a, b)
+    # the oracle's regret is 0: the difference is straight on's own regret, over the snapshots both decided
+    expected = [s_row["regret_m"] for s_row in b]
+    assert c["snapshots"] == len(snaps) - 2 and c["worlds"] == 1
+    assert c["regret_difference_m"] == pytest.approx(sum(expected) / len(expected))
+    assert c["a_better"] == sum(r > 0.5 for r in expected) and c["b_better"] == 0
+    assert c["interval_m"][0] <= c["regret_difference_m"] <= c["interval_m"][1]  # one building: no spread
+    r = subprocess.run([sys.executable, "-m", "vlmnav", "decisions", "compare", str(tmp_path / "oracle"),
+                        str(tmp_path / "straight"), "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["regret_difference_m"] == pytest.approx(c["regret_difference_m"])
+    r = subprocess.run([sys.executable, "-m", "vlmnav", "decisions", "compare", str(tmp_path / "oracle"),
+                        str(tmp_path / "straight")], capture_output=True, text=True)
+    assert r.returncode == 0 and "B's mean regret minus A's: +" in r.stdout and "(oracle)" in r.stdout
+    with pytest.raises(ConfigError, match="share no snapshot"):
+        compare_results(a[:1], b[1:2])

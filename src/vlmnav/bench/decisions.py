@@ -345,6 +345,46 @@ def summarize_results(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def compare_results(
+    a: list[dict[str, Any]], b: list[dict[str, Any]], level: float = 0.95, resamples: int = 2000, seed: int = 0,
+) -> dict[str, Any]:
+    """Two runs' choices on the snapshots both decided: each run's summary, the mean of
+    ``b``'s regret minus ``a``'s (positive: ``a`` chose better) with its bootstrap interval,
+    and how often each chose better by more than :data:`TOP1_M`.
+
+    The interval resamples buildings, each with all its snapshots (the decisions of one
+    building are not independent draws), seeded: the same rows give the same interval.
+
+    >>> row = lambda i, world, regret: {"id": i, "world": world, "best": "C1", "regret_m": regret,
+    ...                                 "belief_best": 1.0, "beliefs": {"C1": 1.0}}
+    >>> a = [row(str(i), f"w{i % 4}", 0.0) for i in range(8)]
+    >>> b = [row(str(i), f"w{i % 4}", 2.0 if i < 4 else 0.0) for i in range(8)]
+    >>> c = compare_results(a, b)
+    >>> c["snapshots"], c["worlds"], c["regret_difference_m"], c["a_better"], c["b_better"]
+    (8, 4, 1.0, 4, 0)
+    """
+    by_id = {r["id"]: r for r in b}
+    common = [r for r in a if r["id"] in by_id]
+    if not common:
+        raise ConfigError("the two runs share no snapshot: were they run on the same set?")
+    theirs = [by_id[r["id"]] for r in common]
+    diff = np.array([o["regret_m"] - r["regret_m"] for r, o in zip(common, theirs, strict=True)])
+    worlds = sorted({r["world"] for r in common})
+    group = np.array([worlds.index(r["world"]) for r in common])
+    sums, counts = np.bincount(group, diff, len(worlds)), np.bincount(group, minlength=len(worlds))
+    picks = np.random.default_rng(seed).integers(0, len(worlds), size=(resamples, len(worlds)))
+    means = sums[picks].sum(axis=1) / counts[picks].sum(axis=1)
+    tail = (1.0 - level) / 2
+    return {
+        "snapshots": len(common), "worlds": len(worlds),
+        "a": summarize_results(common), "b": summarize_results(theirs),
+        "regret_difference_m": float(diff.mean()),
+        "interval_m": [float(np.quantile(means, tail)), float(np.quantile(means, 1.0 - tail))],
+        "level": level,
+        "a_better": int(np.sum(diff > TOP1_M)), "b_better": int(np.sum(diff < -TOP1_M)),
+    }
+
+
 #: Settings a run may change when it goes on: where its records go, how many requests at once.
 _RUN_FREE_SETTINGS = {"vlm": ("transcript", "cache_dir", "max_concurrency")}
 

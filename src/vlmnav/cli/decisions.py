@@ -8,6 +8,10 @@ had to decide, in the bundled suites' buildings, each candidate labelled from th
 image|string] [--limit K] [--parallel N] [--out DIR] [--json]`` decides every snapshot of a
 set (default: the one shipped with the package) with one scorer and scores the choices
 against the labels.
+
+``vlmnav decisions compare A B [--json]`` sets two such runs (their ``--out`` folders) side
+by side on the snapshots both decided: top-1 and regret of each, and the difference in mean
+regret with its 95 % bootstrap interval over buildings.
 """
 
 from __future__ import annotations
@@ -51,6 +55,15 @@ def register(subparsers) -> None:
     ev.add_argument("--json", action="store_true", help="print the summary as JSON")
     ev.add_argument("--config", type=Path, metavar="FILE", help="settings file (YAML or TOML)")
     ev.set_defaults(func=run_eval)
+
+    cmp = sub.add_parser("compare", help="two eval runs side by side",
+                         description="Two runs of vlmnav decisions eval --out on the snapshots both decided: "
+                         "top-1 and regret of each, and B's mean regret minus A's with its 95 % bootstrap "
+                         "interval over buildings.")
+    cmp.add_argument("a", type=Path, metavar="A", help="a folder vlmnav decisions eval --out wrote")
+    cmp.add_argument("b", type=Path, metavar="B", help="another")
+    cmp.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    cmp.set_defaults(func=run_compare)
 
 
 def run_eval(args: argparse.Namespace) -> int:
@@ -102,6 +115,45 @@ def run_eval(args: argparse.Namespace) -> int:
           f"{summary['mean_regret_m']:.2f} m, median {summary['median_regret_m']:.2f} m, over 5 m "
           f"{summary['over_5m']:.1%}; log-loss {summary['log_loss']:.3f}, Brier {summary['brier']:.3f}; "
           f"{summary['vlm_calls']} VLM calls, cost {cost} USD")
+    return 0
+
+
+def _run_name(folder: Path) -> str:
+    from vlmnav.bench.decisions import read_run
+
+    run = read_run(folder)
+    if run["scorer"] != "vlm":
+        return run["scorer"]
+    vlm, render = run["settings"]["vlm"], run["settings"]["render"]
+    return f"vlm {vlm['model']}, {render['format']}, n={vlm['samples']}"
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    from vlmnav.bench.decisions import compare_results
+    from vlmnav.bench.store import latest_rows, read_rows
+
+    runs = []
+    for folder in (args.a, args.b):
+        name = _run_name(folder)
+        rows = list(latest_rows(read_rows(folder / "results.jsonl")).values())
+        if not rows:
+            raise ConfigError(f"{folder / 'results.jsonl'} holds no decisions yet")
+        runs.append((name, rows))
+    c = compare_results(runs[0][1], runs[1][1])
+    c["a"]["run"], c["b"]["run"] = str(args.a), str(args.b)
+    c["a"]["name"], c["b"]["name"] = runs[0][0], runs[1][0]
+    if args.json:
+        print(json.dumps(c, indent=2))
+        return 0
+    print(f"{c['snapshots']} snapshots in {c['worlds']} buildings decided by both")
+    width = max(len(args.a.name), len(args.b.name), 3)
+    for key, folder in (("a", args.a), ("b", args.b)):
+        r = c[key]
+        print(f"  {key.upper()} {folder.name:<{width}}  top-1 {r['top1']:6.1%}  mean regret {r['mean_regret_m']:5.2f} m  "
+              f"over 5 m {r['over_5m']:5.1%}  ({r['name']})")
+    lo, hi = c["interval_m"]
+    print(f"B's mean regret minus A's: {c['regret_difference_m']:+.2f} m [{lo:+.2f}, {hi:+.2f}] "
+          f"(95 % bootstrap over buildings); A better by more than 0.5 m in {c['a_better']}, B in {c['b_better']}")
     return 0
 
 
