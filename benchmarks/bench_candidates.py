@@ -1,4 +1,4 @@
-"""Time DESIGN.md steps 1-3 (3D -> 2D, window, candidates) on the Willow Garage 3D grid,
+"""Time the first three stages of a decision (3D -> 2D, window, candidates) on the Willow Garage 3D grid,
 and the whole decision but for the model's answer: steps 1-3, the picture a VLM is sent
 (rendered and PNG-encoded) and the offline scorer's beliefs.
 
@@ -77,7 +77,7 @@ def main() -> None:
         view = build_planning_view(grid, ROBOT, GOAL, settings)
         ms = median_ms(lambda g=grid: build_planning_view(g, ROBOT, GOAL, settings), args.repeats)
         print(f"{name:>20}: median {ms:6.1f} ms  ({_count(view.candidates, 'candidate')}; "
-              f"{ms / 50:.2f} x the 50 ms budget of DESIGN.md section 6)")
+              f"{ms / 50:.2f} x the 50 ms budget)")
         planner = Planner(settings)  # the offline scorer: no model configured
         decided = median_ms(lambda g=grid, planner=planner: planner.decide(g, ROBOT, GOAL), args.repeats)
         how = planner.decide(grid, ROBOT, GOAL).source

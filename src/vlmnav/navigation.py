@@ -9,7 +9,7 @@ simulator's 0.5 m step), asks the planner for a decision when it says why one is
 needed, and hands the decision back when it has arrived. What the simulator measures
 is what this object does on a robot.
 
-The rules (DESIGN.md, "When to decide again"):
+The rules (docs/robot.md, 'When to decide again'):
 
 * decide at the start, and again when the subgoal is reached, no longer a frontier,
   no longer reachable (the trajectory planner found no way, :meth:`Navigator.target_unreachable`)
@@ -309,7 +309,7 @@ class Navigator:
         self.subgoal_done = False
 
     def _trigger(self, grid: Grid2D, now_s: float) -> str | None:
-        """Why the high-level planner must decide again now (DESIGN.md), or ``None``."""
+        """Why the high-level planner must decide again now (docs/robot.md), or ``None``."""
         p = self.settings.planner
         if self.subgoal_xy is None:
             return "start"

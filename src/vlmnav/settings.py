@@ -207,7 +207,7 @@ class VLMSettings(_Section):
 
 
 class PlannerSettings(_Section):
-    """When the high-level planner decides again (DESIGN.md, 'When to decide again')."""
+    """When the high-level planner decides again (docs/robot.md, 'When to decide again')."""
 
     scorer: Literal["auto", "vlm", "offline", "learned", "structural", "greedy", "oracle"] = Field(
         "auto",
@@ -229,7 +229,7 @@ class PlannerSettings(_Section):
 
 
 class MotionSettings(_Section):
-    """Dynamic limits and the DYNUS-like local planner (DESIGN.md section 3)."""
+    """Dynamic limits and the DYNUS-like local planner (docs/simulator.md, 'The baseline: DYNUS alone')."""
 
     max_velocity: float = Field(1.0, gt=0)
     max_acceleration: float = Field(3.0, gt=0)
@@ -349,7 +349,7 @@ class SimSettings(_Section):
 
 
 class OfflineScorerSettings(_Section):
-    """The offline structural scorer (DESIGN.md section 2).
+    """The offline structural scorer (docs/offline-scorer.md).
 
     These parameters say how the evidence is measured; how it is weighed is the
     fitted detour model (``model``; the bundled one was fitted by

@@ -1,10 +1,10 @@
 """The planning view: everything a scorer may know at one decision.
 
-:func:`build_planning_view` runs DESIGN.md steps 1-3 -- 3D to 2D, window,
+:func:`build_planning_view` runs the first three stages of docs/how-it-works.md -- 3D to 2D, window,
 candidates -- on what the robot has observed and returns a
 :class:`PlanningView`. Scorers receive nothing else.
 
-The goal-like candidate (DESIGN.md 1.3): the goal ``G`` when it lies in the
+The goal-like candidate (docs/how-it-works.md, stage 3): the goal ``G`` when it lies in the
 window and is reachable through known free space; outside the window its
 projection ``P`` on the window border, or ``K`` where a wall stops the straight
 line first. Where the paper leaves it open -- the goal in the window but not yet
@@ -596,7 +596,7 @@ def _touches(cells: np.ndarray, cell, offset) -> bool:
 
 
 def _deduplicate(special, frontiers, graph: GridGraph, off, r, settings) -> list[Candidate]:
-    """Drop frontier candidates route-equivalent to a better one (DESIGN.md 1.3), or in the
+    """Drop frontier candidates route-equivalent to a better one (docs/how-it-works.md, stage 3), or in the
     same cell of the VLM's map as one: the picture and the prompt could not tell them apart."""
     cs = settings.candidates
     ordered = sorted(frontiers, key=lambda c: (c.goal_cost_m, c.cell))

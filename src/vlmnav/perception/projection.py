@@ -1,4 +1,4 @@
-"""3D occupancy to the 2D map the planner reasons on (DESIGN.md section 1.1).
+"""3D occupancy to the 2D map the planner reasons on (docs/how-it-works.md, stage 1).
 
 Two steps, each a plain function:
 

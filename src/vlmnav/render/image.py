@@ -1,4 +1,4 @@
-"""The VLM map as a picture (DESIGN.md section 1.4).
+"""The VLM map as a picture (docs/how-it-works.md, stage 4).
 
 Each window cell becomes a ``cell_px x cell_px`` square in the legend's colour
 (:mod:`vlmnav.render.colors`). A margin around the map carries row and column

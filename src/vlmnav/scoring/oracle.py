@@ -1,4 +1,4 @@
-"""The oracle scorer: knows the true map, for evaluation only (DESIGN.md section 2).
+"""The oracle scorer: knows the true map, for evaluation only (docs/simulator.md).
 
 It gives all belief to the candidate with the shortest *true* route to the goal:
 the robot's geodesic to the candidate through known free space (the path the

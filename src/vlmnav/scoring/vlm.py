@@ -1,6 +1,6 @@
 """The paper's scorer: ask a vision-language model, n times at once, and aggregate.
 
-One decision (DESIGN.md 1.5-1.7):
+One decision (docs/how-it-works.md, stages 5-7):
 
 1. build the prompt (the paper's developer prompt, the map as an image or a
    string, robot, goal or projection and candidates) and the answer schema;

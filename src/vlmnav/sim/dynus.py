@@ -1,4 +1,4 @@
-"""The DYNUS-like local planner (DESIGN.md section 3).
+"""The DYNUS-like local planner (docs/simulator.md, 'The baseline: DYNUS alone').
 
 What DYNUS does in goal mode, and what this module reproduces on a 2D map:
 

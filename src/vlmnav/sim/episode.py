@@ -7,7 +7,7 @@ Each cycle of :func:`run_episode`:
    and the 2D map is the real 3D -> 2D step, :func:`~vlmnav.perception.projection.flatten_band`);
 2. **decide** (high-level planners only): the :class:`~vlmnav.navigation.Navigator`,
    the policy a robot runs too, says when a decision is needed and which target the
-   local planner gets (DESIGN.md "When to decide again"); the loop asks the planner,
+   local planner gets (docs/robot.md, 'When to decide again'); the loop asks the planner,
    and hands the decision back when it arrives on the simulated clock;
 3. **plan** -- the DYNUS-like local planner (:func:`~vlmnav.sim.dynus.plan_local`)
    toward the current subgoal (``dynus``: always the terminal goal);

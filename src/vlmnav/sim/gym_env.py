@@ -2,7 +2,7 @@
 
 Each step the agent picks one of the planning view's candidate subgoals (the
 VLM's choice in vlmnav); the simulator drives the DYNUS-like local planner to it
-until the next re-decision trigger (DESIGN.md "When to decide again": subgoal
+until the next re-decision trigger (docs/robot.md, 'When to decide again': subgoal
 reached, no longer a frontier, no longer reachable or stalled on; straight on ``P``/``K``
 holds for one cycle). When the goal becomes reachable through known free space
 the robot drives straight to it, ending the episode.

@@ -3,7 +3,7 @@
 A simulated planner sees only what the robot knows: its belief map, its
 position and the goal. It never receives the :class:`~vlmnav.sim.worlds.World`;
 the one exception is the ``oracle``, whose scorer is built with the true 2D map
-for evaluation (DESIGN.md section 2).
+for evaluation (docs/simulator.md, 'High-level planners in the loop').
 
 * ``dynus`` -- the baseline: no high-level decision, the DYNUS-like local planner
   always heads for the terminal goal (:class:`DynusPlanner`).

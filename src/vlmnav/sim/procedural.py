@@ -51,7 +51,7 @@ from vlmnav.sim.dynus import local_planner_reaches
 if TYPE_CHECKING:
     from vlmnav.sim.worlds import World
 
-# Dimensions in metres (DESIGN.md section 4 / issue 4).
+# Dimensions in metres (docs/simulator.md, 'Worlds and sensing').
 CORRIDOR_WIDTH_M = (1.5, 3.0)
 BLOCK_DEPTH_M = (7.0, 15.0)  # two offices back to back
 MARGIN_M = (3.4, 8.2)  # one office between the outermost corridor and the outer wall

@@ -1,6 +1,6 @@
 """What one simulated episode measured, and the episode log that reports read back.
 
-:class:`EpisodeResult` holds the metrics of DESIGN.md section 4 (success, path
+:class:`EpisodeResult` holds the metrics that docs/simulator.md lists (success, path
 length, travel time, the true optimum, ratio, SPL, decisions, VLM calls, tokens,
 cost, decision latency, waiting time) and the episode log: the timed trajectory
 with its speeds, the robot's pose at every step, and every decision with its
