@@ -254,6 +254,11 @@ def test_report_files_figures_and_replayed_decisions(small_run: Path):
     assert files.viewer is not None and (files.folder / files.viewer).read_text().count('"path_points"') == scored
     page = files.html.read_text()
     assert f'<a href="{files.viewer}">' in page
+    # without --episode, the viewer of the first episode that decided; none for tables only
+    plain = write_report(small_run)
+    assert plain.decision_figures == [] and plain.viewer == files.viewer and offline["id"] in plain.viewer_caption
+    assert f'<a href="{plain.viewer}">' in plain.html.read_text()
+    assert write_report(small_run, figures=False).viewer is None
     assert page.count("<img ") == 2 + scored
     # offline: no script, no external resource
     assert "<script" not in page and not re.search(r"""(src|href)=["']?(https?:)?//""", page)
@@ -580,3 +585,20 @@ def test_a_path_figure_keeps_the_optimum_in_view():
     figure = path_figure(grid, [episode], optimal_xy=[[5.0, 5.0], [30.0, 20.0], [10.0, 5.0]], crop_margin_m=2.0)
     ax = figure.axes[0]
     assert ax.get_xlim() == pytest.approx((3.0, 32.0)) and ax.get_ylim() == pytest.approx((3.0, 22.0))
+
+
+def test_the_report_views_an_episode_it_can_replay_without_asking_a_model():
+    from vlmnav.bench.report import replayable_episode
+    from vlmnav.settings import Settings
+
+    plain = Settings().model_dump(mode="json")
+    cached = Settings().updated(vlm={"cache_dir": "answers"}).model_dump(mode="json")
+    rows = [
+        {"id": "a", "planner_name": "dynus", "decisions": 0, "settings": plain},
+        {"id": "b", "planner_name": "vlm", "decisions": 4, "settings": plain},  # would ask the model again
+        {"id": "c", "planner_name": "offline", "decisions": 3, "settings": plain, "error": "boom"},
+        {"id": "d", "planner_name": "vlm", "decisions": 4, "settings": cached},
+        {"id": "e", "planner_name": "offline", "decisions": 3, "settings": plain},
+    ]
+    assert replayable_episode(rows)["id"] == "d"
+    assert replayable_episode(rows[:3]) is None

@@ -13,8 +13,9 @@
   beliefs and MAD (the grid-world view); the episode is replayed from its seed to
   recover the maps it saw, and the replay is checked against the logged decisions (a
   figure that cannot be drawn is named on the page, as above);
-* ``viewer-<id>.html`` for that episode: its decisions to step through
-  (:mod:`vlmnav.bench.viewer`), linked from the page;
+* ``viewer-<id>.html`` for that episode (else the first that made decisions and replays
+  without asking a model): its decisions to step through (:mod:`vlmnav.bench.viewer`),
+  linked from the page;
 * ``index.html``: all of it on one page that opens from the disk, offline (the
   figures are files next to it, no script, no external resource).
 """
@@ -69,8 +70,9 @@ class ReportFiles:
     decision_figures: list[tuple[str, str]] = field(default_factory=list)
     #: Path figures that raised while drawing: file name (not written) and what went wrong.
     failed_figures: list[tuple[str, str]] = field(default_factory=list)
-    #: The decision viewer of the chosen episode (file name), when one was written.
+    #: The decision viewer of one episode (file name), when one was written, and which episode.
     viewer: str | None = None
+    viewer_caption: str = ""
 
 
 def _slug(text: str, identity: Any = None) -> str:
@@ -185,19 +187,22 @@ def write_report(
                     continue
                 if caption is not None:
                     files.path_figures.append((name, caption))
-    if episode is not None:
+    # the decision viewer: of the episode asked for (with its figures), or else of the first
+    # one that can be replayed without asking a model again
+    row = find_episode(rows, episode) if episode is not None else (replayable_episode(rows) if figures else None)
+    if row is not None:
         from vlmnav.bench.viewer import episode_page, page_html
 
-        row = find_episode(rows, episode)
         decisions, replay = replay_decisions(row)
-        files.decision_figures, failed = draw_decisions(
-            row, decisions, replay, folder, f"{FIGURES_DIR}/decision-{row['id']}"
-        )
-        files.failed_figures += failed
+        if episode is not None:
+            files.decision_figures, failed = draw_decisions(
+                row, decisions, replay, folder, f"{FIGURES_DIR}/decision-{row['id']}"
+            )
+            files.failed_figures += failed
         viewer = f"viewer-{_slug(str(row['id']))}.html"
         try:
             (folder / viewer).write_text(page_html(episode_page(row, decisions, replay)), encoding="utf-8")
-            files.viewer = viewer
+            files.viewer, files.viewer_caption = viewer, _pair_title(row) + f" — {row['planner']}, episode {row['id']}"
         except Exception as exc:  # the viewer is one more view of the episode: the report stands without it
             files.failed_figures.append((viewer, f"episode {row['id']}: {_one_line(exc)}"))
     files.html.write_text(render_html(rows, files), encoding="utf-8")
@@ -363,6 +368,18 @@ def draw_decisions(
     return out, failed
 
 
+def replayable_episode(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The first episode that made high-level decisions and can be replayed without asking a
+    model again (a VLM's only with an answer cache); ``None`` when there is none."""
+    for r in rows:
+        if r.get("error") or not r.get("decisions") or r.get("planner_name") in (None, "dynus"):
+            continue
+        if r["planner_name"] == "vlm" and Settings.model_validate(r["settings"]).vlm.cache_dir is None:
+            continue
+        return r
+    return None
+
+
 def find_episode(rows: list[dict[str, Any]], prefix: str) -> dict[str, Any]:
     """The row whose id starts with ``prefix`` (exactly one)."""
     found = [r for r in rows if str(r.get("id", "")).startswith(prefix)]
@@ -468,12 +485,16 @@ def render_html(rows: list[dict[str, Any]], files: ReportFiles) -> str:
         ]
     if files.decision_figures:
         parts.append("<h2>Decisions of one episode</h2>")
-        if files.viewer:
-            parts.append(f'<p><a href="{e(files.viewer)}">Step through these decisions</a> (beliefs, MAD, '
-                         "justifications, each candidate's regret on the true map, the path so far).</p>")
         parts += [
             f'<figure><img src="{e(name)}" alt="{e(caption)}"><figcaption>{e(caption)}</figcaption></figure>'
             for name, caption in files.decision_figures
+        ]
+    if files.viewer:
+        parts += [
+            "<h2>Step through the decisions</h2>",
+            f'<p><a href="{e(files.viewer)}">The decisions of {e(files.viewer_caption)}</a>, one at a time: the '
+            "map each was made on, the candidates' beliefs, MAD and justifications, their regret on the true "
+            "map, the path so far (<code>vlmnav view DIR --episode ID</code> for another episode).</p>",
         ]
     if files.failed_figures:
         parts.append('<h2 class="failed">Figures that could not be drawn</h2>')

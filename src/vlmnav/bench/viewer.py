@@ -318,14 +318,6 @@ def episode_page(row: dict[str, Any], decisions: list, replay) -> ViewerPage:
     )
 
 
-def default_episode(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """The first episode of a planner that decides (not DYNUS alone) with a log."""
-    for r in rows:
-        if r.get("planner_name", r.get("planner")) != "dynus" and r.get("decisions") and not r.get("error"):
-            return r
-    raise VlmnavError("no episode in this folder made a high-level decision: pass --episode ID")
-
-
 # -- the page --------------------------------------------------------------------------
 
 
@@ -358,7 +350,8 @@ def write_viewer(
         The page to write.
     episode : str, optional
         For a benchmark folder: the id (or a unique id prefix) of the episode to show;
-        default: the first one that made high-level decisions.
+        default: the first one that made high-level decisions and replays without asking a
+        model (:func:`~vlmnav.bench.report.replayable_episode`).
     limit, order
         For a decision-eval folder: see :func:`eval_page`.
 
@@ -373,11 +366,14 @@ def write_viewer(
             raise VlmnavError(f"{folder} is a decision-eval folder: it has no episodes (drop --episode)")
         page = eval_page(folder, limit, order)
     elif (folder / "results.jsonl").is_file():
-        from vlmnav.bench.report import find_episode, replay_decisions
+        from vlmnav.bench.report import find_episode, replay_decisions, replayable_episode
         from vlmnav.bench.runner import finished_rows
 
         rows = finished_rows(folder)
-        row = find_episode(rows, episode) if episode is not None else default_episode(rows)
+        row = find_episode(rows, episode) if episode is not None else replayable_episode(rows)
+        if row is None:
+            raise VlmnavError(f"no episode in {folder} made high-level decisions that replay without asking a "
+                              "model again (a VLM's need vlm.cache_dir): pass --episode ID")
         decisions, replay = replay_decisions(row)
         page = episode_page(row, decisions, replay)
     else:

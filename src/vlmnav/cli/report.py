@@ -1,6 +1,6 @@
 """``vlmnav report DIR``: tables, path figures and an HTML page of a benchmark folder.
 
-Writes ``DIR/report/summary.md``, ``summary.csv``, ``figures/`` and ``index.html``
+Writes ``DIR/report/summary.md``, ``summary.csv``, ``figures/``, a decision viewer and ``index.html``
 (opens from the disk, offline) and prints the summary table.
 """
 
