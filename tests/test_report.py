@@ -602,3 +602,19 @@ def test_the_report_views_an_episode_it_can_replay_without_asking_a_model():
     ]
     assert replayable_episode(rows)["id"] == "d"
     assert replayable_episode(rows[:3]) is None
+
+
+def test_a_viewer_that_cannot_be_made_is_named_and_the_report_stands(small_run: Path, tmp_path: Path):
+    import json
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(small_run, out, ignore=shutil.ignore_patterns("report"))
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    for r in rows:
+        if r["planner"] == "offline":
+            r["world_spec"] = "no-such-map"  # its replay cannot load the world
+    (out / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    files = write_report(out)
+    assert files.viewer is None and files.html.is_file()
+    assert any(name.startswith("viewer-") and "no-such-map" in why for name, why in files.failed_figures)

@@ -193,14 +193,16 @@ def write_report(
     if row is not None:
         from vlmnav.bench.viewer import episode_page, page_html
 
-        decisions, replay = replay_decisions(row)
-        if episode is not None:
+        viewer = f"viewer-{_slug(str(row['id']))}.html"
+        if episode is not None:  # asked for: a replay that fails says so
+            decisions, replay = replay_decisions(row)
             files.decision_figures, failed = draw_decisions(
                 row, decisions, replay, folder, f"{FIGURES_DIR}/decision-{row['id']}"
             )
             files.failed_figures += failed
-        viewer = f"viewer-{_slug(str(row['id']))}.html"
         try:
+            if episode is None:
+                decisions, replay = replay_decisions(row)
             (folder / viewer).write_text(page_html(episode_page(row, decisions, replay)), encoding="utf-8")
             files.viewer, files.viewer_caption = viewer, _pair_title(row) + f" — {row['planner']}, episode {row['id']}"
         except Exception as exc:  # the viewer is one more view of the episode: the report stands without it
