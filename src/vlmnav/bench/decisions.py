@@ -50,6 +50,8 @@ from vlmnav.settings import Settings
 #: Bumped whenever what a snapshot holds, how it is labelled or how it is stored changes.
 DECISION_SET_VERSION = 2
 INDEX_FILE = "decisions.json.gz"
+#: Where ``vlmnav decisions eval --out DIR`` appends its rows.
+RESULTS_FILE = "results.jsonl"
 MAPS_FILE = "decisions.npz.xz"
 #: The set ``vlmnav decisions build --seed 0`` makes, shipped with the package.
 BUNDLED_SET = resources.files("vlmnav").joinpath("data", "decisions")
@@ -57,6 +59,8 @@ SUITES = ("dev-maps", "paper", "procedural")
 BEHAVIOURS = ("structural", "greedy-frontier")
 #: A view this close to the last one recorded, with the same labels, is the same decision.
 REPEAT_M = 1.0
+#: A choice this close to the best candidate's true route counts as the best (top-1).
+TOP1_M = 0.5
 
 
 @dataclass
@@ -86,8 +90,8 @@ class Snapshot:
 
     @property
     def straight_on_best(self) -> bool:
-        """Is straight on (P/K) the best candidate, to within half a metre of true route?"""
-        return any(c["kind"] == "projection" and c["regret_m"] <= 0.5 for c in self.candidates)
+        """Is straight on (P/K) the best candidate, to within :data:`TOP1_M` of true route?"""
+        return any(c["kind"] == "projection" and c["regret_m"] <= TOP1_M for c in self.candidates)
 
     def view(self, settings: Settings | None = None) -> PlanningView:
         """The planning view, rebuilt from the stored map as the planner built it."""
@@ -285,8 +289,6 @@ def load_decision_set(folder: str | Path | Traversable = BUNDLED_SET) -> list[Sn
 
 #: Scorers ``vlmnav decisions eval`` knows: the planner's, and two references.
 EVAL_SCORERS = ("offline", "structural", "learned", "greedy-frontier", "straight-on", "oracle", "vlm")
-#: A choice this close to the best candidate's true route counts as the best (top-1).
-TOP1_M = 0.5
 
 
 def _choose(snapshot: Snapshot, scorer: str, planner: Planner | None, settings: Settings) -> dict[str, Any]:
@@ -424,6 +426,11 @@ def read_run(out: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not a decision-eval folder ({exc})") from None
 
 
+def read_results(out: str | Path) -> list[dict[str, Any]]:
+    """The rows of a decision-eval folder, the latest of each snapshot (a resumed run's included)."""
+    return list(latest_rows(read_rows(Path(out) / RESULTS_FILE)).values())
+
+
 def default_parallel(scorer: str, settings: Settings) -> int:
     """Snapshots decided at once: for a VLM, as many as keep ``vlm.max_concurrency``
     requests in flight (each decision sends ``vlm.samples`` at once); for the local
@@ -487,7 +494,7 @@ def evaluate_decision_set(
     writer = None
     if out is not None:
         _check_run(Path(out), {"scorer": scorer, "set": set_folder, "settings": settings.model_dump(mode="json")})
-        writer = ResultsWriter(Path(out) / "results.jsonl")
+        writer = ResultsWriter(Path(out) / RESULTS_FILE)
     rows: dict[str, dict[str, Any]] = {}
     with writer or contextlib.nullcontext():
         # a stopped run's rows stand (a torn last line is cut when the writer opens)

@@ -393,6 +393,27 @@ def _ray_outcomes(todo: list[EpisodeSpec], jobs: int, address: str | None) -> It
             ray.shutdown()
 
 
+def progress_on_stderr(*extra, disable: bool = False):
+    """A rich progress bar on stderr, so that stdout keeps only the results: each task's
+    description, a bar, done / total, the ``extra`` columns, the time elapsed and the time
+    remaining."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    return Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), *extra,
+        TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+        console=Console(stderr=True), disable=disable,
+    )
+
+
 class _ProgressBar:
     """A rich progress bar with successes, errors and the time remaining; a no-op when off."""
 
@@ -403,26 +424,9 @@ class _ProgressBar:
     def __enter__(self) -> Callable[[dict[str, Any]], None]:
         if not self.enabled:
             return lambda row: None
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
+        from rich.progress import TextColumn
 
-        self._progress = Progress(
-            TextColumn("[bold]episodes"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("{task.fields[counts]}"),
-            TimeElapsedColumn(),
-            TextColumn("ETA"),
-            TimeRemainingColumn(),
-            console=Console(stderr=True),  # stdout keeps only the results
-        )
+        self._progress = progress_on_stderr(TextColumn("{task.fields[counts]}"))
         self._progress.__enter__()
         self._task = self._progress.add_task("episodes", total=self.total, counts=self._counts())
         return self._advance

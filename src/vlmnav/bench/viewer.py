@@ -131,8 +131,13 @@ def eval_page(folder: str | Path, limit: int | None = DEFAULT_LIMIT, order: str 
     ``order``: ``"run"`` (the set's order) or ``"regret"`` (the worst choices first);
     ``limit``: at most that many steps (``None``: all).
     """
-    from vlmnav.bench.decisions import BUNDLED_SET, load_decision_set, read_run, summarize_results
-    from vlmnav.bench.store import latest_rows, read_rows
+    from vlmnav.bench.decisions import (
+        BUNDLED_SET,
+        load_decision_set,
+        read_results,
+        read_run,
+        summarize_results,
+    )
     from vlmnav.render.image import render_window
     from vlmnav.render.text import render_window_string
     from vlmnav.settings import Settings
@@ -143,7 +148,7 @@ def eval_page(folder: str | Path, limit: int | None = DEFAULT_LIMIT, order: str 
     run = read_run(folder)
     settings = Settings.model_validate(run["settings"])
     snapshots = {s.id: s for s in load_decision_set(run.get("set") or BUNDLED_SET)}
-    results = list(latest_rows(read_rows(folder / "results.jsonl")).values())
+    results = read_results(folder)
     rows = [r for r in results if r["id"] in snapshots]
     if len(rows) < len(results):
         raise VlmnavError(f"{len(results) - len(rows)} results in {folder} name snapshots that are not in the set "

@@ -67,17 +67,8 @@ def register(subparsers) -> None:
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
     from vlmnav.bench.decisions import BUNDLED_SET, evaluate_decision_set, load_decision_set
+    from vlmnav.bench.runner import progress_on_stderr
     from vlmnav.settings import load_settings
 
     settings = load_settings(args.config)
@@ -96,10 +87,7 @@ def run_eval(args: argparse.Namespace) -> int:
     if args.parallel is not None and args.parallel < 1:
         raise ConfigError(f"--parallel must be at least 1, got {args.parallel}")
     snapshots = load_decision_set(args.decision_set or BUNDLED_SET)[: args.limit]
-    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-               TextColumn("ETA"), TimeRemainingColumn())
-    # on stderr, so that stdout keeps only the results
-    with Progress(*columns, console=Console(stderr=True), disable=args.json or not sys.stderr.isatty()) as bar:
+    with progress_on_stderr(disable=args.json or not sys.stderr.isatty()) as bar:
         task = bar.add_task(f"{args.scorer} decisions", total=len(snapshots))
         _, summary = evaluate_decision_set(snapshots, args.scorer, settings, args.out,
                                            progress=lambda: bar.advance(task), parallel=args.parallel,
@@ -129,13 +117,12 @@ def _run_name(folder: Path) -> str:
 
 
 def run_compare(args: argparse.Namespace) -> int:
-    from vlmnav.bench.decisions import compare_results
-    from vlmnav.bench.store import latest_rows, read_rows
+    from vlmnav.bench.decisions import compare_results, read_results
 
     runs = []
     for folder in (args.a, args.b):
         name = _run_name(folder)
-        rows = list(latest_rows(read_rows(folder / "results.jsonl")).values())
+        rows = read_results(folder)
         if not rows:
             raise ConfigError(f"{folder / 'results.jsonl'} holds no decisions yet")
         runs.append((name, rows))
